@@ -1,0 +1,1 @@
+"""Drivers: the only place that talks to a robot or the simulator."""

@@ -1,0 +1,43 @@
+"""Driver registry: ``--driver NAME`` picks one; modules load lazily.
+
+Loading is lazy so that importing ``drivers`` (or anything that imports it)
+never imports MuJoCo or libqi: only the chosen driver's module is imported.
+"""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Callable, Mapping
+
+from drivers.base import Driver, DriverError
+
+__all__ = ["DRIVERS", "UnknownDriverError", "make_driver", "driver_options_help"]
+
+#: name -> (module, factory attribute, one-line description)
+DRIVERS: dict[str, tuple[str, str, str]] = {
+    "sim": ("drivers.sim.driver", "SimDriver", "MuJoCo simulation of a NAO V6 on the rig"),
+    "nao": ("drivers.nao.driver", "NaoDriver", "a real NAO over libqi (needs the 'nao' extra)"),
+}
+
+
+class UnknownDriverError(DriverError, ValueError):
+    """The driver name is not registered; the message lists the known ones."""
+
+
+def _factory(name: str) -> Callable[..., Driver]:
+    if name not in DRIVERS:
+        known = ", ".join(sorted(DRIVERS))
+        raise UnknownDriverError(f"unknown driver {name!r}; known drivers: {known}")
+    module, attr, _ = DRIVERS[name]
+    return getattr(importlib.import_module(module), attr)
+
+
+def make_driver(name: str, options: Mapping[str, str] | None = None) -> Driver:
+    """Build a driver from its name and ``KEY=VALUE`` options (strings, parsed by it)."""
+    return _factory(name)(**dict(options or {}))
+
+
+def driver_options_help(name: str) -> str:
+    """The documented options of a driver, one per line."""
+    factory = _factory(name)
+    return getattr(factory, "options_help", lambda: "")()
