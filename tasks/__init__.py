@@ -1,0 +1,80 @@
+"""Declarative task files: YAML validated by pydantic, resolved into a numeric Plan.
+
+Typical use::
+
+    from tasks import load_task, resolve
+    task = load_task("walk")                      # a shipped name or a path
+    plan = resolve(task, measured={"foot_spacing": 0.113},
+                   joint_names=driver_joint_names, joint_limits=limits, rig=rig)
+
+Everything that can go wrong in a task file raises :class:`TaskError` (a
+ValueError) whose message names the file, line, path and value.
+"""
+
+from tasks.errors import TaskError
+from tasks.expressions import (
+    Expression,
+    ExpressionError,
+    ExpressionSyntaxError,
+    ExpressionValueError,
+    UndefinedNameError,
+    evaluate,
+    parse_expression,
+)
+from tasks.loader import (
+    CONTACT_Z_TOLERANCE_M,
+    LoadedTask,
+    json_schema,
+    load_task,
+    required_measurements,
+    resolve,
+    validate_file,
+)
+from tasks.mirroring import mirror_joint_name, mirror_objective, mirror_posture
+from tasks.plan import (
+    CalibrationSpec,
+    ConvergenceSpec,
+    HardwareChangeSpec,
+    MirrorRule,
+    Objective,
+    OptimizerSpec,
+    Plan,
+    PlanStep,
+    TransitionSpec,
+)
+from tasks.registry import find_task, shipped_tasks
+from tasks.schema import MEASURABLE_QUANTITIES, TaskFile
+
+__all__ = [
+    "CONTACT_Z_TOLERANCE_M",
+    "MEASURABLE_QUANTITIES",
+    "CalibrationSpec",
+    "ConvergenceSpec",
+    "Expression",
+    "ExpressionError",
+    "ExpressionSyntaxError",
+    "ExpressionValueError",
+    "HardwareChangeSpec",
+    "LoadedTask",
+    "MirrorRule",
+    "Objective",
+    "OptimizerSpec",
+    "Plan",
+    "PlanStep",
+    "TaskError",
+    "TaskFile",
+    "TransitionSpec",
+    "UndefinedNameError",
+    "evaluate",
+    "find_task",
+    "json_schema",
+    "load_task",
+    "mirror_joint_name",
+    "mirror_objective",
+    "mirror_posture",
+    "parse_expression",
+    "required_measurements",
+    "resolve",
+    "shipped_tasks",
+    "validate_file",
+]

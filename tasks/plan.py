@@ -16,6 +16,7 @@ from sensing.rig import Side
 __all__ = [
     "CalibrationSpec",
     "ConvergenceSpec",
+    "HardwareChangeSpec",
     "MirrorRule",
     "Objective",
     "OptimizerSpec",
@@ -117,11 +118,23 @@ class CalibrationSpec:
 
 
 @dataclass(frozen=True)
+class HardwareChangeSpec:
+    """A pause for the operator to change the hardware (e.g. mount a payload,
+    swap a shoe) before the task goes on; ``description`` says what to do."""
+
+    description: str
+
+
+@dataclass(frozen=True)
 class PlanStep:
-    """One entry of a plan: a transition or a calibration phase."""
+    """One entry of a plan: a transition, a calibration phase or a hardware change.
+
+    Exactly one field is set.
+    """
 
     transition: TransitionSpec | None = None
     calibration: CalibrationSpec | None = None
+    hardware_change: HardwareChangeSpec | None = None
 
 
 @dataclass(frozen=True)
@@ -135,6 +148,9 @@ class Plan:
     mirror_rule: MirrorRule = field(default_factory=MirrorRule)
     parameters: dict[str, float] = field(default_factory=dict)
     planned_distance_m: float = 0.0
+    description: str = ""
+    #: driver name -> {KEY: VALUE} defaults; the CLI merges --driver-opt over them.
+    driver_options: dict[str, dict[str, str]] = field(default_factory=dict)
 
     @property
     def transitions(self) -> tuple[TransitionSpec, ...]:

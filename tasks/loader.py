@@ -1,0 +1,791 @@
+"""Task files in, :class:`tasks.plan.Plan` out: load, compose, resolve, and every error.
+
+Two stages, both before the robot moves:
+
+1. :func:`load_task` reads a YAML file (with line numbers), validates its
+   *structure* against :mod:`tasks.schema`, and loads its ``include`` items
+   recursively (detecting include cycles).  The result, a
+   :class:`LoadedTask`, still contains expressions and names.
+2. :func:`resolve` combines the loaded task with what is only known at run
+   time -- the values measured on the robot, its joint names and limits, the
+   rig's shoe outlines -- and produces a flat, numeric :class:`Plan`.  This
+   is where joint names, parameters, references between transitions and the
+   support polygon are checked.
+
+Composition rules (documented in the schema too):
+
+- ``include`` inserts the included file's sequence in place; its parameters,
+  joint groups, defaults, start posture, mirror rule and driver options merge
+  *under* the includer's (the includer wins; of two includes the later wins).
+  All expressions are evaluated in the merged namespace, so an includer can
+  override e.g. the step length ``s`` of an included walk.
+- A parameter expression may only use parameters defined before it in the
+  same file, or in files that file includes.
+- ``repeat`` unrolls its body ``times`` times.  In iteration k > 1 every
+  transition is renamed ``NAME@k`` (``NAME@k.j`` for nested repeats) and
+  warm-starts from its first occurrence (``start_from = NAME``, not mirrored).
+  Each iteration is one walking step (``TransitionSpec.step_index``).
+- ``mirror`` copies an earlier transition with left and right swapped (see
+  :mod:`tasks.mirroring`) and warm-starts from its mirrored solution.
+
+Every failure is a :class:`TaskError` naming the file, line, path inside the
+document and the offending value.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import typing
+from collections.abc import Collection, Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from pydantic import BaseModel, ValidationError
+
+from sensing.rig import SIDES, RigLayout, Side
+from tasks.errors import MISSING, TaskError, format_path
+from tasks.expressions import ExpressionError, parse_expression
+from tasks.mirroring import mirror_joint_name, mirror_objective
+from tasks.plan import (
+    CalibrationSpec,
+    ConvergenceSpec,
+    HardwareChangeSpec,
+    MirrorRule,
+    Objective,
+    OptimizerSpec,
+    Plan,
+    PlanStep,
+    TransitionSpec,
+)
+from tasks.registry import find_task
+from tasks.schema import (
+    BUILTIN_SETTINGS,
+    IncludeItem,
+    MeasuredParameter,
+    MirrorItem,
+    SequenceItem,
+    Settings,
+    TaskFile,
+    TransitionItem,
+)
+from tasks.source import PathKey, SourceMap, read_yaml
+from tasks.support import support_polygon
+
+__all__ = [
+    "CONTACT_Z_TOLERANCE_M",
+    "LoadedTask",
+    "TaskError",
+    "json_schema",
+    "load_task",
+    "required_measurements",
+    "resolve",
+    "validate_file",
+]
+
+#: A foot whose target z is within this of 0 is planned on the floor (m).
+CONTACT_Z_TOLERANCE_M = 1e-3
+#: The base foot's target must be this close to the origin (m, rad).
+_BASE_TOLERANCE = 1e-9
+_SETTINGS_FIELDS = frozenset(Settings.model_fields)
+
+
+# =============================================================================== loading
+
+
+@dataclass(frozen=True)
+class LoadedTask:
+    """A structurally valid task file and the files it includes (not yet resolved)."""
+
+    path: Path
+    model: TaskFile
+    source: SourceMap
+    #: path of each ``include`` item in this file -> the included file
+    includes: Mapping[PathKey, LoadedTask] = field(default_factory=dict)
+
+    @property
+    def name(self) -> str:
+        return self.model.name
+
+    def files(self) -> tuple[Path, ...]:
+        """This file and every file it includes, in order, without repeats."""
+        out = [self.path]
+        for child in self.includes.values():
+            out += [f for f in child.files() if f not in out]
+        return tuple(out)
+
+
+def load_task(path: str | Path) -> LoadedTask:
+    """Read, validate and compose a task file (a path, or a shipped task name)."""
+    return _load(find_task(path), stack=())
+
+
+def _load(path: Path, stack: tuple[Path, ...]) -> LoadedTask:
+    data, source = read_yaml(path)
+    model = _validate(data, source)
+    here = path.resolve()
+    chain = stack + (here,)
+    includes: dict[PathKey, LoadedTask] = {}
+    for item_path, item in _include_items(model.sequence, ("sequence",)):
+        at = item_path + ("include", "task")
+        try:
+            child = find_task(item.task, relative_to=path.parent)
+        except TaskError as exc:
+            raise source.error(f"included {exc.problem}", at, item.task) from exc
+        if child.resolve() in chain:
+            loop = chain[chain.index(child.resolve()):] + (child.resolve(),)
+            raise source.error(
+                "include cycle: " + " -> ".join(p.name for p in loop), at, item.task
+            )
+        includes[item_path] = _load(child, chain)
+    return LoadedTask(path=path, model=model, source=source, includes=includes)
+
+
+def _include_items(
+    items: Sequence[SequenceItem], base: PathKey
+) -> Iterator[tuple[PathKey, IncludeItem]]:
+    for i, item in enumerate(items):
+        if item.include is not None:
+            yield base + (i,), item.include
+        elif item.repeat is not None:
+            yield from _include_items(item.repeat.sequence, base + (i, "repeat", "sequence"))
+
+
+def _validate(data: object, source: SourceMap) -> TaskFile:
+    if not isinstance(data, dict):
+        raise source.error(
+            "a task file is a YAML mapping (name, parameters, ..., sequence)",
+            (),
+            MISSING if data is None else data,
+        )
+    try:
+        return TaskFile.model_validate(data)
+    except ValidationError as exc:
+        raise _validation_error(exc, data, source) from exc
+
+
+def _clean_loc(loc: Sequence[str | int], data: object, missing: bool) -> PathKey:
+    """Keep the parts of a pydantic location that index into the data.
+
+    Pydantic inserts union tags and validator labels (``'measured'``,
+    ``'function-after[...]'``, ``'[key]'``) that are not in the document; a
+    missing key is kept as the last part.
+    """
+    node = data
+    out: list[str | int] = []
+    for i, part in enumerate(loc):
+        in_dict = isinstance(node, dict) and part in node
+        in_list = isinstance(node, list) and isinstance(part, int) and 0 <= part < len(node)
+        if in_dict or in_list:
+            out.append(part)
+            node = node[part]  # type: ignore[index]
+        elif missing and i == len(loc) - 1:
+            out.append(part)
+    return tuple(out)
+
+
+def _model_class(annotation: object) -> type[BaseModel] | None:
+    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+        return annotation
+    for arg in typing.get_args(annotation):
+        found = _model_class(arg)
+        if found is not None:
+            return found
+    return None
+
+
+def _allowed_keys(loc: Sequence[str | int]) -> list[str]:
+    """The keys the model at ``loc`` accepts (for 'did you mean' on unknown keys)."""
+    cls: type[BaseModel] | None = TaskFile
+    for part in loc[:-1]:
+        if cls is not None and isinstance(part, str) and part in cls.model_fields:
+            cls = _model_class(cls.model_fields[part].annotation)
+    return sorted(cls.model_fields) if cls is not None else []
+
+
+def _validation_error(exc: ValidationError, data: object, source: SourceMap) -> TaskError:
+    """The most specific of pydantic's errors, as a TaskError with a line number."""
+    errors = exc.errors(include_url=False)
+    scored = []
+    for order, err in enumerate(errors):
+        path = _clean_loc(err["loc"], data, err["type"] == "missing")
+        mark = source.locate(path)
+        line = mark[0] if mark else 0
+        scored.append((line, -len(path), order, path, err))
+    # The first problem in the file; on one line, the most specific one.
+    *_, path, err = min(scored, key=lambda s: s[:3])
+    message = str(err["msg"]).removeprefix("Value error, ")
+    value: object = err.get("input", MISSING)
+    if err["type"] == "missing":
+        message = f"missing required key {path[-1]!r}"
+        value = MISSING
+    elif err["type"] == "extra_forbidden":
+        key = str(path[-1]) if path else "?"
+        allowed = _allowed_keys(err["loc"])
+        close = difflib.get_close_matches(key, allowed, n=1)
+        message = f"unknown key {key!r}"
+        if close:
+            message += f"; did you mean {close[0]!r}?"
+        elif allowed:
+            message += f"; allowed keys: {', '.join(allowed)}"
+        value = key
+    elif "[key]" in err["loc"]:
+        value = path[-1] if path else value
+    others = len({_clean_loc(e["loc"], data, e["type"] == "missing") for e in errors}) - 1
+    if others > 0:
+        message += f" (and {others} more problem{'s' if others > 1 else ''})"
+    return source.error(message, path, value)
+
+
+def json_schema() -> dict[str, Any]:
+    """The JSON Schema of a task file, for editors (``proprio schema``)."""
+    schema = TaskFile.model_json_schema()
+    schema["$schema"] = "https://json-schema.org/draft/2020-12/schema"
+    schema["title"] = "proprio task file"
+    return schema
+
+
+# ================================================================================ scope
+
+
+@dataclass(frozen=True)
+class _At:
+    """A place in a task file: errors raised here carry its file, line and path."""
+
+    source: SourceMap
+    path: PathKey
+
+    def child(self, *parts: str | int) -> _At:
+        return _At(self.source, self.path + parts)
+
+    def error(self, problem: str, value: object = MISSING) -> TaskError:
+        return self.source.error(problem, self.path, value)
+
+    def describe(self) -> str:
+        mark = self.source.locate(self.path)
+        line = f":{mark[0]}" if mark else ""
+        return f"{self.source.file}{line} ({format_path(self.path)})"
+
+
+@dataclass(frozen=True)
+class _Param:
+    definition: MeasuredParameter | float | str
+    at: _At
+    #: names this definition may refer to: earlier in its file, or included
+    visible: frozenset[str]
+
+
+@dataclass
+class _Scope:
+    """Everything a task and its includes define, merged (the includer wins)."""
+
+    params: dict[str, _Param] = field(default_factory=dict)
+    groups: dict[str, tuple[list[str], _At]] = field(default_factory=dict)
+    defaults: dict[str, Any] = field(default_factory=dict)
+    start_posture: dict[str, tuple[float, _At]] = field(default_factory=dict)
+    mirror: dict[str, Any] = field(default_factory=dict)
+    mirror_at: _At | None = None
+    driver_options: dict[str, dict[str, str]] = field(default_factory=dict)
+
+    def absorb(self, other: _Scope) -> None:
+        """Merge ``other`` over this scope."""
+        self.params.update(other.params)
+        self.groups.update(other.groups)
+        self.defaults = _deep_merge(self.defaults, other.defaults)
+        self.start_posture.update(other.start_posture)
+        self.mirror.update(other.mirror)
+        self.mirror_at = other.mirror_at or self.mirror_at
+        for driver, options in other.driver_options.items():
+            self.driver_options.setdefault(driver, {}).update(options)
+
+
+def _deep_merge(base: Mapping[str, Any], over: Mapping[str, Any]) -> dict[str, Any]:
+    out = dict(base)
+    for key, value in over.items():
+        if isinstance(value, Mapping) and isinstance(out.get(key), Mapping):
+            out[key] = _deep_merge(out[key], value)
+        else:
+            out[key] = value
+    return out
+
+
+def _overrides(item: Settings) -> dict[str, Any]:
+    """The settings a model sets explicitly (None means "inherit")."""
+    return item.model_dump(include=set(_SETTINGS_FIELDS), exclude_none=True)
+
+
+def _collect(task: LoadedTask) -> _Scope:
+    scope = _Scope()
+    for child in task.includes.values():
+        scope.absorb(_collect(child))
+    model, src = task.model, task.source
+    own = _Scope()
+    included = frozenset(scope.params)
+    earlier: list[str] = []
+    for name, definition in model.parameters.items():
+        own.params[name] = _Param(
+            definition, _At(src, ("parameters", name)), included | frozenset(earlier)
+        )
+        earlier.append(name)
+    own.groups = {
+        name: (list(joints), _At(src, ("joint_groups", name)))
+        for name, joints in model.joint_groups.items()
+    }
+    if model.defaults is not None:
+        own.defaults = _overrides(model.defaults)
+    own.start_posture = {
+        joint: (angle, _At(src, ("start_posture", joint)))
+        for joint, angle in model.start_posture.items()
+    }
+    if model.mirror is not None:
+        own.mirror = model.mirror.model_dump(exclude_none=True)
+        own.mirror_at = _At(src, ("mirror",))
+    own.driver_options = {d: dict(o) for d, o in model.driver_options.items()}
+    scope.absorb(own)
+    return scope
+
+
+def required_measurements(task: LoadedTask) -> frozenset[str]:
+    """The quantities the runner must measure before :func:`resolve` (e.g. foot_spacing)."""
+    return frozenset(
+        p.definition.measure
+        for p in _collect(task).params.values()
+        if isinstance(p.definition, MeasuredParameter)
+    )
+
+
+# =========================================================================== parameters
+
+
+def _hint(name: str, known: Collection[str], what: str = "parameters") -> str:
+    """'; did you mean ...?' with the closest names, else the list of known ones."""
+    close = difflib.get_close_matches(name, list(known), n=3)
+    if close:
+        return f"; did you mean {', '.join(repr(c) for c in close)}?"
+    return f"; known {what}: {', '.join(sorted(known))}" if known else f"; no {what} are defined"
+
+
+def _measured_value(quantity: str, measured: Mapping[str, float]) -> float | None:
+    if quantity in measured:
+        return float(measured[quantity])
+    if quantity == "half_foot_spacing" and "foot_spacing" in measured:
+        return float(measured["foot_spacing"]) / 2.0
+    if quantity == "foot_spacing" and "half_foot_spacing" in measured:
+        return 2.0 * float(measured["half_foot_spacing"])
+    return None
+
+
+def _evaluate_parameters(
+    scope: _Scope, measured: Mapping[str, float] | None
+) -> dict[str, float]:
+    values: dict[str, float] = {}
+    active: list[str] = []
+
+    def compute(entry: _Param) -> float:
+        d = entry.definition
+        if isinstance(d, MeasuredParameter):
+            if measured is None:
+                return d.nominal
+            value = _measured_value(d.measure, measured)
+            if value is None:
+                raise entry.at.error(
+                    f"missing measured parameter: the runner did not measure {d.measure!r} "
+                    f"(measured: {', '.join(sorted(measured)) or 'nothing'})",
+                    d.model_dump(),
+                )
+            if not math.isfinite(value):
+                raise entry.at.error(f"measured {d.measure} is not finite", value)
+            return value
+        if isinstance(d, float):
+            return d
+        expr = parse_expression(d)
+        for used in expr.names:
+            if used not in entry.visible:
+                if used in scope.params:
+                    problem = (f"parameter {used!r} is used before it is defined "
+                               f"(a parameter may only refer to earlier ones)")
+                else:
+                    problem = f"unknown parameter {used!r}{_hint(used, entry.visible)}"
+                raise entry.at.error(problem, d)
+            value_of(used)
+        try:
+            return expr.evaluate(values)
+        except ExpressionError as exc:
+            raise entry.at.error(str(exc), d) from exc
+
+    def value_of(name: str) -> float:
+        if name in values:
+            return values[name]
+        entry = scope.params[name]
+        if name in active:
+            loop = " -> ".join(active[active.index(name):] + [name])
+            raise entry.at.error(f"parameters refer to each other in a cycle: {loop}",
+                                 entry.definition)
+        active.append(name)
+        try:
+            values[name] = compute(entry)
+        finally:
+            active.pop()
+        return values[name]
+
+    for name in scope.params:
+        value_of(name)
+    return {name: values[name] for name in scope.params}
+
+
+# ============================================================================ resolving
+
+
+class _StepCounter:
+    """``step_index``: a new walking step at every repeat iteration and after a repeat."""
+
+    def __init__(self) -> None:
+        self.index = 0
+        self.used = False
+
+    def boundary(self) -> None:
+        if self.used:
+            self.index += 1
+            self.used = False
+
+    def take(self) -> int:
+        self.used = True
+        return self.index
+
+
+@dataclass(frozen=True)
+class _Resolved:
+    spec: TransitionSpec
+    settings: dict[str, Any]
+    at: _At
+
+
+def _instance_name(name: str, iterations: tuple[int, ...]) -> str:
+    """``a_b`` in the first iteration, ``a_b@2`` (``a_b@1.2`` nested) in later ones."""
+    if all(k == 1 for k in iterations):
+        return name
+    return f"{name}@{'.'.join(str(k) for k in iterations)}"
+
+
+def _joint_limits(value: object) -> tuple[float, float]:
+    """(lower, upper) from a tuple or from a driver's JointLimit-like object."""
+    if hasattr(value, "lower_rad") and hasattr(value, "upper_rad"):
+        return float(value.lower_rad), float(value.upper_rad)  # type: ignore[attr-defined]
+    lo, hi = value  # type: ignore[misc]
+    return float(lo), float(hi)
+
+
+class _Resolver:
+    """Walks the composed sequence once and builds the plan's steps."""
+
+    def __init__(
+        self,
+        scope: _Scope,
+        values: dict[str, float],
+        joint_names: Collection[str],
+        rig: RigLayout,
+        rule: MirrorRule,
+    ) -> None:
+        self.scope = scope
+        self.values = values
+        self.joints = frozenset(joint_names)
+        self.joint_list = sorted(self.joints)
+        self.rig = rig
+        self.rule = rule
+        self.base_settings = _deep_merge(BUILTIN_SETTINGS, scope.defaults)
+        self.steps: list[PlanStep] = []
+        self.by_name: dict[str, _Resolved] = {}
+        self.counter = _StepCounter()
+
+    # -- walking
+
+    def run(
+        self, task: LoadedTask, items: Sequence[SequenceItem], base: PathKey,
+        iterations: tuple[int, ...],
+    ) -> None:
+        for i, item in enumerate(items):
+            path = base + (i,)
+            kind = item.kind
+            assert kind is not None  # the schema guarantees one key
+            at = _At(task.source, path + (kind,))
+            if item.transition is not None:
+                self._add(self._transition(item.transition, at, iterations))
+            elif item.mirror is not None:
+                self._add(self._mirror(item.mirror, at, iterations))
+            elif item.repeat is not None:
+                for k in range(1, item.repeat.times + 1):
+                    self.counter.boundary()
+                    self.run(task, item.repeat.sequence, path + ("repeat", "sequence"),
+                             iterations + (k,))
+                self.counter.boundary()
+            elif item.include is not None:
+                child = task.includes[path]
+                self.run(child, child.model.sequence, ("sequence",), iterations)
+            elif item.calibration is not None:
+                c = item.calibration
+                self.steps.append(PlanStep(calibration=CalibrationSpec(
+                    kind=c.kind, source=c.source, samples_per_posture=c.samples_per_posture,
+                    test_fraction=c.test_fraction, weights=tuple(c.weights),
+                )))
+            elif item.hardware_change is not None:
+                self.steps.append(PlanStep(hardware_change=HardwareChangeSpec(
+                    description=item.hardware_change.description)))
+
+    def _add(self, resolved: _Resolved) -> None:
+        self.by_name[resolved.spec.name] = resolved
+        self.steps.append(PlanStep(transition=resolved.spec))
+
+    # -- checks shared by transitions and mirrors
+
+    def _unique(self, name: str, at: _At) -> None:
+        if name in self.by_name:
+            first = self.by_name[name].at
+            raise at.error(f"duplicate transition name {name!r} (first defined at "
+                           f"{first.describe()})", name)
+
+    def _reference(self, ref: str, at: _At, what: str) -> _Resolved:
+        if ref not in self.by_name:
+            known = list(self.by_name)
+            close = difflib.get_close_matches(ref, known, n=3)
+            hint = f"; did you mean {', '.join(repr(c) for c in close)}?" if close else (
+                f"; defined so far: {', '.join(known)}" if known else "; none is defined yet"
+            )
+            raise at.error(f"{what} names no earlier transition{hint}", ref)
+        return self.by_name[ref]
+
+    def _eval(self, value: float | str, at: _At) -> float:
+        if isinstance(value, float):
+            return value
+        expr = parse_expression(value)
+        for name in expr.names:
+            if name not in self.values:
+                raise at.error(f"unknown parameter {name!r}{_hint(name, self.values)}", value)
+        try:
+            return expr.evaluate(self.values)
+        except ExpressionError as exc:
+            raise at.error(str(exc), value) from exc
+
+    def _joint(self, name: str, at: _At) -> str:
+        if name not in self.joints:
+            close = difflib.get_close_matches(name, self.joint_list, n=3)
+            hint = f"; did you mean {', '.join(repr(c) for c in close)}?" if close else ""
+            raise at.error(f"unknown joint {name!r}{hint}", name)
+        return name
+
+    def _joint_set(self, joints: str | list[str], at: _At) -> tuple[str, ...]:
+        if isinstance(joints, str):
+            if joints not in self.scope.groups:
+                extra = (f" ({joints!r} is a joint: write [{joints}] for a single joint)"
+                         if joints in self.joints else "")
+                raise at.error(f"unknown joint group {joints!r}{extra}"
+                               f"{_hint(joints, self.scope.groups, 'joint groups')}", joints)
+            return tuple(self.scope.groups[joints][0])  # members checked in resolve()
+        seen: set[str] = set()
+        for i, name in enumerate(joints):
+            self._joint(name, at.child(i))
+            if name in seen:
+                raise at.child(i).error(f"joint {name!r} is listed twice", name)
+            seen.add(name)
+        return tuple(joints)
+
+    def _check_objective(self, objective: Objective, at: _At, cop_at: _At,
+                         cop_value: object) -> None:
+        base = objective.base_side
+        target = objective.feet_targets.get(base)
+        if target is not None:
+            x, y, z, _, _, yaw = target
+            if max(abs(x), abs(y), abs(z), abs(yaw)) > _BASE_TOLERANCE:
+                raise at.child("feet", base).error(
+                    f"the {base} foot is the floating base, so its target position and yaw "
+                    f"must be 0 (only roll and pitch may be set)", list(target))
+        if objective.cop_target_m is None:
+            return
+        placements: dict[Side, tuple[float, float, float]] = {}
+        for side in SIDES:
+            t = objective.feet_targets.get(side)
+            if t is None:
+                if side == base:
+                    placements[side] = (0.0, 0.0, 0.0)
+            elif abs(t[2]) <= CONTACT_Z_TOLERANCE_M:
+                placements[side] = (t[0], t[1], t[5])
+        cx, cy = objective.cop_target_m
+        if not placements:
+            raise cop_at.error("a CoP target needs a foot on the floor, but every foot "
+                               "target is lifted", cop_value)
+        polygon = support_polygon(self.rig, placements)
+        if not polygon.contains((cx, cy)):
+            raise cop_at.error(
+                f"CoP target [{cx:.4f}, {cy:.4f}] m is outside the support polygon "
+                f"({polygon.describe()}; {1000 * polygon.distance_outside((cx, cy)):.1f} mm "
+                f"outside)", cop_value)
+
+    @staticmethod
+    def _objective(base: Side, cop: tuple[float, float] | None,
+                   feet: dict[Side, tuple[float, float, float, float, float, float]],
+                   settings: dict[str, Any]) -> Objective:
+        return Objective(
+            base_side=base, cop_target_m=cop, feet_targets=feet,
+            w_c=tuple(settings["weights"]["cop"]),  # type: ignore[arg-type]
+            w_p=tuple(settings["weights"]["foot"]),  # type: ignore[arg-type]
+        )
+
+    def _spec(self, *, name: str, joints: tuple[str, ...], objective: Objective,
+              settings: dict[str, Any], start_from: str | None, mirror: bool,
+              advance: float, iterations: tuple[int, ...], first_name: str) -> TransitionSpec:
+        if not all(k == 1 for k in iterations):
+            start_from, mirror = first_name, False  # replay the first occurrence
+        return TransitionSpec(
+            name=name, joints=joints, objective=objective,
+            perturbation_rad=float(settings["perturbation_rad"]),
+            max_step_rad=float(settings["max_step_rad"]),
+            optimizer=OptimizerSpec(**settings["optimizer"]),
+            convergence=ConvergenceSpec(**settings["convergence"]),
+            start_from=start_from, mirror=mirror,
+            step_index=self.counter.take(), planned_advance_m=advance,
+        )
+
+    # -- items
+
+    def _transition(self, t: TransitionItem, at: _At, iterations: tuple[int, ...]) -> _Resolved:
+        name = _instance_name(t.name, iterations)
+        self._unique(name, at.child("name"))
+        joints = self._joint_set(t.joints, at.child("joints"))
+        settings = _deep_merge(self.base_settings, _overrides(t))
+        cop = None if t.cop is None else (
+            self._eval(t.cop[0], at.child("cop", 0)), self._eval(t.cop[1], at.child("cop", 1))
+        )
+        feet: dict[Side, tuple[float, float, float, float, float, float]] = {}
+        for side in SIDES:
+            raw = getattr(t.feet, side)
+            if raw is not None:
+                vals = [self._eval(v, at.child("feet", side, i)) for i, v in enumerate(raw)]
+                vals += [0.0] * (6 - len(vals))
+                feet[side] = tuple(vals)  # type: ignore[assignment]
+        objective = self._objective(t.base, cop, feet, settings)
+        self._check_objective(objective, at, at.child("cop"),
+                              None if t.cop is None else list(t.cop))
+        if t.start_from is not None:
+            self._reference(t.start_from, at.child("start_from"), "start_from")
+        spec = self._spec(
+            name=name, joints=joints, objective=objective, settings=settings,
+            start_from=t.start_from, mirror=False,
+            advance=self._eval(t.advance_m, at.child("advance_m")),
+            iterations=iterations, first_name=t.name,
+        )
+        return _Resolved(spec, settings, at)
+
+    def _mirror(self, m: MirrorItem, at: _At, iterations: tuple[int, ...]) -> _Resolved:
+        name = _instance_name(m.name, iterations)
+        self._unique(name, at.child("name"))
+        original = self._reference(m.of, at.child("of"), "mirror.of")
+        joints = []
+        for joint in original.spec.joints:
+            mirrored = mirror_joint_name(joint, self.rule)
+            if mirrored not in self.joints:
+                raise at.child("of").error(
+                    f"the mirror of joint {joint!r} is {mirrored!r}, which the robot does not "
+                    f"have{_hint(mirrored, self.joint_list, 'joints')}", m.of)
+            joints.append(mirrored)
+        settings = _deep_merge(original.settings, _overrides(m))
+        flipped = mirror_objective(original.spec.objective)
+        objective = self._objective(flipped.base_side, flipped.cop_target_m,
+                                    flipped.feet_targets, settings)
+        self._check_objective(objective, at, at.child("of"), m.of)
+        spec = self._spec(
+            name=name, joints=tuple(joints), objective=objective, settings=settings,
+            start_from=m.of, mirror=True, advance=original.spec.planned_advance_m,
+            iterations=iterations, first_name=m.name,
+        )
+        return _Resolved(spec, settings, at)
+
+
+def _mirror_rule(scope: _Scope) -> MirrorRule:
+    fields = dict(scope.mirror)
+    if "negate" in fields:
+        fields["negate"] = tuple(fields["negate"])
+    rule = MirrorRule(**fields)
+    if rule.left_prefix == rule.right_prefix and scope.mirror_at is not None:
+        raise scope.mirror_at.error("left_prefix and right_prefix must differ",
+                                    rule.left_prefix)
+    return rule
+
+
+def _check_joint_groups(scope: _Scope, resolver: _Resolver) -> None:
+    for joints, at in scope.groups.values():
+        seen: set[str] = set()
+        for i, joint in enumerate(joints):
+            resolver._joint(joint, at.child(i))
+            if joint in seen:
+                raise at.child(i).error(f"joint {joint!r} is listed twice", joint)
+            seen.add(joint)
+
+
+def _check_start_posture(
+    scope: _Scope, resolver: _Resolver, joint_limits: Mapping[str, object] | None
+) -> dict[str, float]:
+    posture: dict[str, float] = {}
+    for joint, (angle, at) in scope.start_posture.items():
+        resolver._joint(joint, at)
+        if joint_limits is not None and joint in joint_limits:
+            lo, hi = _joint_limits(joint_limits[joint])
+            if not lo - 1e-9 <= angle <= hi + 1e-9:
+                raise at.error(
+                    f"start posture of {joint} is outside its joint limits "
+                    f"[{lo:.4f}, {hi:.4f}] rad", angle)
+        posture[joint] = float(angle)
+    return posture
+
+
+def resolve(
+    task: LoadedTask | str | Path,
+    *,
+    measured: Mapping[str, float] | None = None,
+    joint_names: Collection[str],
+    joint_limits: Mapping[str, object] | None = None,
+    rig: RigLayout,
+) -> Plan:
+    """Turn a loaded task into a numeric :class:`Plan`, checking every value.
+
+    ``measured``: quantity -> value measured at start (``foot_spacing`` and/or
+    ``half_foot_spacing``, m; either one gives the other); None uses each
+    parameter's ``nominal``.  ``joint_names``/``joint_limits`` are what the
+    robot reports (limits as ``(lower, upper)`` or JointLimit-like objects;
+    None skips the limit checks).  ``rig`` gives the shoe outlines for the
+    support-polygon check.  Raises TaskError.
+    """
+    if not isinstance(task, LoadedTask):
+        task = load_task(task)
+    scope = _collect(task)
+    values = _evaluate_parameters(scope, measured)
+    rule = _mirror_rule(scope)
+    resolver = _Resolver(scope, values, joint_names, rig, rule)
+    _check_joint_groups(scope, resolver)
+    posture = _check_start_posture(scope, resolver, joint_limits)
+    resolver.run(task, task.model.sequence, ("sequence",), ())
+    if not resolver.steps:
+        raise task.source.error("the task has no steps (its sequence is empty)", ("sequence",))
+    transitions = [s.transition for s in resolver.steps if s.transition is not None]
+    return Plan(
+        name=task.model.name,
+        source=str(task.path),
+        steps=tuple(resolver.steps),
+        start_posture=posture,
+        mirror_rule=rule,
+        parameters=values,
+        planned_distance_m=float(sum(t.planned_advance_m for t in transitions)),
+        description=task.model.description,
+        driver_options={d: dict(o) for d, o in scope.driver_options.items()},
+    )
+
+
+def validate_file(
+    path: str | Path,
+    *,
+    joint_names: Collection[str],
+    rig: RigLayout,
+    joint_limits: Mapping[str, object] | None = None,
+) -> Plan:
+    """Load and resolve with nominal measured values: what ``proprio validate`` runs."""
+    return resolve(load_task(path), measured=None, joint_names=joint_names,
+                   joint_limits=joint_limits, rig=rig)

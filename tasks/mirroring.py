@@ -1,0 +1,95 @@
+"""Left/right mirroring of joint names, postures and objectives.
+
+The paper drives the second leg with "the stored configuration trajectories,
+mirrored" (method.md, section 3).  Mirroring is pure bookkeeping on names and
+signs, given a :class:`tasks.plan.MirrorRule`:
+
+- a joint ``L<X>`` becomes ``R<X>`` and back; joints with neither prefix
+  (``HeadYaw``) keep their name;
+- in a posture, joints whose suffix is in ``rule.negate`` (roll and yaw
+  joints) change sign;
+- in an objective (floating-base coordinates, y to the left), the base side
+  swaps, the CoP's y changes sign, and the foot targets swap sides with y,
+  roll and yaw negated (x, z and pitch are unchanged by a reflection in the
+  sagittal plane).
+
+The loader uses this for ``mirror`` items; the tree builder can use
+:func:`mirror_posture` to replay a stored solution on the other side.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+from sensing.rig import Side
+from tasks.plan import MirrorRule, Objective
+
+__all__ = [
+    "mirror_cop",
+    "mirror_foot_target",
+    "mirror_joint_name",
+    "mirror_objective",
+    "mirror_posture",
+    "other_side",
+]
+
+
+def other_side(side: Side) -> Side:
+    return "right" if side == "left" else "left"
+
+
+def _neg(value: float) -> float:
+    """-value, but 0.0 stays 0.0 (not -0.0), so mirrored plans print cleanly."""
+    return 0.0 - value
+
+
+def _suffix(name: str, rule: MirrorRule) -> str:
+    for prefix in (rule.left_prefix, rule.right_prefix):
+        if name.startswith(prefix):
+            return name[len(prefix):]
+    return name
+
+
+def mirror_joint_name(name: str, rule: MirrorRule) -> str:
+    """``LHipRoll`` <-> ``RHipRoll``; an unsided name maps to itself."""
+    if name.startswith(rule.left_prefix):
+        return rule.right_prefix + name[len(rule.left_prefix):]
+    if name.startswith(rule.right_prefix):
+        return rule.left_prefix + name[len(rule.right_prefix):]
+    return name
+
+
+def mirror_posture(posture: Mapping[str, float], rule: MirrorRule) -> dict[str, float]:
+    """The posture of the other side: names swapped, roll/yaw joints negated."""
+    out: dict[str, float] = {}
+    for name, angle in posture.items():
+        negate = _suffix(name, rule) in rule.negate
+        out[mirror_joint_name(name, rule)] = _neg(float(angle)) if negate else float(angle)
+    return out
+
+
+def mirror_cop(cop: tuple[float, float]) -> tuple[float, float]:
+    return (cop[0], _neg(cop[1]))
+
+
+def mirror_foot_target(
+    target: tuple[float, float, float, float, float, float],
+) -> tuple[float, float, float, float, float, float]:
+    """[x, y, z, roll, pitch, yaw] -> [x, -y, z, -roll, pitch, -yaw]."""
+    x, y, z, roll, pitch, yaw = target
+    return (x, _neg(y), z, _neg(roll), pitch, _neg(yaw))
+
+
+def mirror_objective(objective: Objective) -> Objective:
+    """The same objective for the other side, in the other foot's floating base."""
+    return Objective(
+        base_side=other_side(objective.base_side),
+        cop_target_m=None if objective.cop_target_m is None else mirror_cop(
+            objective.cop_target_m
+        ),
+        feet_targets={
+            other_side(side): mirror_foot_target(t) for side, t in objective.feet_targets.items()
+        },
+        w_c=objective.w_c,
+        w_p=objective.w_p,
+    )

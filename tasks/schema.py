@@ -1,0 +1,516 @@
+"""The task-file format: pydantic models of the YAML a roboticist writes.
+
+A task file is *data*: a motion (a CoP shift, a walking cycle, a shoe
+calibration) written as a sequence of posture transitions with targets in
+the floating base (method.md, sections 2 and 3).  These models check the
+*structure* of one file when it is loaded (unknown keys, wrong types,
+malformed expressions, non-positive step bounds); :mod:`tasks.loader`
+checks the *values* (joint names, parameters, the support polygon) when the
+file is resolved into a :class:`tasks.plan.Plan`.
+
+The field descriptions are the format's reference documentation: they are
+what ``proprio schema`` prints as JSON Schema for editor completion.
+
+Numbers that depend on the robot's stance are written as expressions over
+named parameters, e.g. ``[s, W, 0]`` or ``[s/2, -w]`` (see
+:mod:`tasks.expressions`); no other code can appear in a task file.
+"""
+
+from __future__ import annotations
+
+import keyword
+import math
+import re
+from typing import Annotated, Any, Literal
+
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    ConfigDict,
+    Discriminator,
+    Field,
+    PlainValidator,
+    Strict,
+    Tag,
+    WithJsonSchema,
+    model_validator,
+)
+
+from tasks.expressions import ExpressionError, parse_expression
+
+__all__ = [
+    "BUILTIN_SETTINGS",
+    "ITEM_KINDS",
+    "MEASURABLE_QUANTITIES",
+    "CalibrationItem",
+    "ConvergenceSettings",
+    "ExprValue",
+    "FeetTargets",
+    "HardwareChangeItem",
+    "IncludeItem",
+    "MeasuredParameter",
+    "MirrorItem",
+    "MirrorRuleSettings",
+    "OptimizerSettings",
+    "RepeatItem",
+    "SequenceItem",
+    "Settings",
+    "TaskFile",
+    "TransitionItem",
+    "Weights",
+]
+
+#: Quantities the runner measures on the robot at start (metres).
+MEASURABLE_QUANTITIES: tuple[str, ...] = ("foot_spacing", "half_foot_spacing")
+MeasurableQuantity = Literal["foot_spacing", "half_foot_spacing"]
+
+#: Keys of a sequence item; each item has exactly one of them.
+ITEM_KINDS: tuple[str, ...] = (
+    "transition",
+    "mirror",
+    "repeat",
+    "include",
+    "calibration",
+    "hardware_change",
+)
+
+#: Per-transition settings used where neither the task's ``defaults`` nor the
+#: transition itself says otherwise.  Scale: a 1 cm CoP or foot error, or a
+#: 1.8 deg foot angle error, costs about 0.5 (Eq. 1), so ``cost_threshold``
+#: 0.01 means "within about 1.4 mm".  Shipped tasks state their own values.
+BUILTIN_SETTINGS: dict[str, Any] = {
+    "perturbation_rad": 0.01,
+    "max_step_rad": 0.05,
+    "weights": {"cop": [1.0e4, 1.0e4], "foot": [1.0e4, 1.0e4, 1.0e4, 1.0e3, 1.0e3, 1.0e3]},
+    "optimizer": {
+        "kind": "gradient_descent",
+        "step": 3.0e-4,
+        "armijo_c": 1.0e-4,
+        "armijo_shrink": 0.5,
+        "armijo_max_trials": 4,
+    },
+    "convergence": {"cost_threshold": 0.01, "min_improvement": 1.0e-4, "max_updates": 30},
+}
+
+_PARAM_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+_STEP_NAME = re.compile(r"^[^@\s]+$")
+
+
+class _Strict(BaseModel):
+    """Unknown keys are errors: a typo must never be silently ignored."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+# --------------------------------------------------------------------------- values
+
+
+def _expr_value(value: object) -> float | str:
+    """A finite number, or a string that parses as a whitelisted expression."""
+    if isinstance(value, bool):
+        raise ValueError(f"expected a number or an expression string, got {value!r}")
+    if isinstance(value, int | float):
+        if not math.isfinite(value):
+            raise ValueError(f"numbers must be finite, got {value!r}")
+        return float(value)
+    if isinstance(value, str):
+        try:
+            return parse_expression(value).text
+        except ExpressionError as exc:
+            raise ValueError(str(exc)) from exc
+    raise ValueError(f"expected a number or an expression string, got {value!r}")
+
+
+#: A number or an arithmetic expression over parameters: ``0.03``, ``"s/2"``, ``"-w"``.
+ExprValue = Annotated[
+    float | str,
+    PlainValidator(_expr_value),
+    WithJsonSchema(
+        {
+            "anyOf": [
+                {"type": "number"},
+                {
+                    "type": "string",
+                    "description": "arithmetic over parameter names: numbers, names, "
+                    "+ - * /, unary minus, parentheses (e.g. 's/2', '-w', '2*w')",
+                },
+            ]
+        }
+    ),
+]
+
+
+def _finite(value: float) -> float:
+    if not math.isfinite(value):
+        raise ValueError(f"must be finite, got {value!r}")
+    return value
+
+
+# Numbers are strict: "0.01" (a quoted string) is a type error, not silently a number.
+Finite = Annotated[float, Strict(), AfterValidator(_finite)]
+NonNegative = Annotated[float, Strict(), Field(ge=0.0), AfterValidator(_finite)]
+Positive = Annotated[float, Strict(), Field(gt=0.0), AfterValidator(_finite)]
+UnitOpen = Annotated[float, Strict(), Field(gt=0.0, lt=1.0)]
+Fraction = Annotated[float, Strict(), Field(ge=0.0, lt=1.0)]
+Count = Annotated[int, Strict(), Field(ge=1)]
+
+
+def _param_name(name: str) -> str:
+    if not _PARAM_NAME.match(name) or keyword.iskeyword(name):
+        raise ValueError(
+            f"parameter names are identifiers (letters, digits, '_'; not a Python "
+            f"keyword), got {name!r}"
+        )
+    return name
+
+
+def _step_name(name: str) -> str:
+    if not _STEP_NAME.match(name):
+        raise ValueError(
+            f"names may not be empty or contain whitespace or '@' (reserved for "
+            f"repetitions), got {name!r}"
+        )
+    return name
+
+
+def _step_ref(name: str) -> str:
+    if not name or any(c.isspace() for c in name):
+        raise ValueError(f"a transition name may not be empty or contain whitespace, got {name!r}")
+    return name
+
+
+ParamName = Annotated[str, AfterValidator(_param_name)]
+StepName = Annotated[
+    str,
+    AfterValidator(_step_name),
+    Field(description="unique name; '@' is reserved for repetitions (a_b@2)"),
+]
+#: A reference to a transition by name; may name a repetition (``a_b@2``).
+StepRef = Annotated[
+    str, AfterValidator(_step_ref), Field(description="name of an earlier transition")
+]
+
+
+def _option_value(value: object) -> str:
+    """Driver options are strings, as on the command line; scalars are converted."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int | float | str):
+        return str(value)
+    raise ValueError(f"a driver option value is a string or a number, got {value!r}")
+
+
+DriverOptionValue = Annotated[
+    str,
+    PlainValidator(_option_value),
+    WithJsonSchema({"type": ["string", "number", "boolean"]}),
+]
+
+# ----------------------------------------------------------------------- parameters
+
+
+class MeasuredParameter(_Strict):
+    """A parameter measured on the robot when the task starts."""
+
+    measure: MeasurableQuantity = Field(
+        description="quantity the runner measures at start: 'foot_spacing' (lateral "
+        "distance between the shoe centres, m) or 'half_foot_spacing' (w, half of it)"
+    )
+    nominal: Finite = Field(
+        description="value used when nothing is measured (e.g. `proprio validate`), m"
+    )
+
+
+def _parameter_kind(value: object) -> str:
+    return "measured" if isinstance(value, dict) else "value"
+
+
+ParameterDef = Annotated[
+    Annotated[MeasuredParameter, Tag("measured")] | Annotated[ExprValue, Tag("value")],
+    Discriminator(_parameter_kind),
+]
+
+# ------------------------------------------------------------------------- settings
+
+
+class Weights(_Strict):
+    """Weights of Eq. 1 (the diagonal weighted norms)."""
+
+    cop: tuple[NonNegative, NonNegative] | None = Field(
+        default=None, description="[w_x, w_y] of the CoP term, 1/m^2"
+    )
+    foot: (
+        tuple[NonNegative, NonNegative, NonNegative, NonNegative, NonNegative, NonNegative]
+        | None
+    ) = Field(
+        default=None,
+        description="[x, y, z, roll, pitch, yaw] weights of each foot term, "
+        "1/m^2 for positions and 1/rad^2 for angles",
+    )
+
+
+class OptimizerSettings(_Strict):
+    """The update rule q <- q - eta * grad f."""
+
+    kind: Literal["gradient_descent", "armijo"] | None = Field(
+        default=None, description="fixed-step gradient descent, or Armijo backtracking"
+    )
+    step: Positive | None = Field(
+        default=None, description="eta, rad^2 per cost unit (the initial step for Armijo)"
+    )
+    armijo_c: UnitOpen | None = Field(default=None, description="Armijo sufficient-decrease c")
+    armijo_shrink: UnitOpen | None = Field(default=None, description="Armijo step factor")
+    armijo_max_trials: Count | None = Field(
+        default=None, description="Armijo: at most this many step sizes per update"
+    )
+
+
+class ConvergenceSettings(_Strict):
+    """When a transition's search stops (whichever comes first)."""
+
+    cost_threshold: NonNegative | None = Field(
+        default=None, description="stop when the cost f is below this"
+    )
+    min_improvement: NonNegative | None = Field(
+        default=None, description="stop when two consecutive costs differ by less than this"
+    )
+    max_updates: Count | None = Field(
+        default=None, description="stop after this many gradient updates"
+    )
+
+
+class Settings(_Strict):
+    """Per-transition search settings; any field left out is inherited.
+
+    Inheritance: built-in values < included files' ``defaults`` < this file's
+    ``defaults`` < the transition's own fields (per field, nested ones too).
+    """
+
+    perturbation_rad: Positive | None = Field(
+        default=None, description="finite-difference probe: each joint moves by +/- this, rad"
+    )
+    max_step_rad: Positive | None = Field(
+        default=None, description="largest joint change per update, rad"
+    )
+    weights: Weights | None = None
+    optimizer: OptimizerSettings | None = None
+    convergence: ConvergenceSettings | None = None
+
+
+class MirrorRuleSettings(_Strict):
+    """How to mirror joint names and postures left <-> right."""
+
+    left_prefix: str | None = Field(default=None, min_length=1, description="default 'L'")
+    right_prefix: str | None = Field(default=None, min_length=1, description="default 'R'")
+    negate: list[str] | None = Field(
+        default=None,
+        description="joint-name suffixes whose angle changes sign when mirrored "
+        "(roll and yaw joints, e.g. HipRoll)",
+    )
+
+
+# ---------------------------------------------------------------------------- items
+
+
+def _foot_target(value: list[float | str]) -> list[float | str]:
+    if len(value) not in (3, 6):
+        raise ValueError(
+            f"a foot target is [x, y, z] or [x, y, z, roll, pitch, yaw], got {len(value)} values"
+        )
+    return value
+
+
+FootTarget = Annotated[
+    list[ExprValue],
+    AfterValidator(_foot_target),
+    Field(
+        description="[x, y, z] (m) or [x, y, z, roll, pitch, yaw] (m, rad) in the floating "
+        "base; angles default to 0",
+        json_schema_extra={"minItems": 3, "maxItems": 6},
+    ),
+]
+
+
+class FeetTargets(_Strict):
+    """Foot-pose targets; a side left out has no foot term in the cost."""
+
+    left: FootTarget | None = None
+    right: FootTarget | None = None
+
+
+def _joints_kind(value: object) -> str:
+    return "group" if isinstance(value, str) else "list"
+
+
+JointsDef = Annotated[
+    Annotated[str, Tag("group")]
+    | Annotated[list[Annotated[str, Field(min_length=1)]], Field(min_length=1), Tag("list")],
+    Discriminator(_joints_kind),
+    Field(description="a joint group name, or a list of joint names"),
+]
+
+
+class TransitionItem(Settings):
+    """One posture transition searched by the model-free method (Eq. 1).
+
+    Targets are in the floating base of ``base``: that foot's frame with its
+    roll and pitch removed (x forward, y left, z up, metres).
+    """
+
+    name: StepName
+    base: Literal["left", "right"] = Field(
+        description="support foot whose frame is the floating base"
+    )
+    joints: JointsDef
+    cop: tuple[ExprValue, ExprValue] | None = Field(
+        description="CoP target [x, y], m, or null for no CoP term (the key is required)"
+    )
+    feet: FeetTargets = Field(default_factory=FeetTargets)
+    advance_m: ExprValue = Field(
+        default=0.0,
+        description="planned forward advance of the robot (midpoint of the shoes) during "
+        "this transition, m; summed into the plan's planned distance",
+    )
+    start_from: StepRef | None = Field(
+        default=None,
+        description="name of an earlier transition whose final posture is replayed "
+        "first (a warm start)",
+    )
+
+
+class MirrorItem(Settings):
+    """An earlier transition with left and right swapped (method.md, section 3).
+
+    Base side swapped, joints renamed by the mirror rule, CoP y negated, foot
+    targets swapped between sides with y, roll and yaw negated.  The search
+    warm-starts from the mirrored final posture of ``of``.  Settings given
+    here override the mirrored transition's own.
+    """
+
+    of: StepRef = Field(description="name of the earlier transition to mirror")
+    name: StepName
+
+
+class RepeatItem(_Strict):
+    """Repeat a sub-sequence; iteration k > 1 names its transitions ``NAME@k``.
+
+    Later iterations warm-start each transition from its first occurrence.
+    Each iteration is one walking step (``step_index``).
+    """
+
+    times: Annotated[Count, Field(le=1000, description="number of iterations")]
+    sequence: Annotated[list[SequenceItem], Field(min_length=1)]
+
+
+class IncludeItem(_Strict):
+    """Insert another task file's sequence here.
+
+    Its parameters, joint groups, defaults, start posture, mirror rule and
+    driver options merge *under* this file's (this file wins).
+    """
+
+    task: str = Field(
+        min_length=1,
+        description="path relative to this file, or the name of a shipped task",
+    )
+
+
+class CalibrationItem(_Strict):
+    """A shoe-calibration phase (MFSC, method.md section 5)."""
+
+    kind: Literal["record_reference", "replay", "fit"] = Field(
+        description="record_reference: store reference forces/CoP and the joint trajectory; "
+        "replay: replay it and record raw voltages; fit: fit the cell calibration"
+    )
+    source: str = Field(default="", description="what to replay or fit (see the behaviour)")
+    samples_per_posture: Count = 20
+    test_fraction: Fraction = Field(
+        default=0.3, description="fraction of samples held out for the test MAE"
+    )
+    weights: tuple[NonNegative, NonNegative, NonNegative] = Field(
+        default=(1.0, 1.0, 1.0), description="[w_n, w_c, w_f] of Eq. 12"
+    )
+
+
+class HardwareChangeItem(_Strict):
+    """A pause for the operator to change the hardware (e.g. mount a payload)."""
+
+    description: str = Field(min_length=1, description="what the operator must do")
+
+
+class SequenceItem(_Strict):
+    """One entry of a sequence: exactly one of the keys below."""
+
+    model_config = ConfigDict(
+        extra="forbid", frozen=True, json_schema_extra={"minProperties": 1, "maxProperties": 1}
+    )
+
+    transition: TransitionItem | None = None
+    mirror: MirrorItem | None = None
+    repeat: RepeatItem | None = None
+    include: IncludeItem | None = None
+    calibration: CalibrationItem | None = None
+    hardware_change: HardwareChangeItem | None = None
+
+    @model_validator(mode="before")
+    @classmethod
+    def _at_most_one_kind(cls, data: Any) -> Any:
+        if not isinstance(data, dict | BaseModel):
+            raise ValueError(
+                f"a sequence item is a mapping with one key: {', '.join(ITEM_KINDS)}"
+            )
+        if isinstance(data, dict):
+            kinds = [k for k in ITEM_KINDS if k in data]
+            if len(kinds) > 1:
+                raise ValueError(
+                    f"a sequence item has exactly one key, got {', '.join(kinds)}"
+                )
+        return data
+
+    @model_validator(mode="after")
+    def _exactly_one_kind(self) -> SequenceItem:
+        if self.kind is None:
+            raise ValueError(f"a sequence item needs one of: {', '.join(ITEM_KINDS)}")
+        return self
+
+    @property
+    def kind(self) -> str | None:
+        """Which key this item has."""
+        for k in ITEM_KINDS:
+            if getattr(self, k) is not None:
+                return k
+        return None
+
+
+RepeatItem.model_rebuild()
+
+# ------------------------------------------------------------------------- the file
+
+
+class TaskFile(_Strict):
+    """A proprio task file: a motion as a sequence of posture transitions."""
+
+    name: StepName = Field(description="task name (shown in logs and summaries)")
+    description: str = ""
+    parameters: dict[ParamName, ParameterDef] = Field(
+        default_factory=dict,
+        description="name -> number, expression over earlier parameters, or "
+        "{measure: QUANTITY, nominal: NUMBER}",
+    )
+    joint_groups: dict[StepName, Annotated[list[str], Field(min_length=1)]] = Field(
+        default_factory=dict, description="name -> list of joint names"
+    )
+    start_posture: dict[str, Finite] = Field(
+        default_factory=dict, description="joint -> angle (rad) to move to before the task"
+    )
+    mirror: MirrorRuleSettings | None = None
+    defaults: Settings | None = Field(
+        default=None, description="settings of every transition unless it says otherwise"
+    )
+    driver_options: dict[str, dict[str, DriverOptionValue]] = Field(
+        default_factory=dict,
+        description="driver name -> {KEY: VALUE} defaults, merged under --driver-opt",
+    )
+    sequence: list[SequenceItem] = Field(
+        default_factory=list, description="the steps, in order"
+    )

@@ -1,0 +1,61 @@
+# proprio task: shift the CoP onto the right foot (the paper's a -> b).
+#
+# The smallest useful task: the four roll joints move the centre of pressure
+# sideways from between the feet onto the centre of the right shoe, while
+# both feet stay flat where they are.  It is the paper's convergence
+# experiment ("within a dozen" updates of 8 searches each).
+#
+# Targets are in the floating base: the frame of the support foot (here the
+# right shoe), roll and pitch removed; x forward, y left, z up, metres.
+# Editor completion: `proprio schema > proprio-task.schema.json` and point
+# your YAML language server at it.
+# DRAFT numbers: the lead tunes weights and steps on the simulator.
+name: shift_cop
+description: >-
+  Shift the CoP from between the feet onto the centre of the right shoe
+  with the four roll joints (a -> b of the gait cycle).
+
+parameters:
+  # w: half the lateral distance between the shoe centres, measured at
+  # start (the feet start parallel, side by side).
+  w: {measure: half_foot_spacing, nominal: 0.056}
+  W: 2*w          # lateral distance between the shoe centres
+
+joint_groups:
+  roll: [LHipRoll, LAnkleRoll, RHipRoll, RAnkleRoll]
+
+# NAO's StandInit leg posture (rad), feet parallel.
+start_posture:
+  LHipYawPitch: 0.0
+  LHipRoll: 0.0
+  LHipPitch: -0.45
+  LKneePitch: 0.70
+  LAnklePitch: -0.35
+  LAnkleRoll: 0.0
+  RHipRoll: 0.0
+  RHipPitch: -0.45
+  RKneePitch: 0.70
+  RAnklePitch: -0.35
+  RAnkleRoll: 0.0
+
+defaults:
+  perturbation_rad: 0.01      # +/- probe per joint for the central differences
+  max_step_rad: 0.05          # largest joint change per update
+  weights:
+    cop: [1.0e4, 1.0e4]                                # 1/m^2: 1 cm error costs 0.5
+    foot: [1.0e4, 1.0e4, 1.0e4, 1.0e3, 1.0e3, 1.0e3]   # x y z (1/m^2), roll pitch yaw (1/rad^2)
+  optimizer: {kind: gradient_descent, step: 3.0e-4}    # eta, rad^2 per cost unit
+  convergence: {cost_threshold: 0.01, min_improvement: 1.0e-4, max_updates: 30}
+
+# Per-driver option defaults; `--driver-opt KEY=VALUE` overrides them.
+driver_options: {}
+
+sequence:
+  - transition:
+      name: a_b
+      base: right
+      joints: roll
+      cop: [0, 0]                  # centre of the right shoe
+      feet:
+        left: [0, W, 0]            # left shoe stays beside the right one, flat
+        right: [0, 0, 0]

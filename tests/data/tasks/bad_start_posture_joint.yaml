@@ -1,0 +1,16 @@
+# expected: unknown joint in the start posture
+name: bad_start_posture_joint
+parameters:
+  w: {measure: half_foot_spacing, nominal: 0.056}
+  W: 2*w
+joint_groups:
+  roll: [LHipRoll, LAnkleRoll, RHipRoll, RAnkleRoll]
+start_posture:
+  LHipRol: 0.0  # <-- error
+sequence:
+  - transition:
+      name: a_b
+      base: right
+      joints: roll
+      cop: [0, 0]
+      feet: {left: [0, W, 0], right: [0, 0, 0]}
