@@ -1,0 +1,146 @@
+"""Behaviour-tree layer of proprio: the model-free search as py_trees leaves.
+
+The tree sees joint names, joint limits and Measurements -- never a robot
+model, never MuJoCo.  Build it from a plan with :func:`build_tree`, hand it
+its collaborators with ``tree.setup(driver=..., sensor=..., store=...,
+logger=...)`` and tick it (:func:`run_until_done`).  Shared state lives on
+the blackboard under ``/proprio`` (keys documented in
+:mod:`behaviours.blackboard`).
+"""
+
+from behaviours.blackboard import (
+    KEY_ABORT,
+    KEY_COMMANDED,
+    KEY_RESULTS,
+    KEY_SEARCH,
+    NAMESPACE,
+    AbortInfo,
+    PendingCommand,
+    Probe,
+    SearchState,
+    TransitionResult,
+    snapshot,
+)
+from behaviours.builder import (
+    MotionOptions,
+    PlanBuildError,
+    UnsupportedStepError,
+    build_root,
+    build_transition,
+    build_tree,
+    resume_skip,
+)
+from behaviours.collaborators import MissingCollaboratorError, SearchLogger, Sensor
+from behaviours.convergence import CheckConvergence, convergence_reason
+from behaviours.cost import CostBreakdown, CostUndefinedError, cost, evaluate, residual
+from behaviours.display import (
+    ascii_tree,
+    dot_source,
+    dot_tree,
+    tree_for_display,
+    unicode_tree,
+    write_dot,
+)
+from behaviours.hardware import HardwareChange
+from behaviours.measure import Measure, take_measurement
+from behaviours.mirror import mirror_joint_name, mirror_posture, mirror_side
+from behaviours.motion import MoveToPosture, MoveWatchdogError, PostureCommand, WaypointMove
+from behaviours.objective import SetObjective
+from behaviours.perturb import Perturb
+from behaviours.replay import MirrorStoredTrajectory, ReplayStored
+from behaviours.run import InitRun, TickBudgetExceededError, run_until_done
+from behaviours.safety import (
+    FALL_TILT_RAD,
+    MIN_SUPPORT_LOAD_N,
+    SafetyAbort,
+    check_measurement,
+    clamp_to_limits,
+    safe_targets,
+)
+from behaviours.solution import StoreSolution, summarise
+from behaviours.store import (
+    SearchLog,
+    StoredSolution,
+    StoreFormatError,
+    TrajectoryStore,
+    measurement_to_dict,
+)
+from behaviours.update import (
+    GradientError,
+    Update,
+    armijo_sufficient_decrease,
+    central_difference_gradient,
+    descent_step,
+)
+
+__all__ = [
+    "FALL_TILT_RAD",
+    "KEY_ABORT",
+    "KEY_COMMANDED",
+    "KEY_RESULTS",
+    "KEY_SEARCH",
+    "MIN_SUPPORT_LOAD_N",
+    "NAMESPACE",
+    "AbortInfo",
+    "CheckConvergence",
+    "CostBreakdown",
+    "CostUndefinedError",
+    "GradientError",
+    "HardwareChange",
+    "InitRun",
+    "Measure",
+    "MirrorStoredTrajectory",
+    "MissingCollaboratorError",
+    "MotionOptions",
+    "MoveToPosture",
+    "MoveWatchdogError",
+    "PendingCommand",
+    "Perturb",
+    "PlanBuildError",
+    "PostureCommand",
+    "Probe",
+    "ReplayStored",
+    "SafetyAbort",
+    "SearchLog",
+    "SearchLogger",
+    "SearchState",
+    "Sensor",
+    "SetObjective",
+    "StoreFormatError",
+    "StoreSolution",
+    "StoredSolution",
+    "TickBudgetExceededError",
+    "TrajectoryStore",
+    "TransitionResult",
+    "UnsupportedStepError",
+    "Update",
+    "WaypointMove",
+    "armijo_sufficient_decrease",
+    "ascii_tree",
+    "build_root",
+    "build_transition",
+    "build_tree",
+    "central_difference_gradient",
+    "check_measurement",
+    "clamp_to_limits",
+    "convergence_reason",
+    "cost",
+    "descent_step",
+    "dot_source",
+    "dot_tree",
+    "evaluate",
+    "measurement_to_dict",
+    "mirror_joint_name",
+    "mirror_posture",
+    "mirror_side",
+    "residual",
+    "resume_skip",
+    "run_until_done",
+    "safe_targets",
+    "snapshot",
+    "summarise",
+    "take_measurement",
+    "tree_for_display",
+    "unicode_tree",
+    "write_dot",
+]

@@ -1,0 +1,296 @@
+"""Blackboard keys of the behaviour tree and the records they hold.
+
+Every key lives under the namespace :data:`NAMESPACE` (``/proprio``).  Leaves
+access them through their own :class:`py_trees.blackboard.Client` with the
+access they need (``register_key(key, access=READ|WRITE)``); nothing else
+touches the blackboard, so this table is the whole shared state of a run.
+
+``/proprio/search`` -- :class:`SearchState`
+    The current transition's search.  Writer: SetObjective (a fresh one per
+    transition); Perturb, Measure, Update, ReplayStored and CheckConvergence
+    update it.  Readers: every search leaf, StoreSolution, the runner
+    (progress and failure summaries, :func:`snapshot`).
+
+``/proprio/commanded`` -- ``dict[str, float]`` (rad)
+    Last target sent to each joint during this run.  Writers: InitRun
+    (``{}``) and every leaf that commands a posture (MoveToPosture,
+    ReplayStored, Perturb, Update).  Readers: SetObjective (base point q_0),
+    StoreSolution (the full posture stored for resume).
+
+``/proprio/abort`` -- :class:`AbortInfo` or None
+    Why the tree failed.  Writers: InitRun (None) and any leaf returning
+    FAILURE.  Reader: the runner.
+
+``/proprio/results`` -- ``list[TransitionResult]``
+    Results of the transitions solved in this run, in order.  Writers:
+    InitRun (``[]``), StoreSolution (appends).  Reader: the runner
+    (summary.json).
+
+``/proprio/search`` is a mutable record: leaves change fields in place and
+write it back (``client.search = state``) so the blackboard's activity stream
+shows who changed it.  ``/proprio/commanded`` is the last target sent to each
+joint during this run; a joint absent from it was never commanded by the tree.
+
+``/proprio/results`` holds the transitions solved *in this run*;
+:meth:`behaviours.store.TrajectoryStore.results` also holds those loaded for
+``--resume``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, field
+from typing import Any, Literal
+
+import numpy as np
+import py_trees
+
+from sensing.measurement import Measurement
+from tasks.plan import TransitionSpec
+
+__all__ = [
+    "KEY_ABORT",
+    "KEY_COMMANDED",
+    "KEY_RESULTS",
+    "KEY_SEARCH",
+    "NAMESPACE",
+    "AbortInfo",
+    "PendingCommand",
+    "Probe",
+    "ProbeKind",
+    "SearchState",
+    "TransitionResult",
+    "absolute_key",
+    "attach_client",
+    "read_optional",
+    "snapshot",
+    "write_abort",
+]
+
+#: Namespace of every key the tree uses.
+NAMESPACE = "/proprio"
+#: The current transition's :class:`SearchState`.
+KEY_SEARCH = "search"
+#: Last commanded target per joint (rad).
+KEY_COMMANDED = "commanded"
+#: Why the tree failed (:class:`AbortInfo`), or None.
+KEY_ABORT = "abort"
+#: Results of the transitions solved in this run (``list[TransitionResult]``).
+KEY_RESULTS = "results"
+
+ProbeKind = Literal["base", "probe", "trial"]
+
+
+def absolute_key(key: str) -> str:
+    """``"search"`` -> ``"/proprio/search"``."""
+    return f"{NAMESPACE}/{key}"
+
+
+def attach_client(
+    behaviour: py_trees.behaviour.Behaviour,
+    *,
+    read: tuple[str, ...] = (),
+    write: tuple[str, ...] = (),
+) -> py_trees.blackboard.Client:
+    """Attach a client in :data:`NAMESPACE` to ``behaviour`` with the given keys."""
+    client = behaviour.attach_blackboard_client(name=behaviour.name, namespace=NAMESPACE)
+    for key in read:
+        client.register_key(key=key, access=py_trees.common.Access.READ)
+    for key in write:
+        client.register_key(key=key, access=py_trees.common.Access.WRITE)
+    return client
+
+
+def read_optional(client: py_trees.blackboard.Client, key: str, default: Any) -> Any:
+    """The value of ``key``, or ``default`` when it was never written."""
+    return client.get(key) if client.exists(key) else default
+
+
+@dataclass
+class PendingCommand:
+    """The posture a move leaf commanded and the next Measure should label.
+
+    ``delta_rad`` is the signed offset actually commanded on ``joint`` relative
+    to the base point (after clamping); ``reuse_base`` means no move was made
+    (the probe side lies at a joint limit) and the base measurement stands in
+    for this probe, which makes the difference one-sided.
+    """
+
+    kind: ProbeKind
+    joint: str | None
+    sign: int
+    delta_rad: float
+    q: dict[str, float]
+    reuse_base: bool = False
+
+
+@dataclass
+class Probe:
+    """One measured point of the current update (a probe or an Armijo trial).
+
+    ``search_index`` is the 1-based search counter of the transition when the
+    point was measured, None when the base measurement was reused.
+    """
+
+    kind: ProbeKind
+    joint: str | None
+    sign: int
+    delta_rad: float
+    q: dict[str, float]
+    cost: float
+    residual: np.ndarray
+    search_index: int | None
+
+
+@dataclass
+class SearchState:
+    """Everything the search leaves share about the current transition.
+
+    - ``base_q``: the current base point, searched joints only (rad, commanded).
+    - ``history``: cost at each base point, f(q_0), f(q_1), ... (``base_points``
+      holds the matching postures, same length).
+    - ``probes``: points measured since the last base measurement.
+    - ``searches``: measurements taken (probes, Armijo trials, base points);
+      ``updates``: gradient updates completed.
+    - ``one_sided``/``timeouts``/``clamped``: events, each a small dict with
+      the update index ``update`` it happened in.
+    - ``converged``/``reason``: written by CheckConvergence.
+    - ``t_start``: driver time when SetObjective ran.
+    """
+
+    spec: TransitionSpec
+    base_q: dict[str, float]
+    t_start: float = 0.0
+    history: list[float] = field(default_factory=list)
+    base_points: list[dict[str, float]] = field(default_factory=list)
+    probes: list[Probe] = field(default_factory=list)
+    pending: PendingCommand | None = None
+    base_measurement: Measurement | None = None
+    updates: int = 0
+    searches: int = 0
+    armijo_trials: int = 0
+    armijo_failures: int = 0
+    gradients: list[dict[str, float]] = field(default_factory=list)
+    one_sided: list[dict[str, Any]] = field(default_factory=list)
+    timeouts: list[dict[str, Any]] = field(default_factory=list)
+    clamped: list[dict[str, Any]] = field(default_factory=list)
+    converged: bool = False
+    reason: str | None = None
+
+    @property
+    def name(self) -> str:
+        return self.spec.name
+
+    def base_vector(self) -> np.ndarray:
+        """``base_q`` as a vector in ``spec.joints`` order."""
+        return np.array([self.base_q[j] for j in self.spec.joints], dtype=float)
+
+    def record_base(self, cost: float, measurement: Measurement | None) -> None:
+        """Append the cost of the current base point to the history."""
+        self.history.append(float(cost))
+        self.base_points.append(dict(self.base_q))
+        if measurement is not None:
+            self.base_measurement = measurement
+        self.probes = []
+
+
+@dataclass(frozen=True)
+class AbortInfo:
+    """Why a leaf failed: ``kind`` is a short tag ("fallen", "support_unloaded",
+    "cop_undefined", "sensing", "joint_limit", "watchdog", "store", ...)."""
+
+    kind: str
+    reason: str
+    leaf: str
+    transition: str | None = None
+    t: float | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def write_abort(
+    client: py_trees.blackboard.Client,
+    *,
+    kind: str,
+    reason: str,
+    leaf: str,
+    transition: str | None = None,
+    t: float | None = None,
+) -> AbortInfo:
+    """Write an :class:`AbortInfo` to ``/proprio/abort`` (the client needs WRITE)."""
+    info = AbortInfo(kind=kind, reason=reason, leaf=leaf, transition=transition, t=t)
+    client.set(KEY_ABORT, info, overwrite=True)
+    return info
+
+
+def _finite_or_none(x: float | None) -> float | None:
+    return None if x is None or not math.isfinite(x) else float(x)
+
+
+@dataclass(frozen=True)
+class TransitionResult:
+    """What a solved transition reports (one entry of summary.json).
+
+    Costs are Eq. 1 values at the first and the last base point.
+    ``cop_error_mm`` is |C - C_d| at the last base point (None without a CoP
+    term); ``foot_error_mm`` the largest |p - p_d| (x, y, z) over the feet
+    with a target (None without foot terms).  ``converged`` is True when a
+    stopping rule other than ``max_updates`` ended the search;
+    ``reached_threshold`` when the cost went below the threshold.
+    ``searches`` counts every measurement (probes, trials, base points).
+    """
+
+    name: str
+    updates: int
+    searches: int
+    initial_cost: float
+    final_cost: float
+    converged: bool
+    reason: str
+    cop_error_mm: float | None
+    foot_error_mm: float | None
+    reached_threshold: bool = False
+    armijo_trials: int = 0
+    one_sided: int = 0
+    timeouts: int = 0
+    duration_s: float = 0.0
+
+    def to_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        for k in ("cop_error_mm", "foot_error_mm"):
+            d[k] = _finite_or_none(d[k])
+        return d
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> TransitionResult:
+        names = set(cls.__dataclass_fields__)
+        return cls(**{k: v for k, v in d.items() if k in names})
+
+
+def snapshot() -> dict[str, Any]:
+    """A JSON-able view of the run's blackboard (for a failure summary).
+
+    Reads the storage directly; returns ``results``, ``abort`` and, when a
+    transition is in progress, ``current`` (name, updates, searches, history).
+    """
+    storage = py_trees.blackboard.Blackboard.storage
+    results = storage.get(absolute_key(KEY_RESULTS), [])
+    abort = storage.get(absolute_key(KEY_ABORT))
+    state = storage.get(absolute_key(KEY_SEARCH))
+    out: dict[str, Any] = {
+        "results": [r.to_dict() for r in results],
+        "abort": abort.to_dict() if abort is not None else None,
+        "current": None,
+    }
+    if isinstance(state, SearchState):
+        out["current"] = {
+            "name": state.name,
+            "updates": state.updates,
+            "searches": state.searches,
+            "history": list(state.history),
+            "converged": state.converged,
+            "reason": state.reason,
+        }
+    return out

@@ -1,0 +1,288 @@
+"""Plan -> behaviour tree.
+
+One transition::
+
+    Sequence "<name>" (memory=True)
+      SetObjective <name>
+      [ReplayStored|MirrorStoredTrajectory <start_from>]   only when start_from is set
+      Measure f(q0)
+      Selector "until converged" (memory=False)
+        Converged?
+        SuccessIsRunning "iterate"
+          Sequence "update" (memory=True)
+            Perturb j +, Measure j +, Perturb j -, Measure j -    for each searched joint j
+            Update
+            Measure f(q_k)                                       gradient descent only
+      StoreSolution <name>
+
+The "until converged" selector is the loop: while ``Converged?`` fails it
+runs the update sequence, whose SUCCESS ``SuccessIsRunning`` turns into
+RUNNING so the selector ticks again and re-checks; it ends SUCCESS when a
+stopping rule holds and FAILURE when a leaf fails (a fall).  A
+``Condition(status=SUCCESS)`` around it is deliberately *not* used: Condition
+never fails, so it would turn a fall into an endless retry.
+
+The whole plan::
+
+    Sequence "<plan name>" (memory=True)
+      InitRun
+      [MoveToPosture "Start posture" | "Resume at <last solved>"]
+      <transition> | HardwareChange | <calibration subtree> ...   one per plan step
+
+Collaborators are handed over with
+``tree.setup(driver=..., sensor=..., store=..., logger=...)``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import py_trees
+
+from behaviours.convergence import CheckConvergence
+from behaviours.hardware import HardwareChange
+from behaviours.measure import Measure
+from behaviours.motion import MoveToPosture
+from behaviours.objective import SetObjective
+from behaviours.perturb import Perturb
+from behaviours.replay import ReplayPath, ReplayStored
+from behaviours.run import InitRun
+from behaviours.safety import FALL_TILT_RAD, MIN_SUPPORT_LOAD_N
+from behaviours.solution import StoreSolution, TransitionCallback
+from behaviours.store import TrajectoryStore
+from behaviours.update import Update
+from drivers.base import DEFAULT_MAX_SPEED_RAD_S, DEFAULT_SETTLE_TIMEOUT_S
+from tasks.plan import CalibrationSpec, MirrorRule, Plan, PlanStep, TransitionSpec
+
+__all__ = [
+    "CalibrationFactory",
+    "MotionOptions",
+    "PlanBuildError",
+    "UnsupportedStepError",
+    "build_root",
+    "build_transition",
+    "build_tree",
+    "resume_skip",
+]
+
+#: Makes the subtree of a calibration step.
+CalibrationFactory = Callable[[CalibrationSpec], py_trees.behaviour.Behaviour]
+
+
+class PlanBuildError(ValueError):
+    """The plan cannot become a tree (names the transition and the problem)."""
+
+
+class UnsupportedStepError(PlanBuildError):
+    """A plan step the builder has no subtree for (a calibration step without
+    a ``calibration_factory``)."""
+
+
+@dataclass(frozen=True)
+class MotionOptions:
+    """Move and safety settings handed to the leaves (units in the names)."""
+
+    max_speed_rad_s: float = DEFAULT_MAX_SPEED_RAD_S
+    timeout_s: float = DEFAULT_SETTLE_TIMEOUT_S
+    max_tilt_rad: float = FALL_TILT_RAD
+    min_support_load_n: float = MIN_SUPPORT_LOAD_N
+
+    def moves(self) -> dict[str, float]:
+        return {"max_speed_rad_s": self.max_speed_rad_s, "timeout_s": self.timeout_s}
+
+    def checks(self) -> dict[str, float]:
+        return {"max_tilt_rad": self.max_tilt_rad, "min_support_load_n": self.min_support_load_n}
+
+
+def _validate(spec: TransitionSpec) -> None:
+    problems = []
+    if not spec.joints:
+        problems.append("searches no joints")
+    if len(set(spec.joints)) != len(spec.joints):
+        problems.append(f"lists a joint twice: {list(spec.joints)}")
+    if not spec.perturbation_rad > 0.0:
+        problems.append(f"perturbation_rad must be > 0, got {spec.perturbation_rad}")
+    if not spec.max_step_rad > 0.0:
+        problems.append(f"max_step_rad must be > 0, got {spec.max_step_rad}")
+    if spec.optimizer.kind not in ("gradient_descent", "armijo"):
+        problems.append(f"unknown optimizer {spec.optimizer.kind!r}")
+    if not spec.optimizer.step > 0.0:
+        problems.append(f"optimizer step must be > 0, got {spec.optimizer.step}")
+    if spec.optimizer.kind == "armijo" and not (
+        0.0 < spec.optimizer.armijo_shrink < 1.0 and spec.optimizer.armijo_max_trials >= 1
+    ):
+        problems.append("armijo needs 0 < armijo_shrink < 1 and armijo_max_trials >= 1")
+    if spec.convergence.max_updates < 0:
+        problems.append(f"max_updates must be >= 0, got {spec.convergence.max_updates}")
+    if problems:
+        raise PlanBuildError(f"transition {spec.name!r}: " + "; ".join(problems))
+
+
+def build_transition(
+    spec: TransitionSpec,
+    *,
+    rule: MirrorRule | None = None,
+    on_transition_done: TransitionCallback | None = None,
+    replay_path: ReplayPath = "trajectory",
+    options: MotionOptions | None = None,
+) -> py_trees.composites.Sequence:
+    """The subtree of one transition (see the module docstring)."""
+    _validate(spec)
+    opts = options or MotionOptions()
+    # memory=True: each probe/measure runs once per update, in order; a RUNNING
+    # move resumes where it is instead of restarting the update from the top.
+    update_seq = py_trees.composites.Sequence(name="update", memory=True)
+    for j in spec.joints:
+        for sign, mark in ((1, "+"), (-1, "-")):
+            update_seq.add_child(Perturb(j, sign, **opts.moves()))
+            update_seq.add_child(Measure("probe", name=f"Measure {j} {mark}", **opts.checks()))
+    update_seq.add_child(Update(**opts.moves(), **opts.checks()))
+    if spec.optimizer.kind == "gradient_descent":
+        update_seq.add_child(Measure("base", name="Measure f(q_k)", **opts.checks()))
+
+    # memory=False: the stopping rules are re-checked on every tick, so the
+    # loop ends as soon as an update's base measurement satisfies one.  The
+    # selector itself is the loop (SUCCESS converged, RUNNING iterating,
+    # FAILURE on a failed leaf); no Condition decorator, which never fails.
+    loop = py_trees.composites.Selector(name="until converged", memory=False)
+    loop.add_children(
+        [CheckConvergence(), py_trees.decorators.SuccessIsRunning(name="iterate", child=update_seq)]
+    )
+
+    # memory=True: set-up, replay and the first measurement run once per
+    # transition; ticks resume at the running child.
+    seq = py_trees.composites.Sequence(name=spec.name, memory=True)
+    seq.add_child(SetObjective(spec))
+    if spec.start_from is not None:
+        seq.add_child(
+            ReplayStored(
+                spec.start_from, mirror=spec.mirror, rule=rule, path=replay_path, **opts.moves()
+            )
+        )
+    seq.add_child(Measure("base", name="Measure f(q0)", **opts.checks()))
+    seq.add_child(loop)
+    seq.add_child(StoreSolution(spec.name, on_done=on_transition_done))
+    return seq
+
+
+def _step_subtree(
+    step: PlanStep,
+    plan: Plan,
+    on_transition_done: TransitionCallback | None,
+    calibration_factory: CalibrationFactory | None,
+    replay_path: ReplayPath,
+    opts: MotionOptions,
+) -> py_trees.behaviour.Behaviour:
+    if step.transition is not None:
+        return build_transition(
+            step.transition,
+            rule=plan.mirror_rule,
+            on_transition_done=on_transition_done,
+            replay_path=replay_path,
+            options=opts,
+        )
+    if step.calibration is not None:
+        if calibration_factory is None:
+            raise UnsupportedStepError(
+                f"plan {plan.name!r} has a {step.calibration.kind!r} calibration step; "
+                "pass calibration_factory= to build it"
+            )
+        return calibration_factory(step.calibration)
+    if step.hardware_change is not None:
+        return HardwareChange(step.hardware_change.description)
+    raise UnsupportedStepError(f"plan {plan.name!r} has an empty step: {step!r}")
+
+
+def resume_skip(plan: Plan, store: TrajectoryStore) -> int:
+    """How many leading plan steps ``--resume`` skips: the leading transitions
+    already in ``store``; the first calibration step or unsolved transition
+    stops the skip (calibration results are not in the trajectory store)."""
+    n = 0
+    for step in plan.steps:
+        if step.transition is None or step.transition.name not in store:
+            break
+        n += 1
+    return n
+
+
+def build_root(
+    plan: Plan,
+    *,
+    on_transition_done: TransitionCallback | None = None,
+    resume: TrajectoryStore | None = None,
+    calibration_factory: CalibrationFactory | None = None,
+    move_to_start: bool = True,
+    replay_path: ReplayPath = "trajectory",
+    options: MotionOptions | None = None,
+) -> py_trees.composites.Sequence:
+    """The root behaviour of ``plan`` (see :func:`build_tree`).
+
+    Transitions become :func:`build_transition` subtrees, hardware-change
+    steps :class:`~behaviours.hardware.HardwareChange` leaves, calibration
+    steps whatever ``calibration_factory(spec)`` returns (UnsupportedStepError
+    without one).
+    """
+    names = [t.name for t in plan.transitions]
+    dupes = sorted({n for n in names if names.count(n) > 1})
+    if dupes:
+        raise PlanBuildError(
+            f"plan {plan.name!r}: transition names must be unique, repeated: {dupes}"
+        )
+    skip = resume_skip(plan, resume) if resume is not None else 0
+    # memory=True: transitions run once each, in order; a tick resumes the
+    # running transition instead of re-running finished ones.
+    root = py_trees.composites.Sequence(name=plan.name or "plan", memory=True)
+    root.add_child(InitRun())
+    opts = options or MotionOptions()
+    if skip > 0:
+        assert resume is not None
+        last = plan.steps[skip - 1].transition
+        assert last is not None
+        root.add_child(
+            MoveToPosture(f"Resume at {last.name}", resume.get(last.name).posture, **opts.moves())
+        )
+    elif move_to_start and plan.start_posture:
+        root.add_child(MoveToPosture("Start posture", plan.start_posture, **opts.moves()))
+    for step in plan.steps[skip:]:
+        root.add_child(
+            _step_subtree(step, plan, on_transition_done, calibration_factory, replay_path, opts)
+        )
+    return root
+
+
+def build_tree(
+    plan: Plan,
+    *,
+    on_transition_done: TransitionCallback | None = None,
+    resume: TrajectoryStore | None = None,
+    calibration_factory: CalibrationFactory | None = None,
+    move_to_start: bool = True,
+    replay_path: ReplayPath = "trajectory",
+    options: MotionOptions | None = None,
+) -> py_trees.trees.BehaviourTree:
+    """The behaviour tree of ``plan``.
+
+    - ``on_transition_done(result)``: called after each transition is stored.
+    - ``resume``: a loaded :class:`TrajectoryStore`; the leading transitions
+      already solved in it are skipped and the robot first moves to the
+      posture stored with the last of them.  Pass the same store to
+      ``tree.setup(store=...)`` so later replays find the earlier solutions.
+    - ``move_to_start``: move to ``plan.start_posture`` first (when not
+      resuming and the plan has one).
+    - ``replay_path``: "trajectory" (replay every stored base point) or
+      "final" (move straight to the solved posture).
+
+    Then ``tree.setup(driver=..., sensor=..., store=..., logger=None)`` and
+    tick (:func:`behaviours.run.run_until_done`).
+    """
+    root = build_root(
+        plan,
+        on_transition_done=on_transition_done,
+        resume=resume,
+        calibration_factory=calibration_factory,
+        move_to_start=move_to_start,
+        replay_path=replay_path,
+        options=options,
+    )
+    return py_trees.trees.BehaviourTree(root=root)

@@ -1,0 +1,83 @@
+"""CheckConvergence: the stopping rules of a transition.
+
+In order: f(q_k) < ``cost_threshold`` ("cost_threshold"); two consecutive
+base costs differ by less than ``min_improvement`` ("min_improvement", the
+rule that ends objectives the joints cannot reach exactly); ``max_updates``
+updates done ("max_updates", the guard that keeps a search from looping
+forever).  The first two count as converged, the last does not.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Literal
+
+import py_trees
+from py_trees.common import Status
+
+from behaviours.blackboard import KEY_SEARCH, SearchState, attach_client
+from tasks.plan import ConvergenceSpec
+
+__all__ = [
+    "CONVERGED_REASONS",
+    "REASON_COST_THRESHOLD",
+    "REASON_MAX_UPDATES",
+    "REASON_MIN_IMPROVEMENT",
+    "CheckConvergence",
+    "ConvergenceReason",
+    "convergence_reason",
+]
+
+ConvergenceReason = Literal["cost_threshold", "min_improvement", "max_updates"]
+REASON_COST_THRESHOLD: ConvergenceReason = "cost_threshold"
+REASON_MIN_IMPROVEMENT: ConvergenceReason = "min_improvement"
+REASON_MAX_UPDATES: ConvergenceReason = "max_updates"
+#: Reasons that mean the method stopped normally (not on the update budget).
+CONVERGED_REASONS: frozenset[str] = frozenset({REASON_COST_THRESHOLD, REASON_MIN_IMPROVEMENT})
+
+
+def convergence_reason(
+    history: Sequence[float], updates: int, spec: ConvergenceSpec
+) -> ConvergenceReason | None:
+    """Which stopping rule holds for base costs ``history`` after ``updates``, or None."""
+    if history and history[-1] < spec.cost_threshold:
+        return REASON_COST_THRESHOLD
+    if len(history) >= 2 and abs(history[-1] - history[-2]) < spec.min_improvement:
+        return REASON_MIN_IMPROVEMENT
+    if updates >= spec.max_updates:
+        return REASON_MAX_UPDATES
+    return None
+
+
+class CheckConvergence(py_trees.behaviour.Behaviour):
+    """SUCCESS when a stopping rule holds (and records which), else FAILURE.
+
+    It sits first in a ``Selector(memory=False)`` and is re-ticked every
+    tick; its inputs (history, updates) only change when an update ends, so
+    it fails throughout an update and decides right after one.
+
+    Lifecycle:
+
+    - ``setup()``: nothing.
+    - ``initialise()``: nothing.
+    - ``update()``: one tick; writes ``converged`` and ``reason`` to
+      ``/proprio/search`` when a rule holds.
+    - ``terminate()``: nothing.
+    """
+
+    def __init__(self, name: str = "Converged?"):
+        super().__init__(name=name)
+        self.blackboard = attach_client(self, write=(KEY_SEARCH,))
+
+    def update(self) -> Status:
+        state: SearchState = self.blackboard.get(KEY_SEARCH)
+        reason = convergence_reason(state.history, state.updates, state.spec.convergence)
+        if reason is None:
+            f = state.history[-1] if state.history else float("nan")
+            self.feedback_message = f"not yet: f = {f:.6g} after {state.updates} update(s)"
+            return Status.FAILURE
+        state.reason = reason
+        state.converged = reason in CONVERGED_REASONS
+        self.blackboard.set(KEY_SEARCH, state, overwrite=True)
+        self.feedback_message = f"{reason} after {state.updates} update(s)"
+        return Status.SUCCESS

@@ -1,0 +1,138 @@
+"""The objective of one transition (Eq. 1) from a measurement.
+
+    f(q) = 1/2 ( ||C - C_d||^2_wc + sum_{j in targets} ||P[j] - P_d[j]||^2_wp )
+
+with weighted norms ``||e||^2_w = sum_i w_i e_i^2``.  The *residual* is the
+vector ``r = sqrt(w) * e`` over every term of the objective, so that
+``f = 1/2 r.r`` (the CoP's x, y first when the objective has a CoP term, then
+x, y, z, alpha, beta, gamma of each targeted foot in ``SIDES`` order).  Angle
+errors are wrapped to [-pi, pi).
+
+Everything is in the floating base of ``objective.base_side``; the
+measurement must be expressed in the same base.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from sensing.measurement import Measurement
+from sensing.rig import SIDES, Side
+from tasks.plan import Objective
+
+__all__ = [
+    "M_TO_MM",
+    "CostBreakdown",
+    "CostUndefinedError",
+    "cost",
+    "evaluate",
+    "residual",
+    "wrap_angle",
+]
+
+#: Metres to millimetres.
+M_TO_MM = 1000.0
+#: Number of position components of a foot pose (x, y, z).
+_POSITION_DIM = 3
+
+
+class CostUndefinedError(ValueError):
+    """Eq. 1 cannot be evaluated: a term's measurement is missing, or the
+    measurement is in another floating base than the objective."""
+
+
+def wrap_angle(a: np.ndarray | float) -> np.ndarray:
+    """Wrap angles (rad) to [-pi, pi)."""
+    return (np.asarray(a, dtype=float) + np.pi) % (2.0 * np.pi) - np.pi
+
+
+@dataclass(frozen=True)
+class CostBreakdown:
+    """Eq. 1 evaluated: the cost, the weighted residual and the raw errors.
+
+    ``cop_error_m`` is C - C_d (m) or None without a CoP term;
+    ``foot_errors`` maps each targeted side to P - P_d (m, m, m, rad, rad, rad).
+    """
+
+    cost: float
+    residual: np.ndarray
+    cop_error_m: np.ndarray | None
+    foot_errors: dict[Side, np.ndarray] = field(default_factory=dict)
+
+    @property
+    def cop_error_mm(self) -> float | None:
+        """|C - C_d| in millimetres, None without a CoP term."""
+        if self.cop_error_m is None:
+            return None
+        return float(np.linalg.norm(self.cop_error_m) * M_TO_MM)
+
+    @property
+    def foot_error_mm(self) -> float | None:
+        """Largest foot position error |p - p_d| (x, y, z) in millimetres."""
+        if not self.foot_errors:
+            return None
+        return float(
+            max(np.linalg.norm(e[:_POSITION_DIM]) for e in self.foot_errors.values()) * M_TO_MM
+        )
+
+
+def _sqrt_weights(w: tuple[float, ...], what: str) -> np.ndarray:
+    arr = np.asarray(w, dtype=float)
+    if np.any(~np.isfinite(arr)) or np.any(arr < 0.0):
+        raise CostUndefinedError(f"{what} weights must be finite and >= 0, got {list(w)}")
+    return np.sqrt(arr)
+
+
+def evaluate(measurement: Measurement, objective: Objective) -> CostBreakdown:
+    """Eq. 1 of ``measurement`` against ``objective``.
+
+    Raises :class:`CostUndefinedError` when the objective has a CoP term but
+    the CoP is undefined, a targeted foot has no pose, or the measurement's
+    floating base is not the objective's.
+    """
+    if measurement.base_side != objective.base_side:
+        raise CostUndefinedError(
+            f"measurement is in the {measurement.base_side} floating base, "
+            f"the objective in the {objective.base_side} one"
+        )
+    parts: list[np.ndarray] = []
+    cop_error: np.ndarray | None = None
+    if objective.cop_target_m is not None:
+        if measurement.cop_base is None:
+            why = measurement.cop_undefined_reason or "no reason given"
+            raise CostUndefinedError(
+                f"the objective has a CoP term but the CoP is undefined: {why}"
+            )
+        cop_error = np.asarray(measurement.cop_base, dtype=float)[:2] - np.asarray(
+            objective.cop_target_m, dtype=float
+        )
+        parts.append(_sqrt_weights(objective.w_c, "w_c") * cop_error)
+    foot_errors: dict[Side, np.ndarray] = {}
+    sqrt_wp = _sqrt_weights(objective.w_p, "w_p")
+    for side in SIDES:
+        if side not in objective.feet_targets:
+            continue
+        if side not in measurement.feet_base:
+            raise CostUndefinedError(f"the objective targets the {side} foot but it has no pose")
+        err = np.asarray(measurement.feet_base[side], dtype=float)[:6] - np.asarray(
+            objective.feet_targets[side], dtype=float
+        )
+        err[_POSITION_DIM:] = wrap_angle(err[_POSITION_DIM:])
+        foot_errors[side] = err
+        parts.append(sqrt_wp * err)
+    r = np.concatenate(parts) if parts else np.zeros(0)
+    return CostBreakdown(
+        cost=float(0.5 * r @ r), residual=r, cop_error_m=cop_error, foot_errors=foot_errors
+    )
+
+
+def cost(measurement: Measurement, objective: Objective) -> float:
+    """f of Eq. 1 (dimensionless: weights carry 1/m^2 and 1/rad^2)."""
+    return evaluate(measurement, objective).cost
+
+
+def residual(measurement: Measurement, objective: Objective) -> np.ndarray:
+    """The weighted residual r with f = 1/2 r.r (see the module docstring)."""
+    return evaluate(measurement, objective).residual

@@ -1,0 +1,265 @@
+"""Measure: one search's measurement, its cost and the safety checks.
+
+A measurement is taken with ``sensor.measure(objective.base_side)`` and the
+IMU; it is checked (:func:`behaviours.safety.check_measurement`), costed
+(Eq. 1, :mod:`behaviours.cost`), counted as a search and logged (one row per
+search through the ``logger`` given at setup).  A *base* measurement appends
+f(q_k) to the history; a *probe* measurement is stored with the label of the
+probe the preceding Perturb commanded.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+import numpy as np
+import py_trees
+from py_trees.common import Status
+
+from behaviours.blackboard import (
+    KEY_ABORT,
+    KEY_SEARCH,
+    PendingCommand,
+    Probe,
+    ProbeKind,
+    SearchState,
+    attach_client,
+    write_abort,
+)
+from behaviours.collaborators import SearchLogger, Sensor, require
+from behaviours.cost import CostBreakdown, CostUndefinedError, evaluate
+from behaviours.safety import (
+    FALL_TILT_RAD,
+    MIN_SUPPORT_LOAD_N,
+    SafetyAbort,
+    check_measurement,
+)
+from behaviours.store import measurement_to_dict
+from drivers.base import Driver
+from sensing.measurement import Measurement, SensingError, UndefinedCopError
+
+__all__ = ["Measure", "MeasureError", "SearchSample", "take_measurement"]
+
+
+class MeasureError(RuntimeError):
+    """A search's measurement failed; ``kind`` tags why (see AbortInfo)."""
+
+    def __init__(self, kind: str, reason: str):
+        self.kind, self.reason = kind, reason
+        super().__init__(f"{kind}: {reason}")
+
+
+class SearchSample:
+    """A measurement taken by :func:`take_measurement` and its cost."""
+
+    def __init__(self, measurement: Measurement, breakdown: CostBreakdown, search_index: int):
+        self.measurement = measurement
+        self.breakdown = breakdown
+        self.search_index = search_index
+
+    @property
+    def cost(self) -> float:
+        return self.breakdown.cost
+
+
+def take_measurement(
+    state: SearchState,
+    *,
+    sensor: Sensor,
+    driver: Driver,
+    logger: SearchLogger | None,
+    kind: ProbeKind,
+    q_commanded: dict[str, float],
+    joint: str | None = None,
+    sign: int = 0,
+    delta_rad: float = 0.0,
+    max_tilt_rad: float = FALL_TILT_RAD,
+    min_support_load_n: float = MIN_SUPPORT_LOAD_N,
+) -> SearchSample:
+    """Measure, check, cost, count and log one search (mutates ``state.searches``).
+
+    The log row (one JSON object per search) has: ``transition``; ``update``
+    (updates completed when measured, i.e. the index of the base point the
+    search is around); ``search`` (1-based count within the transition);
+    ``kind`` ("base" | "probe" | "trial"); ``joint``, ``sign``, ``delta_rad``
+    (probes); ``t`` (driver time, s); ``q_commanded`` (searched joints) and
+    ``q_measured`` (all joints), rad; ``imu`` (roll/pitch, rad); ``cost``,
+    ``residual`` (Eq. 1), ``cop_error_mm``, ``foot_error_mm``; and
+    ``measurement`` (:func:`behaviours.store.measurement_to_dict`).
+
+    Raises :class:`MeasureError` (kind "fallen", "cop_undefined",
+    "support_unloaded", "sensing" or "cost") when the search must stop.
+    """
+    objective = state.spec.objective
+    try:
+        m = sensor.measure(objective.base_side)
+    except UndefinedCopError as e:
+        raise MeasureError("cop_undefined", str(e)) from e
+    except SensingError as e:
+        raise MeasureError("sensing", str(e)) from e
+    imu = driver.read_imu()
+    try:
+        check_measurement(
+            m,
+            imu,
+            objective.base_side,
+            max_tilt_rad=max_tilt_rad,
+            min_support_load_n=min_support_load_n,
+        )
+        breakdown = evaluate(m, objective)
+    except SafetyAbort as e:
+        raise MeasureError(e.kind, e.reason) from e
+    except CostUndefinedError as e:
+        raise MeasureError("cost", str(e)) from e
+    state.searches += 1
+    if logger is not None:
+        row: dict[str, Any] = {
+            "transition": state.name,
+            "update": state.updates,
+            "search": state.searches,
+            "kind": kind,
+            "joint": joint,
+            "sign": sign,
+            "delta_rad": delta_rad,
+            "t": driver.now(),
+            "q_commanded": dict(q_commanded),
+            "q_measured": driver.read_joints(),
+            "imu": {"roll_rad": imu.roll_rad, "pitch_rad": imu.pitch_rad},
+            "cost": breakdown.cost,
+            "residual": breakdown.residual,
+            "cop_error_mm": breakdown.cop_error_mm,
+            "foot_error_mm": breakdown.foot_error_mm,
+            "measurement": measurement_to_dict(m),
+        }
+        logger.write(row)
+    return SearchSample(m, breakdown, state.searches)
+
+
+class Measure(py_trees.behaviour.Behaviour):
+    """Take one search's measurement.
+
+    ``kind="base"``: measure the current base point and append f(q_k) to
+    ``SearchState.history`` (with the posture in ``base_points``).
+    ``kind="probe"``: measure the probe the preceding Perturb commanded
+    (``SearchState.pending``) and append it to ``SearchState.probes``; a
+    one-sided probe at a joint limit reuses the last base measurement and
+    takes no search.
+
+    Lifecycle:
+
+    - ``setup(driver=..., sensor=..., logger=None)``: keeps the collaborators.
+    - ``initialise()``: nothing.
+    - ``update()``: one tick. SUCCESS with the measurement recorded; FAILURE
+      with ``/proprio/abort`` when the torso tilts beyond ``max_tilt_rad``,
+      the CoP is undefined, the support foot is unloaded, the sensors fail
+      or the cost cannot be evaluated.
+    - ``terminate()``: nothing.
+    """
+
+    def __init__(
+        self,
+        kind: Literal["base", "probe"] = "probe",
+        name: str | None = None,
+        *,
+        max_tilt_rad: float = FALL_TILT_RAD,
+        min_support_load_n: float = MIN_SUPPORT_LOAD_N,
+    ):
+        if kind not in ("base", "probe"):
+            raise ValueError(f"kind must be 'base' or 'probe', got {kind!r}")
+        super().__init__(name=name or f"Measure {kind}")
+        self.kind: Literal["base", "probe"] = kind
+        self.max_tilt_rad, self.min_support_load_n = max_tilt_rad, min_support_load_n
+        self.blackboard = attach_client(self, write=(KEY_SEARCH, KEY_ABORT))
+        self.driver: Driver | None = None
+        self.sensor: Sensor | None = None
+        self.search_log: SearchLogger | None = None
+
+    def setup(self, **kwargs: Any) -> None:
+        self.driver = require(kwargs, "driver", self.name)
+        self.sensor = require(kwargs, "sensor", self.name)
+        self.search_log = kwargs.get("logger")
+
+    def update(self) -> Status:
+        assert self.driver is not None and self.sensor is not None, "setup() was not called"
+        state: SearchState = self.blackboard.get(KEY_SEARCH)
+        pending: PendingCommand | None = state.pending
+        if self.kind == "probe":
+            if pending is None or pending.kind != "probe":
+                raise RuntimeError(f"{self.name}: no probe was commanded before measuring")
+            if pending.reuse_base:
+                self._record_reused(state, pending)
+                return Status.SUCCESS
+            q, joint, sign, delta = pending.q, pending.joint, pending.sign, pending.delta_rad
+        else:
+            q, joint, sign, delta = dict(state.base_q), None, 0, 0.0
+        try:
+            sample = take_measurement(
+                state,
+                sensor=self.sensor,
+                driver=self.driver,
+                logger=self.search_log,
+                kind=self.kind,
+                q_commanded=q,
+                joint=joint,
+                sign=sign,
+                delta_rad=delta,
+                max_tilt_rad=self.max_tilt_rad,
+                min_support_load_n=self.min_support_load_n,
+            )
+        except MeasureError as e:
+            write_abort(
+                self.blackboard,
+                kind=e.kind,
+                reason=e.reason,
+                leaf=self.name,
+                transition=state.name,
+                t=self.driver.now(),
+            )
+            self.feedback_message = str(e)
+            return Status.FAILURE
+        state.pending = None
+        if self.kind == "base":
+            state.record_base(sample.cost, sample.measurement)
+        else:
+            state.probes.append(
+                Probe(
+                    kind="probe",
+                    joint=joint,
+                    sign=sign,
+                    delta_rad=delta,
+                    q=dict(q),
+                    cost=sample.cost,
+                    residual=sample.breakdown.residual,
+                    search_index=sample.search_index,
+                )
+            )
+        self.blackboard.set(KEY_SEARCH, state, overwrite=True)
+        self.feedback_message = f"f = {sample.cost:.6g} (search {sample.search_index})"
+        return Status.SUCCESS
+
+    def _record_reused(self, state: SearchState, pending: PendingCommand) -> None:
+        if not state.history:
+            raise RuntimeError(f"{self.name}: one-sided probe before any base measurement")
+        base_residual = _base_residual(state)
+        state.probes.append(
+            Probe(
+                kind="probe",
+                joint=pending.joint,
+                sign=pending.sign,
+                delta_rad=0.0,
+                q=dict(pending.q),
+                cost=state.history[-1],
+                residual=base_residual,
+                search_index=None,
+            )
+        )
+        state.pending = None
+        self.blackboard.set(KEY_SEARCH, state, overwrite=True)
+        self.feedback_message = f"reused f(base) = {state.history[-1]:.6g} (one-sided)"
+
+
+def _base_residual(state: SearchState) -> np.ndarray:
+    m = state.base_measurement
+    if m is None:
+        raise RuntimeError("no base measurement to reuse")
+    return evaluate(m, state.spec.objective).residual

@@ -1,0 +1,259 @@
+"""Non-blocking posture commands, and the leaves that only move.
+
+:class:`PostureCommand` wraps ``driver.begin_move`` / ``Move.poll`` with a
+watchdog in *driver* time: a move that neither settles nor reports a timeout
+within (expected interpolation time + settle timeout + a margin) is cancelled
+(:class:`MoveWatchdogError`).  py_trees' own ``Timeout`` decorator is
+wall-clock and must not be used for this.
+
+:class:`WaypointMove` is the base of leaves that move through a list of
+postures (:class:`MoveToPosture` here, ``ReplayStored`` in
+:mod:`behaviours.replay`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import py_trees
+from py_trees.common import Status
+
+from behaviours.blackboard import (
+    KEY_ABORT,
+    KEY_COMMANDED,
+    KEY_SEARCH,
+    attach_client,
+    read_optional,
+    write_abort,
+)
+from behaviours.collaborators import require
+from behaviours.safety import clamp_to_limits
+from drivers.base import (
+    DEFAULT_MAX_SPEED_RAD_S,
+    DEFAULT_SETTLE_TIMEOUT_S,
+    Driver,
+    JointLimitError,
+    Move,
+    SettleReport,
+)
+
+__all__ = [
+    "FALLEN_REASON",
+    "MOVE_WATCHDOG_MARGIN_S",
+    "MoveToPosture",
+    "MoveWatchdogError",
+    "PostureCommand",
+    "WaypointMove",
+]
+
+#: ``SettleReport.reason`` of a move during which the robot fell.
+FALLEN_REASON = "fallen"
+#: Driver time allowed beyond interpolation + settle timeout before a move is
+#: declared stuck (s).
+MOVE_WATCHDOG_MARGIN_S = 5.0
+
+
+class MoveWatchdogError(RuntimeError):
+    """A move did not report within its driver-time budget."""
+
+
+class PostureCommand:
+    """One posture command in progress.
+
+    Starting it calls ``driver.begin_move`` (which may raise JointLimitError
+    before anything moves); :meth:`poll` returns None while moving, then the
+    SettleReport; :meth:`cancel` holds the robot where it is.
+    """
+
+    def __init__(
+        self,
+        driver: Driver,
+        targets: Mapping[str, float],
+        *,
+        max_speed_rad_s: float = DEFAULT_MAX_SPEED_RAD_S,
+        timeout_s: float = DEFAULT_SETTLE_TIMEOUT_S,
+    ):
+        self.targets = {k: float(v) for k, v in targets.items()}
+        self._driver = driver
+        current = driver.read_joints()
+        travel = max((abs(v - current.get(k, v)) for k, v in self.targets.items()), default=0.0)
+        self.t_begin = driver.now()
+        self.deadline = self.t_begin + travel / max_speed_rad_s + timeout_s + MOVE_WATCHDOG_MARGIN_S
+        self._move: Move | None = driver.begin_move(
+            self.targets, max_speed_rad_s=max_speed_rad_s, timeout_s=timeout_s
+        )
+        self.report: SettleReport | None = None
+
+    @property
+    def active(self) -> bool:
+        return self._move is not None and self.report is None
+
+    def poll(self) -> SettleReport | None:
+        """Let the move progress; the report once it ended, else None."""
+        if self.report is not None or self._move is None:
+            return self.report
+        report = self._move.poll()
+        if report is not None:
+            self.report = report
+            return report
+        now = self._driver.now()
+        if now > self.deadline:
+            self.cancel()
+            raise MoveWatchdogError(
+                f"move to {self.targets} did not report within "
+                f"{self.deadline - self.t_begin:.1f} s of driver time"
+            )
+        return None
+
+    def cancel(self) -> None:
+        """Stop and hold, if still moving."""
+        if self._move is not None and self.report is None:
+            self._move.cancel()
+        self._move = None
+
+
+class WaypointMove(py_trees.behaviour.Behaviour):
+    """Base leaf: move through postures one after another.
+
+    Subclasses implement :meth:`waypoints` (called in ``initialise``) and may
+    override :meth:`arrived` (called once the last waypoint settled).
+
+    Lifecycle:
+
+    - ``setup(driver=...)``: keeps the driver.
+    - ``initialise()``: asks :meth:`waypoints` for the postures, clamps each to
+      the joint limits, starts the first move.
+    - ``update()``: polls; RUNNING while moving; starts the next waypoint when
+      one settles (a settle timeout is tolerated and recorded in the feedback);
+      SUCCESS after the last; FAILURE (reason on ``/proprio/abort``) when the
+      robot fell, the driver refused a target, no waypoint exists, or the
+      move watchdog fired.
+    - ``terminate(INVALID)``: cancels a move in progress.
+    """
+
+    def __init__(
+        self,
+        name: str,
+        *,
+        max_speed_rad_s: float = DEFAULT_MAX_SPEED_RAD_S,
+        timeout_s: float = DEFAULT_SETTLE_TIMEOUT_S,
+    ):
+        super().__init__(name=name)
+        self.max_speed_rad_s = max_speed_rad_s
+        self.timeout_s = timeout_s
+        self.blackboard = attach_client(self, write=(KEY_COMMANDED, KEY_ABORT, KEY_SEARCH))
+        self.driver: Driver | None = None
+        self._queue: list[dict[str, float]] = []
+        self._command: PostureCommand | None = None
+        self._error: tuple[str, str] | None = None
+        self.clamped: tuple[str, ...] = ()
+        self.timeouts = 0
+
+    # --- for subclasses --------------------------------------------------
+    def waypoints(self) -> list[dict[str, float]]:
+        """The postures to pass through (raise LookupError to fail with a reason)."""
+        raise NotImplementedError
+
+    def arrived(self) -> None:
+        """Called after the last waypoint settled."""
+
+    # --- lifecycle -------------------------------------------------------
+    def setup(self, **kwargs: object) -> None:
+        self.driver = require(kwargs, "driver", self.name)
+
+    def initialise(self) -> None:
+        self._command, self._error, self.timeouts = None, None, 0
+        try:
+            raw = self.waypoints()
+        except LookupError as e:
+            self._error = ("missing_posture", str(e.args[0] if e.args else e))
+            return
+        if not raw:
+            self._error = ("missing_posture", f"{self.name}: nothing to move to")
+            return
+        limits = self._driver().joint_limits()
+        clamped: list[str] = []
+        self._queue = []
+        for w in raw:
+            safe, c = clamp_to_limits(w, limits)
+            clamped.extend(c)
+            self._queue.append(safe)
+        self.clamped = tuple(dict.fromkeys(clamped))
+        self._start_next()
+
+    def update(self) -> Status:
+        if self._error is not None:
+            return self._fail(*self._error)
+        assert self._command is not None
+        try:
+            report = self._command.poll()
+        except MoveWatchdogError as e:
+            return self._fail("watchdog", str(e))
+        if report is None:
+            self.feedback_message = f"moving ({len(self._queue)} waypoint(s) left after this one)"
+            return Status.RUNNING
+        if report.reason == FALLEN_REASON:
+            return self._fail("fallen", f"robot fell while moving: {report}")
+        if not report.settled:
+            self.timeouts += 1
+        if self._queue:
+            self._start_next()
+            if self._error is not None:
+                return self._fail(*self._error)
+            return Status.RUNNING
+        self.arrived()
+        clamped = f" (clamped {list(self.clamped)})" if self.clamped else ""
+        self.feedback_message = f"arrived{clamped}"
+        return Status.SUCCESS
+
+    def terminate(self, new_status: Status) -> None:
+        if self._command is not None and new_status == Status.INVALID:
+            self._command.cancel()
+        self._command = None
+
+    # --- helpers ---------------------------------------------------------
+    def _driver(self) -> Driver:
+        if self.driver is None:
+            raise RuntimeError(f"{self.name}: setup(driver=...) was not called")
+        return self.driver
+
+    def _start_next(self) -> None:
+        targets = self._queue.pop(0)
+        try:
+            self._command = PostureCommand(
+                self._driver(),
+                targets,
+                max_speed_rad_s=self.max_speed_rad_s,
+                timeout_s=self.timeout_s,
+            )
+        except JointLimitError as e:
+            self._error = ("joint_limit", str(e))
+            return
+        commanded = dict(read_optional(self.blackboard, KEY_COMMANDED, {}))
+        commanded.update(targets)
+        self.blackboard.set(KEY_COMMANDED, commanded, overwrite=True)
+
+    def _fail(self, kind: str, reason: str) -> Status:
+        state = read_optional(self.blackboard, KEY_SEARCH, None)
+        write_abort(
+            self.blackboard,
+            kind=kind,
+            reason=reason,
+            leaf=self.name,
+            transition=state.name if state is not None else None,
+            t=self.driver.now() if self.driver is not None else None,
+        )
+        self.feedback_message = f"{kind}: {reason}"
+        return Status.FAILURE
+
+
+class MoveToPosture(WaypointMove):
+    """Move to a fixed posture (the plan's start posture, or the last stored
+    posture on resume).  Lifecycle as :class:`WaypointMove`."""
+
+    def __init__(self, name: str, posture: Mapping[str, float], **kwargs: float):
+        super().__init__(name, **kwargs)
+        self.posture = {k: float(v) for k, v in posture.items()}
+
+    def waypoints(self) -> list[dict[str, float]]:
+        return [dict(self.posture)]

@@ -1,0 +1,83 @@
+"""SetObjective: start a transition.
+
+Writes a fresh :class:`~behaviours.blackboard.SearchState` for the
+transition: its spec (objective, joints, perturbation, optimizer, stopping
+rules), the base point q_0 and empty history/probes/counters.
+"""
+
+from __future__ import annotations
+
+import py_trees
+from py_trees.common import Status
+
+from behaviours.blackboard import (
+    KEY_ABORT,
+    KEY_COMMANDED,
+    KEY_SEARCH,
+    SearchState,
+    attach_client,
+    read_optional,
+    write_abort,
+)
+from behaviours.collaborators import require
+from behaviours.safety import clamp_to_limits
+from drivers.base import Driver
+from tasks.plan import TransitionSpec
+
+__all__ = ["SetObjective"]
+
+
+class SetObjective(py_trees.behaviour.Behaviour):
+    """Start transition ``spec``: write its SearchState to ``/proprio/search``.
+
+    The base point of each searched joint is its last commanded target
+    (``/proprio/commanded``) when the tree commanded it, else the measured
+    angle (``driver.read_joints()``), clipped to the joint limits.  A later
+    ``ReplayStored`` overwrites it with the replayed posture.
+
+    Lifecycle:
+
+    - ``setup(driver=...)``: keeps the driver.
+    - ``initialise()``: nothing.
+    - ``update()``: one tick. SUCCESS after writing the state; FAILURE
+      (``/proprio/abort`` kind "unknown_joint") when a searched joint has no
+      reported limits.
+    - ``terminate()``: nothing (no resources held).
+    """
+
+    def __init__(self, spec: TransitionSpec, name: str | None = None):
+        super().__init__(name=name or f"SetObjective {spec.name}")
+        self.spec = spec
+        self.blackboard = attach_client(self, read=(KEY_COMMANDED,), write=(KEY_SEARCH, KEY_ABORT))
+        self.driver: Driver | None = None
+
+    def setup(self, **kwargs: object) -> None:
+        self.driver = require(kwargs, "driver", self.name)
+
+    def update(self) -> Status:
+        assert self.driver is not None, "setup(driver=...) was not called"
+        limits = self.driver.joint_limits()
+        unknown = [j for j in self.spec.joints if j not in limits]
+        if unknown:
+            write_abort(
+                self.blackboard,
+                kind="unknown_joint",
+                reason=f"transition {self.spec.name!r} searches joints the robot does not have: "
+                f"{unknown}",
+                leaf=self.name,
+                transition=self.spec.name,
+                t=self.driver.now(),
+            )
+            return Status.FAILURE
+        commanded = read_optional(self.blackboard, KEY_COMMANDED, {})
+        missing = [j for j in self.spec.joints if j not in commanded]
+        measured = self.driver.read_joints() if missing else {}
+        raw = {j: commanded[j] if j in commanded else measured[j] for j in self.spec.joints}
+        base, _ = clamp_to_limits(raw, limits)
+        self.blackboard.set(
+            KEY_SEARCH,
+            SearchState(spec=self.spec, base_q=base, t_start=self.driver.now()),
+            overwrite=True,
+        )
+        self.feedback_message = f"q0 = {base}"
+        return Status.SUCCESS

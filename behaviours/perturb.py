@@ -1,0 +1,179 @@
+"""Perturb: move one searched joint to one side of the base point (a probe).
+
+The probe posture is the base point with joint j offset by
+``sign * min(perturbation_rad, max_step_rad)``, bounded by the step bound
+and clipped to the joint limits.  Clipping shortens the offset (the
+gradient then uses the offsets actually commanded); when the base point
+sits at the limit on this side, the offset vanishes, no move is made and
+the base measurement stands in for the probe: the difference for this
+joint becomes one-sided, which is recorded in ``SearchState.one_sided``.
+"""
+
+from __future__ import annotations
+
+import py_trees
+from py_trees.common import Status
+
+from behaviours.blackboard import (
+    KEY_ABORT,
+    KEY_COMMANDED,
+    KEY_SEARCH,
+    PendingCommand,
+    SearchState,
+    attach_client,
+    read_optional,
+    write_abort,
+)
+from behaviours.collaborators import require
+from behaviours.motion import FALLEN_REASON, MoveWatchdogError, PostureCommand
+from behaviours.safety import safe_targets
+from drivers.base import (
+    DEFAULT_MAX_SPEED_RAD_S,
+    DEFAULT_SETTLE_TIMEOUT_S,
+    Driver,
+    JointLimitError,
+)
+
+__all__ = ["MIN_PROBE_RAD", "Perturb"]
+
+#: A probe offset shorter than this (rad) is treated as "at the limit": no
+#: move, the base measurement is reused (one-sided difference).
+MIN_PROBE_RAD = 1e-4
+
+
+class Perturb(py_trees.behaviour.Behaviour):
+    """Probe joint ``joint`` on side ``sign`` (+1 or -1) of the base point.
+
+    Lifecycle:
+
+    - ``setup(driver=...)``: keeps the driver.
+    - ``initialise()``: reads ``/proprio/search``, computes the clamped probe
+      posture, records it as ``SearchState.pending`` for the next Measure,
+      and calls ``driver.begin_move`` (all searched joints: the others back
+      at their base values).  No move when the offset vanished at a limit.
+    - ``update()``: polls the move: RUNNING while it reports None; SUCCESS
+      when it settled or its settle timeout ran out (the timeout is recorded
+      in ``SearchState.timeouts``); FAILURE with ``/proprio/abort`` when the
+      robot fell, the driver refused the target, or the driver-time watchdog
+      fired.  SUCCESS at once when no move was needed.
+    - ``terminate(INVALID)``: cancels a move in progress (the robot holds).
+    """
+
+    def __init__(
+        self,
+        joint: str,
+        sign: int,
+        name: str | None = None,
+        *,
+        max_speed_rad_s: float = DEFAULT_MAX_SPEED_RAD_S,
+        timeout_s: float = DEFAULT_SETTLE_TIMEOUT_S,
+    ):
+        if sign not in (1, -1):
+            raise ValueError(f"sign must be +1 or -1, got {sign}")
+        super().__init__(name=name or f"Perturb {joint} {'+' if sign > 0 else '-'}")
+        self.joint, self.sign = joint, sign
+        self.max_speed_rad_s, self.timeout_s = max_speed_rad_s, timeout_s
+        self.blackboard = attach_client(self, write=(KEY_SEARCH, KEY_COMMANDED, KEY_ABORT))
+        self.driver: Driver | None = None
+        self._command: PostureCommand | None = None
+        self._error: tuple[str, str] | None = None
+
+    def setup(self, **kwargs: object) -> None:
+        self.driver = require(kwargs, "driver", self.name)
+
+    def initialise(self) -> None:
+        assert self.driver is not None, "setup(driver=...) was not called"
+        self._command, self._error = None, None
+        state: SearchState = self.blackboard.get(KEY_SEARCH)
+        spec = state.spec
+        if self.joint not in state.base_q:
+            self._error = ("internal", f"{self.joint} is not searched in {spec.name!r}")
+            return
+        h = min(spec.perturbation_rad, spec.max_step_rad)
+        wanted = dict(state.base_q)
+        wanted[self.joint] = state.base_q[self.joint] + self.sign * h
+        targets, clamped = safe_targets(
+            wanted, state.base_q, self.driver.joint_limits(), spec.max_step_rad
+        )
+        delta = targets[self.joint] - state.base_q[self.joint]
+        side = "+" if self.sign > 0 else "-"
+        reuse = abs(delta) < MIN_PROBE_RAD
+        if reuse:
+            targets = dict(state.base_q)
+            delta = 0.0
+            state.one_sided.append({"update": state.updates, "joint": self.joint, "side": side})
+        elif clamped:
+            state.clamped.append(
+                {"update": state.updates, "joint": self.joint, "side": side, "delta_rad": delta}
+            )
+        state.pending = PendingCommand(
+            kind="probe",
+            joint=self.joint,
+            sign=self.sign,
+            delta_rad=delta,
+            q=dict(targets),
+            reuse_base=reuse,
+        )
+        self.blackboard.set(KEY_SEARCH, state, overwrite=True)
+        if reuse:
+            self.feedback_message = f"{self.joint} at its limit on the {side} side: one-sided"
+            return
+        try:
+            self._command = PostureCommand(
+                self.driver,
+                targets,
+                max_speed_rad_s=self.max_speed_rad_s,
+                timeout_s=self.timeout_s,
+            )
+        except JointLimitError as e:
+            self._error = ("joint_limit", str(e))
+            return
+        commanded = dict(read_optional(self.blackboard, KEY_COMMANDED, {}))
+        commanded.update(targets)
+        self.blackboard.set(KEY_COMMANDED, commanded, overwrite=True)
+        self.feedback_message = f"{self.joint} {side}{abs(delta):.4f} rad"
+
+    def update(self) -> Status:
+        if self._error is not None:
+            return self._fail(*self._error)
+        if self._command is None:  # one-sided: nothing to move
+            return Status.SUCCESS
+        try:
+            report = self._command.poll()
+        except MoveWatchdogError as e:
+            return self._fail("watchdog", str(e))
+        if report is None:
+            return Status.RUNNING
+        if report.reason == FALLEN_REASON:
+            return self._fail("fallen", f"robot fell during probe {self.name}: {report}")
+        if not report.settled:
+            state: SearchState = self.blackboard.get(KEY_SEARCH)
+            state.timeouts.append(
+                {
+                    "update": state.updates,
+                    "label": self.name,
+                    "reason": report.reason,
+                    "max_joint_error_rad": report.max_joint_error_rad,
+                }
+            )
+            self.blackboard.set(KEY_SEARCH, state, overwrite=True)
+            self.feedback_message = f"settle timeout ({report.reason}), measuring anyway"
+        return Status.SUCCESS
+
+    def terminate(self, new_status: Status) -> None:
+        if self._command is not None and new_status == Status.INVALID:
+            self._command.cancel()
+        self._command = None
+
+    def _fail(self, kind: str, reason: str) -> Status:
+        state = read_optional(self.blackboard, KEY_SEARCH, None)
+        write_abort(
+            self.blackboard,
+            kind=kind,
+            reason=reason,
+            leaf=self.name,
+            transition=state.name if state is not None else None,
+            t=self.driver.now() if self.driver is not None else None,
+        )
+        self.feedback_message = f"{kind}: {reason}"
+        return Status.FAILURE

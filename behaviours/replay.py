@@ -1,0 +1,97 @@
+"""ReplayStored / MirrorStoredTrajectory: drive a stored solution again.
+
+"The other leg mirrors the stored configuration trajectories": the base
+points of a solved transition (its searched joints) are replayed one after
+another -- mirrored left/right with :mod:`behaviours.mirror` when asked --
+and the transition being started then refines from where the replay ended.
+``path="final"`` moves straight to the solved posture instead.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+from behaviours.blackboard import KEY_COMMANDED, KEY_SEARCH, SearchState, read_optional
+from behaviours.collaborators import require
+from behaviours.mirror import mirror_posture
+from behaviours.motion import WaypointMove
+from behaviours.store import StoredSolutionMissingError, TrajectoryStore
+from drivers.base import DEFAULT_MAX_SPEED_RAD_S, DEFAULT_SETTLE_TIMEOUT_S
+from tasks.plan import MirrorRule
+
+__all__ = ["MirrorStoredTrajectory", "ReplayPath", "ReplayStored"]
+
+ReplayPath = Literal["trajectory", "final"]
+
+
+class ReplayStored(WaypointMove):
+    """Move through the stored solution of transition ``source``.
+
+    Lifecycle (moves as :class:`~behaviours.motion.WaypointMove`):
+
+    - ``setup(driver=..., store=...)``: keeps the driver and the store.
+    - ``initialise()``: looks ``source`` up in the store (FAILURE, abort kind
+      "missing_posture", when absent), mirrors the waypoints when ``mirror``,
+      clips them to the limits, starts the first move.
+    - ``update()``: RUNNING while moving, SUCCESS at the end, FAILURE on a
+      fall; on arrival the current transition's base point (``base_q`` in
+      ``/proprio/search``) becomes the replayed posture.
+    - ``terminate(INVALID)``: cancels a move in progress.
+    """
+
+    def __init__(
+        self,
+        source: str,
+        *,
+        mirror: bool = False,
+        rule: MirrorRule | None = None,
+        path: ReplayPath = "trajectory",
+        name: str | None = None,
+        max_speed_rad_s: float = DEFAULT_MAX_SPEED_RAD_S,
+        timeout_s: float = DEFAULT_SETTLE_TIMEOUT_S,
+    ):
+        if path not in ("trajectory", "final"):
+            raise ValueError(f"path must be 'trajectory' or 'final', got {path!r}")
+        label = "MirrorStoredTrajectory" if mirror else "ReplayStored"
+        super().__init__(
+            name or f"{label} {source}", max_speed_rad_s=max_speed_rad_s, timeout_s=timeout_s
+        )
+        self.source, self.mirror, self.path = source, mirror, path
+        self.rule = rule if rule is not None else MirrorRule()
+        self.store: TrajectoryStore | None = None
+
+    def setup(self, **kwargs: Any) -> None:
+        super().setup(**kwargs)
+        self.store = require(kwargs, "store", self.name)
+
+    def waypoints(self) -> list[dict[str, float]]:
+        assert self.store is not None, "setup(store=...) was not called"
+        try:
+            sol = self.store.get(self.source)
+        except StoredSolutionMissingError as e:
+            raise LookupError(str(e.args[0])) from e
+        points = list(sol.trajectory) if self.path == "trajectory" else []
+        if not points or points[-1] != sol.final:
+            points.append(dict(sol.final))
+        if self.mirror:
+            points = [mirror_posture(p, self.rule) for p in points]
+        return points
+
+    def arrived(self) -> None:
+        state: SearchState | None = read_optional(self.blackboard, KEY_SEARCH, None)
+        if state is None:
+            return
+        commanded = read_optional(self.blackboard, KEY_COMMANDED, {})
+        for j in state.spec.joints:
+            if j in commanded:
+                state.base_q[j] = float(commanded[j])
+        self.blackboard.set(KEY_SEARCH, state, overwrite=True)
+
+
+class MirrorStoredTrajectory(ReplayStored):
+    """:class:`ReplayStored` with ``mirror=True``: the other leg follows the
+    stored trajectory with left and right swapped and roll/yaw negated."""
+
+    def __init__(self, source: str, **kwargs: Any):
+        kwargs["mirror"] = True
+        super().__init__(source, **kwargs)

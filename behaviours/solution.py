@@ -1,0 +1,130 @@
+"""StoreSolution: end a transition, persist its solution and report it."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import py_trees
+from py_trees.common import Status
+
+from behaviours.blackboard import (
+    KEY_ABORT,
+    KEY_COMMANDED,
+    KEY_RESULTS,
+    KEY_SEARCH,
+    SearchState,
+    TransitionResult,
+    attach_client,
+    read_optional,
+    write_abort,
+)
+from behaviours.collaborators import require
+from behaviours.convergence import REASON_COST_THRESHOLD
+from behaviours.cost import evaluate
+from behaviours.store import StoredSolution, TrajectoryStore
+from drivers.base import Driver
+
+__all__ = ["StoreSolution", "TransitionCallback", "summarise"]
+
+#: Called with each transition's result right after it is stored.
+TransitionCallback = Callable[[TransitionResult], None]
+
+
+def summarise(state: SearchState, t_end: float) -> TransitionResult:
+    """The :class:`TransitionResult` of a transition's search state."""
+    cop_mm = foot_mm = None
+    if state.base_measurement is not None:
+        b = evaluate(state.base_measurement, state.spec.objective)
+        cop_mm, foot_mm = b.cop_error_mm, b.foot_error_mm
+    nan = float("nan")
+    return TransitionResult(
+        name=state.name,
+        updates=state.updates,
+        searches=state.searches,
+        initial_cost=state.history[0] if state.history else nan,
+        final_cost=state.history[-1] if state.history else nan,
+        converged=state.converged,
+        reason=state.reason or "unfinished",
+        cop_error_mm=cop_mm,
+        foot_error_mm=foot_mm,
+        reached_threshold=state.reason == REASON_COST_THRESHOLD,
+        armijo_trials=state.armijo_trials,
+        one_sided=len(state.one_sided),
+        timeouts=len(state.timeouts),
+        duration_s=float(t_end - state.t_start),
+    )
+
+
+class StoreSolution(py_trees.behaviour.Behaviour):
+    """Store the transition's final posture and base-point trajectory.
+
+    Lifecycle:
+
+    - ``setup(driver=..., store=...)``: keeps the collaborators.
+    - ``initialise()``: nothing.
+    - ``update()``: one tick. Builds the result (:func:`summarise`), adds a
+      :class:`~behaviours.store.StoredSolution` to the store (which persists
+      it atomically), appends the result to ``/proprio/results``, calls
+      ``on_done(result)``; SUCCESS.  FAILURE (abort kind "store") when the
+      store cannot be written.
+    - ``terminate()``: nothing.
+    """
+
+    def __init__(
+        self,
+        transition: str,
+        *,
+        on_done: TransitionCallback | None = None,
+        name: str | None = None,
+    ):
+        super().__init__(name=name or f"StoreSolution {transition}")
+        self.transition = transition
+        self.on_done = on_done
+        self.blackboard = attach_client(
+            self, read=(KEY_SEARCH, KEY_COMMANDED), write=(KEY_RESULTS, KEY_ABORT)
+        )
+        self.driver: Driver | None = None
+        self.store: TrajectoryStore | None = None
+
+    def setup(self, **kwargs: Any) -> None:
+        self.driver = require(kwargs, "driver", self.name)
+        self.store = require(kwargs, "store", self.name)
+
+    def update(self) -> Status:
+        assert self.driver is not None and self.store is not None, "setup() was not called"
+        state: SearchState = self.blackboard.get(KEY_SEARCH)
+        if state.name != self.transition:
+            raise RuntimeError(f"{self.name}: the search on the blackboard is {state.name!r}")
+        result = summarise(state, self.driver.now())
+        posture = dict(read_optional(self.blackboard, KEY_COMMANDED, {}))
+        posture.update(state.base_q)
+        solution = StoredSolution(
+            name=state.name,
+            joints=tuple(state.spec.joints),
+            final=dict(state.base_q),
+            posture=posture,
+            trajectory=tuple(dict(p) for p in state.base_points),
+            result=result,
+        )
+        try:
+            self.store.add(solution)
+        except OSError as e:
+            write_abort(
+                self.blackboard,
+                kind="store",
+                reason=f"cannot write the trajectory store: {e}",
+                leaf=self.name,
+                transition=state.name,
+                t=self.driver.now(),
+            )
+            return Status.FAILURE
+        results = list(read_optional(self.blackboard, KEY_RESULTS, []))
+        results.append(result)
+        self.blackboard.set(KEY_RESULTS, results, overwrite=True)
+        if self.on_done is not None:
+            self.on_done(result)
+        self.feedback_message = (
+            f"{result.reason}: f {result.initial_cost:.4g} -> {result.final_cost:.4g}"
+        )
+        return Status.SUCCESS

@@ -1,0 +1,70 @@
+"""CheckConvergence: each stopping rule, their order, and what the leaf records."""
+
+from __future__ import annotations
+
+import pytest
+from fakes import FakeDriver, bb, reset_blackboard, roll_spec, start_search
+from py_trees.common import Status
+
+from behaviours.convergence import CheckConvergence, convergence_reason
+from tasks.plan import ConvergenceSpec
+
+SPEC = ConvergenceSpec(cost_threshold=0.01, min_improvement=1e-3, max_updates=5)
+
+
+@pytest.fixture(autouse=True)
+def _clean_blackboard():
+    reset_blackboard()
+    yield
+    reset_blackboard()
+
+
+@pytest.mark.parametrize(
+    "history, updates, reason",
+    [
+        ([1.0], 0, None),
+        ([1.0, 0.5], 1, None),
+        ([1.0, 0.009], 1, "cost_threshold"),
+        ([0.009], 0, "cost_threshold"),  # already there before any update
+        ([1.0, 0.5, 0.4995], 2, "min_improvement"),
+        ([1.0, 0.5, 0.5005], 2, "min_improvement"),  # a tiny increase also stalls
+        ([1.0, 0.8, 0.6, 0.4, 0.2, 0.1], 5, "max_updates"),
+        ([0.02, 0.0095], 5, "cost_threshold"),  # threshold wins over the budget
+        ([0.5, 0.5], 5, "min_improvement"),  # stall wins over the budget
+    ],
+)
+def test_rules(history, updates, reason):
+    assert convergence_reason(history, updates, SPEC) == reason
+
+
+def test_zero_update_budget_stops_at_once():
+    assert convergence_reason([1.0], 0, ConvergenceSpec(0.0, 0.0, 0)) == "max_updates"
+
+
+def check(history, updates, spec):
+    d = FakeDriver()
+    state = start_search(d, spec)
+    state.history, state.updates = list(history), updates
+    leaf = CheckConvergence()
+    leaf.tick_once()
+    return leaf.status, bb("search")
+
+
+def test_leaf_fails_while_no_rule_holds():
+    status, state = check([1.0, 0.5], 1, roll_spec(cost_threshold=0.01))
+    assert status == Status.FAILURE and state.reason is None and not state.converged
+
+
+@pytest.mark.parametrize(
+    "history, updates, reason, converged",
+    [
+        ([1.0, 0.0005], 1, "cost_threshold", True),
+        ([1.0, 0.5, 0.5], 2, "min_improvement", True),
+        ([1.0, 0.9, 0.8], 2, "max_updates", False),
+    ],
+)
+def test_leaf_records_reason_and_converged(history, updates, reason, converged):
+    spec = roll_spec(cost_threshold=1e-3, min_improvement=1e-6, max_updates=2)
+    status, state = check(history, updates, spec)
+    assert status == Status.SUCCESS
+    assert (state.reason, state.converged) == (reason, converged)

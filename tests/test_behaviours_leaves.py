@@ -1,0 +1,200 @@
+"""SetObjective, MoveToPosture, ReplayStored / MirrorStoredTrajectory, StoreSolution."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from fakes import (
+    NAO_LEG_LIMITS,
+    FakeDriver,
+    FakeSensor,
+    bb,
+    reset_blackboard,
+    roll_model,
+    roll_spec,
+    start_search,
+    tick_statuses,
+)
+from py_trees.common import Status
+
+from behaviours.blackboard import KEY_COMMANDED, attach_client
+from behaviours.collaborators import MissingCollaboratorError
+from behaviours.measure import Measure
+from behaviours.motion import MoveToPosture
+from behaviours.objective import SetObjective
+from behaviours.replay import MirrorStoredTrajectory, ReplayStored
+from behaviours.solution import StoreSolution
+from behaviours.store import TRAJECTORY_FILE, StoredSolution, TrajectoryStore
+
+R, F, S = Status.RUNNING, Status.FAILURE, Status.SUCCESS
+
+
+@pytest.fixture(autouse=True)
+def _clean_blackboard():
+    reset_blackboard()
+    yield
+    reset_blackboard()
+
+
+# --- SetObjective -----------------------------------------------------------
+
+
+def test_base_point_is_the_measured_posture_when_nothing_was_commanded():
+    d = FakeDriver(initial={"LHipRoll": 0.12, "RAnkleRoll": -0.05})
+    state = start_search(d, roll_spec())
+    assert state.base_q == {
+        "LHipRoll": 0.12,
+        "RHipRoll": 0.0,
+        "LAnkleRoll": 0.0,
+        "RAnkleRoll": -0.05,
+    }
+    assert state.history == [] and state.searches == 0 and state.updates == 0
+
+
+def test_base_point_prefers_the_last_command():
+    d = FakeDriver(initial={"LHipRoll": 0.12})
+    start_search(d, roll_spec())
+    writer = attach_client(MoveToPosture("w", {}), write=(KEY_COMMANDED,))
+    writer.set(KEY_COMMANDED, {"LHipRoll": 0.1})
+    leaf = SetObjective(roll_spec(name="next"))
+    leaf.setup(driver=d)
+    leaf.tick_once()
+    assert bb("search").base_q["LHipRoll"] == 0.1 and bb("search").name == "next"
+
+
+def test_unknown_joint_fails():
+    d = FakeDriver()
+    leaf = SetObjective(roll_spec(joints=("LHipRoll", "TailWag")))
+    leaf.setup(driver=d)
+    leaf.tick_once()
+    assert (
+        leaf.status == F and bb("abort").kind == "unknown_joint" and "TailWag" in bb("abort").reason
+    )
+
+
+def test_setup_without_a_driver_names_what_is_missing():
+    with pytest.raises(MissingCollaboratorError, match="driver"):
+        SetObjective(roll_spec()).setup(sensor=object())
+
+
+# --- MoveToPosture ----------------------------------------------------------
+
+
+def test_move_to_posture_moves_clips_and_records_the_command():
+    d = FakeDriver(polls_per_move=1)
+    leaf = MoveToPosture("Start", {"LKneePitch": 3.0, "LHipPitch": -0.4})
+    leaf.setup(driver=d)
+    assert tick_statuses(leaf, 5) == [R, S]
+    assert d.commands == [{"LKneePitch": NAO_LEG_LIMITS["LKneePitch"][1], "LHipPitch": -0.4}]
+    assert leaf.clamped == ("LKneePitch",)
+    assert bb("commanded")["LHipPitch"] == -0.4
+
+
+def test_move_to_posture_fails_on_a_fall():
+    d = FakeDriver(move_script=[(0, "fallen")])
+    leaf = MoveToPosture("Start", {"LHipPitch": -0.4})
+    leaf.setup(driver=d)
+    assert tick_statuses(leaf, 5) == [F]
+    assert bb("abort").kind == "fallen"
+
+
+# --- ReplayStored -----------------------------------------------------------
+
+
+def stored() -> TrajectoryStore:
+    return TrajectoryStore.from_solutions(
+        [
+            StoredSolution(
+                name="a->b",
+                joints=("LHipRoll", "RHipRoll", "RKneePitch"),
+                final={"LHipRoll": -0.2, "RHipRoll": -0.25, "RKneePitch": 2.115},
+                posture={"LHipRoll": -0.2, "RHipRoll": -0.25, "RKneePitch": 2.115},
+                trajectory=(
+                    {"LHipRoll": 0.0, "RHipRoll": 0.0, "RKneePitch": 2.0},
+                    {"LHipRoll": -0.1, "RHipRoll": -0.15, "RKneePitch": 2.1},
+                    {"LHipRoll": -0.2, "RHipRoll": -0.25, "RKneePitch": 2.115},
+                ),
+            )
+        ]
+    )
+
+
+def test_mirrored_replay_follows_the_stored_trajectory_on_the_other_side():
+    d = FakeDriver(polls_per_move=1)
+    start_search(d, roll_spec(name="e->f"))
+    leaf = MirrorStoredTrajectory("a->b")
+    leaf.setup(driver=d, store=stored())
+    statuses = tick_statuses(leaf, 20)
+    assert statuses == [R] * 5 + [S]  # 3 moves of 1 poll each; each settle starts the next
+    lknee_max = NAO_LEG_LIMITS["LKneePitch"][1]
+    assert d.commands == [
+        {"RHipRoll": 0.0, "LHipRoll": 0.0, "LKneePitch": 2.0},
+        {"RHipRoll": 0.1, "LHipRoll": 0.15, "LKneePitch": 2.1},
+        {"RHipRoll": 0.2, "LHipRoll": 0.25, "LKneePitch": lknee_max},  # 2.115 clipped
+    ]
+    base = bb("search").base_q
+    assert base["LHipRoll"] == 0.25 and base["RHipRoll"] == 0.2
+    assert base["LAnkleRoll"] == 0.0  # not part of the replay
+
+
+def test_replay_final_only_and_unmirrored():
+    d = FakeDriver(polls_per_move=0)
+    start_search(d, roll_spec(name="x"))
+    leaf = ReplayStored("a->b", path="final")
+    leaf.setup(driver=d, store=stored())
+    assert tick_statuses(leaf, 5) == [S]
+    assert d.commands == [{"LHipRoll": -0.2, "RHipRoll": -0.25, "RKneePitch": 2.115}]
+
+
+def test_replay_of_an_unknown_transition_fails():
+    d = FakeDriver()
+    start_search(d, roll_spec())
+    leaf = ReplayStored("nope")
+    leaf.setup(driver=d, store=stored())
+    assert tick_statuses(leaf, 3) == [F]
+    assert bb("abort").kind == "missing_posture" and "nope" in bb("abort").reason
+    assert d.commands == []
+
+
+# --- StoreSolution ----------------------------------------------------------
+
+
+def test_store_solution_persists_reports_and_calls_back(tmp_path):
+    d = FakeDriver(polls_per_move=0, initial={"LKneePitch": 0.4})
+    s = FakeSensor(d, roll_model())
+    spec = roll_spec()
+    start_search(d, spec)
+    writer = attach_client(MoveToPosture("w", {}), write=(KEY_COMMANDED,))
+    writer.set(KEY_COMMANDED, {"LKneePitch": 0.4, "LHipRoll": 0.0})
+    m = Measure("base")
+    m.setup(driver=d, sensor=s)
+    m.tick_once()
+    state = bb("search")
+    state.reason, state.converged = "min_improvement", True
+    seen = []
+    store = TrajectoryStore(tmp_path)
+    leaf = StoreSolution("a->b", on_done=seen.append)
+    leaf.setup(driver=d, store=store)
+    leaf.tick_once()
+    assert leaf.status == S
+    (result,) = bb("results")
+    assert seen == [result]
+    assert result.name == "a->b" and result.reason == "min_improvement" and result.converged
+    assert result.searches == 1 and result.initial_cost == result.final_cost == state.history[0]
+    assert result.cop_error_mm == pytest.approx(40.0)
+    on_disk = json.loads((tmp_path / TRAJECTORY_FILE).read_text())["solutions"][0]
+    assert on_disk["final"] == state.base_q
+    assert on_disk["posture"]["LKneePitch"] == 0.4  # the full commanded posture
+    assert on_disk["result"]["reason"] == "min_improvement"
+
+
+def test_store_write_error_fails_the_leaf(tmp_path):
+    d = FakeDriver()
+    start_search(d, roll_spec())
+    blocker = tmp_path / "not_a_dir"
+    blocker.write_text("")
+    leaf = StoreSolution("a->b")
+    leaf.setup(driver=d, store=TrajectoryStore(blocker / "sub"))
+    leaf.tick_once()
+    assert leaf.status == F and bb("abort").kind == "store"
