@@ -11,7 +11,7 @@ left:
     - {name: rear_left,   position_m: [-0.075,  0.043], a_n_per_v: 10.0, b_n: -0.2}
     - {name: rear_right,  position_m: [-0.075, -0.043], a_n_per_v: 10.0, b_n: -0.2}
   outline_m: [[-0.085, -0.050], [0.085, -0.050], [0.085, 0.050], [-0.085, 0.050]]
-  tag: {id: 1, size_m: 0.040, position_m: [0.125, 0.0, 0.012], rpy_rad: [0.0, 0.0, 0.0]}
+  tag: {id: 1, size_m: 0.060, position_m: [0.125, 0.0, 0.018], rpy_rad: [0.0, 0.0, 0.0]}
 right:
   cells:
     - {name: front_left,  position_m: [ 0.075,  0.043], a_n_per_v: 10.0, b_n: -0.2}
@@ -19,7 +19,7 @@ right:
     - {name: rear_left,   position_m: [-0.075,  0.043], a_n_per_v: 10.0, b_n: -0.2}
     - {name: rear_right,  position_m: [-0.075, -0.043], a_n_per_v: 10.0, b_n: -0.2}
   outline_m: [[-0.085, -0.050], [0.085, -0.050], [0.085, 0.050], [-0.085, 0.050]]
-  tag: {id: 2, size_m: 0.040, position_m: [0.125, 0.0, 0.012], rpy_rad: [0.0, 0.0, 0.0]}
+  tag: {id: 2, size_m: 0.060, position_m: [0.125, 0.0, 0.018], rpy_rad: [0.0, 0.0, 0.0]}
 world_tag: {id: 0, size_m: 0.080, position_m: [0.0, 0.0, 0.0], rpy_rad: [0.0, 0.0, 0.0]}
 camera:
   width_px: 1280

@@ -1,0 +1,322 @@
+"""Vision: tag detection and poses on synthetic images with exactly known geometry."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from synthetic_tags import look_at, render_rig, shoe_pose
+
+from sensing.measurement import SensingError, TagNotSeenError
+from sensing.rig import RigLayout, default_rig
+from sensing.transforms import (
+    euler_zyx_from_matrix,
+    invert,
+    matrix_from_euler_zyx,
+    pose_matrix,
+    pose_vector,
+    rot_z,
+    transform_points,
+)
+from sensing.vision import (
+    APRILTAG_CORNER_OFFSET_PX,
+    DEFAULT_CORNER_REFINEMENT,
+    detect_tags,
+    floating_base,
+    foot_poses,
+    pose_in_base,
+    refine_corners_edges,
+    tag_object_points,
+    tag_pose,
+    to_gray,
+)
+
+#: Shoe tag edge (m) the tests pin: the brief's small 0.04 m tags are the
+#: hard case, whatever the shipped rig file uses.
+SHOE_TAG_SIZE_M = 0.04
+
+
+def _rig_with_shoe_tags(size_m: float) -> RigLayout:
+    rig = default_rig()
+    shoes = {
+        side: rig.shoe(side).model_copy(
+            update={"tag": rig.shoe(side).tag.model_copy(update={"size_m": size_m})}
+        )
+        for side in ("left", "right")
+    }
+    return rig.model_copy(update=shoes)
+
+
+RIG = _rig_with_shoe_tags(SHOE_TAG_SIZE_M)
+K = RIG.camera.matrix()
+
+#: Shoe poses: flat double support, and one foot lifted and tilted; the "sim"
+#: ones sit where the simulated rig puts the robot relative to its world tag.
+FEET = {
+    "flat": {"left": shoe_pose(0.20, 0.05), "right": shoe_pose(0.20, -0.05)},
+    "lifted": {
+        "left": shoe_pose(0.25, 0.06, 0.03, (3.0, -4.0, 5.0)),
+        "right": shoe_pose(0.19, -0.05, 0.0, (0.0, 0.0, -3.0)),
+    },
+    "sim_flat": {"left": shoe_pose(-0.22, -0.15), "right": shoe_pose(-0.22, -0.25)},
+    "sim_lifted": {
+        "left": shoe_pose(-0.16, -0.14, 0.025, (-3.0, 4.0, 3.0)),
+        "right": shoe_pose(-0.22, -0.25, 0.0, (0.0, 0.0, 2.0)),
+    },
+}
+#: (camera eye, camera target, feet): cameras 0.45-0.8 m from the tags,
+#: looking down ~35-55 degrees; "sim" mimics the simulated rig's camera.
+SCENES = {
+    f"{cam}/{feet}": (eye, target, feet)
+    for cam, (eye, target, feet_names) in {
+        "front": ((0.60, 0.00, 0.42), (0.16, 0.0, 0.0), ("flat", "lifted")),
+        "front_left": ((0.55, 0.15, 0.45), (0.16, 0.0, 0.0), ("flat", "lifted")),
+        "front_right_low": ((0.50, -0.15, 0.35), (0.16, 0.03, 0.0), ("flat", "lifted")),
+        "behind": ((-0.30, 0.10, 0.45), (0.20, 0.0, 0.0), ("flat", "lifted")),
+        "sim": ((0.56, -0.14, 0.50), (0.04, -0.13, 0.0), ("sim_flat", "sim_lifted")),
+    }.items()
+    for feet in feet_names
+}
+#: Realistic image imperfections: lens blur (px) and sensor noise (grey levels).
+IMAGING = {"blur_sigma_px": 0.7, "noise_sigma": 2.0}
+DEGRADED_IMAGING = {"blur_sigma_px": 1.2, "noise_sigma": 4.0}
+#: Every tag corner lies at least this far inside the image (px) in every scene.
+IN_VIEW_MARGIN_PX = 10.0
+
+POSITION_TOL_M = 1.0e-3
+ANGLE_TOL_DEG = 0.5
+
+
+def _scene(name: str, seed: int = 0, **kw):
+    eye, target, feet = SCENES[name]
+    T_world_cam = look_at(eye, target)
+    image = render_rig(RIG, FEET[feet], T_world_cam, seed=seed, **{**IMAGING, **kw})
+    return image, T_world_cam, FEET[feet]
+
+
+def _true_corners(T_world_cam: np.ndarray, size_m: float, T_world_tag: np.ndarray) -> np.ndarray:
+    pts = transform_points(invert(T_world_cam) @ T_world_tag, tag_object_points(size_m))
+    return (pts[:, :2] / pts[:, 2:]) @ np.diag([K[0, 0], K[1, 1]]) + K[:2, 2]
+
+
+def _pose_error(T_true: np.ndarray, T_est: np.ndarray) -> tuple[float, float]:
+    """(position error m, rotation angle error deg)."""
+    d = invert(T_true) @ T_est
+    cos = np.clip((np.trace(d[:3, :3]) - 1.0) / 2.0, -1.0, 1.0)
+    return float(np.linalg.norm(T_est[:3, 3] - T_true[:3, 3])), float(np.degrees(np.arccos(cos)))
+
+
+def _rig_tags(feet):
+    """(mount, T_world_tag) of the three rig tags for shoe poses ``feet``."""
+    yield RIG.world_tag, RIG.world_tag.matrix()
+    for side, T_world_shoe in feet.items():
+        mount = RIG.shoe(side).tag
+        yield mount, T_world_shoe @ mount.matrix()
+
+
+@pytest.fixture(scope="module")
+def scenes():
+    out = {}
+    for i, name in enumerate(SCENES):
+        image, T_world_cam, feet = out[name] = _scene(name, seed=i)
+        for mount, T_world_tag in _rig_tags(feet):  # the scenes themselves must be sound
+            uv = _true_corners(T_world_cam, mount.size_m, T_world_tag)
+            size = np.array(image.shape[1::-1]) - 1
+            assert np.all((uv > IN_VIEW_MARGIN_PX) & (uv < size - IN_VIEW_MARGIN_PX)), name
+    return out
+
+
+def _corner_errors(scenes, refinement: str) -> np.ndarray:
+    """Signed (n, 2) corner errors (px) of every rig tag in every scene."""
+    errs = []
+    for image, T_world_cam, feet in scenes.values():
+        tags = detect_tags(image, refinement)  # type: ignore[arg-type]
+        for mount, T_world_tag in _rig_tags(feet):
+            assert mount.id in tags, f"{refinement} missed tag {mount.id}"
+            errs.append(tags[mount.id] - _true_corners(T_world_cam, mount.size_m, T_world_tag))
+    return np.vstack(errs)
+
+
+# --- tag poses -----------------------------------------------------------------
+
+
+def test_tag_object_points_follow_opencv_ippe_square_order():
+    L = 0.04
+    np.testing.assert_allclose(
+        tag_object_points(L),
+        [[-0.02, 0.02, 0], [0.02, 0.02, 0], [0.02, -0.02, 0], [-0.02, -0.02, 0]],
+    )
+
+
+def test_tag_pose_recovers_exact_pose_from_exact_corners():
+    T_cam_tag = pose_matrix(np.array([0.03, -0.02, 0.5]), np.radians([150.0, 10.0, 25.0]))
+    pts = transform_points(T_cam_tag, tag_object_points(0.04))
+    corners = (pts[:, :2] / pts[:, 2:]) @ np.diag([K[0, 0], K[1, 1]]) + K[:2, 2]
+    for refine in (False, True):
+        T = tag_pose(corners, 0.04, K, np.zeros(5), refine=refine)
+        np.testing.assert_allclose(T, T_cam_tag, atol=1e-8)
+
+
+def test_tag_pose_rejects_bad_input():
+    with pytest.raises(ValueError, match=r"corners must have shape \(4, 2\)"):
+        tag_pose(np.zeros((3, 2)), 0.04, K)
+    with pytest.raises(ValueError, match="tag size must be positive"):
+        tag_pose(np.zeros((4, 2)), 0.0, K)
+    with pytest.raises(ValueError, match="3x3"):
+        tag_pose(np.zeros((4, 2)), 0.04, np.eye(4))
+
+
+# --- detection -------------------------------------------------------------------
+
+
+def test_detect_tags_finds_the_three_rig_tags(scenes):
+    image = scenes["front/flat"][0]
+    tags = detect_tags(image)
+    assert set(tags) == set(RIG.tag_ids().values())
+    assert all(c.shape == (4, 2) for c in tags.values())
+
+
+def test_detect_tags_on_empty_image_and_grayscale_input():
+    assert detect_tags(np.full((480, 640, 3), 128, np.uint8)) == {}
+    assert to_gray(np.zeros((4, 5), np.uint8)).shape == (4, 5)
+    assert to_gray(np.zeros((4, 5, 3), np.uint8)).shape == (4, 5)
+    with pytest.raises(ValueError, match="uint8"):
+        to_gray(np.zeros((4, 5, 3), np.float32))
+    with pytest.raises(ValueError, match="RGB"):
+        to_gray(np.zeros((4, 5, 4), np.uint8))
+    with pytest.raises(ValueError, match="unknown corner refinement"):
+        detect_tags(np.zeros((4, 5), np.uint8), "magic")  # type: ignore[arg-type]
+
+
+def test_apriltag_refinement_offset_is_corrected(scenes):
+    """Guards APRILTAG_CORNER_OFFSET_PX: corrected corners must be unbiased."""
+    err = _corner_errors(scenes, "apriltag")
+    assert np.all(np.abs(err.mean(axis=0)) < 0.1), (err.mean(axis=0), APRILTAG_CORNER_OFFSET_PX)
+
+
+def test_default_refinement_is_the_most_accurate(scenes):
+    """The default must beat OpenCV's refinements on corner accuracy (re-check on updates)."""
+    mean_err = {
+        method: float(np.linalg.norm(_corner_errors(scenes, method), axis=1).mean())
+        for method in ("edges", "subpix", "apriltag")
+    }
+    assert min(mean_err, key=mean_err.get) == DEFAULT_CORNER_REFINEMENT, mean_err
+    assert mean_err[DEFAULT_CORNER_REFINEMENT] < 0.05, mean_err
+
+
+def test_edge_refinement_recovers_perturbed_corners_and_falls_back_safely(scenes):
+    image, T_world_cam, _ = scenes["front/flat"]
+    truth = _true_corners(T_world_cam, RIG.world_tag.size_m, RIG.world_tag.matrix())
+    offsets = np.random.default_rng(3).uniform(-0.6, 0.6, (4, 2))
+    refined = refine_corners_edges(to_gray(image), truth + offsets)
+    assert np.linalg.norm(refined - truth, axis=1).max() < 0.05
+    # nothing to fit on a blank image: the input comes back unchanged
+    blank = np.full(image.shape[:2], 120, np.uint8)
+    np.testing.assert_array_equal(refine_corners_edges(blank, truth + offsets), truth + offsets)
+
+
+# --- shoe poses --------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("scene", list(SCENES))
+def test_foot_poses_recover_shoes_within_1mm_half_degree(scenes, scene):
+    image, T_world_cam, truth = scenes[scene]
+    obs = foot_poses(image, RIG)
+    assert obs.tags_detected == (0, 1, 2)
+    np.testing.assert_allclose(obs.T_cam_world, invert(T_world_cam), atol=1e-3)
+    for side in ("left", "right"):
+        dp, da = _pose_error(truth[side], obs.feet_world[side])
+        assert dp < POSITION_TOL_M, f"{side}: {dp * 1e3:.2f} mm"
+        assert da < ANGLE_TOL_DEG, f"{side}: {da:.2f} deg"
+    assert max(obs.reprojection_px.values()) < 0.2
+
+
+@pytest.mark.parametrize("scene", ["front/lifted", "sim/sim_flat", "sim/sim_lifted"])
+def test_foot_poses_survive_degraded_images(scene):
+    """Out-of-focus (1.2 px blur), noisy (4 grey levels) frames still meet the tolerance."""
+    image, _, truth = _scene(scene, seed=7, **DEGRADED_IMAGING)
+    obs = foot_poses(image, RIG)
+    for side in ("left", "right"):
+        dp, da = _pose_error(truth[side], obs.feet_world[side])
+        assert dp < POSITION_TOL_M and da < ANGLE_TOL_DEG, (side, dp, da)
+
+
+def test_foot_poses_with_the_shipped_rig_file():
+    rig = default_rig()
+    eye, target, feet_name = SCENES["sim/sim_lifted"]
+    feet = FEET[feet_name]
+    image = render_rig(rig, feet, look_at(eye, target), **IMAGING)
+    obs = foot_poses(image, rig)
+    for side in ("left", "right"):
+        dp, da = _pose_error(feet[side], obs.feet_world[side])
+        assert dp < POSITION_TOL_M and da < ANGLE_TOL_DEG
+
+
+def test_foot_poses_use_the_tag_mounts():
+    """A world tag mounted off the world origin still yields world-frame shoe poses."""
+    M = pose_matrix(np.array([-0.05, 0.02, 0.0]), np.radians([0.0, 0.0, 20.0]))
+    rig = RIG.model_copy(
+        update={
+            "world_tag": RIG.world_tag.model_copy(
+                update={"position_m": (-0.05, 0.02, 0.0), "rpy_rad": (0.0, 0.0, np.radians(20))}
+            )
+        }
+    )
+    eye, target, _ = SCENES["front/lifted"]
+    T_world_cam = look_at(eye, target)
+    feet = FEET["lifted"]
+    image = render_rig(rig, feet, T_world_cam, T_world_worldtag=M, **IMAGING)
+    obs = foot_poses(image, rig)
+    for side in ("left", "right"):
+        dp, da = _pose_error(feet[side], obs.feet_world[side])
+        assert dp < POSITION_TOL_M and da < ANGLE_TOL_DEG
+
+
+@pytest.mark.parametrize("missing", ["world", "left", "right"])
+def test_missing_tag_raises_naming_it(missing):
+    eye, target, _ = SCENES["front/flat"]
+    image = render_rig(RIG, FEET["flat"], look_at(eye, target), omit=(missing,))
+    with pytest.raises(TagNotSeenError) as info:
+        foot_poses(image, RIG)
+    err = info.value
+    assert isinstance(err, SensingError)
+    assert err.tag == missing and err.tag_id == RIG.tag_ids()[missing]
+    assert set(err.detected) == set(RIG.tag_ids().values()) - {err.tag_id}
+    assert missing in str(err) and "detected ids" in str(err)
+
+
+# --- frames (Eqs. 3-6) ----------------------------------------------------------------
+
+
+def test_euler_zyx_round_trips():
+    rng = np.random.default_rng(1)
+    for _ in range(200):
+        rpy = rng.uniform([-np.pi, -np.pi / 2 + 1e-3, -np.pi], [np.pi, np.pi / 2 - 1e-3, np.pi])
+        R = matrix_from_euler_zyx(*rpy)
+        np.testing.assert_allclose(euler_zyx_from_matrix(R), rpy, atol=1e-9)
+        T = pose_matrix(rng.normal(size=3), rpy)
+        np.testing.assert_allclose(pose_vector(T), np.concatenate([T[:3, 3], rpy]), atol=1e-9)
+        np.testing.assert_allclose(invert(T) @ T, np.eye(4), atol=1e-12)
+
+
+def test_floating_base_removes_roll_and_pitch_keeps_yaw_and_origin():
+    T = pose_matrix(np.array([0.2, -0.05, 0.01]), np.array([0.1, -0.2, 0.7]))
+    B = floating_base(T)
+    np.testing.assert_allclose(B[:3, 3], T[:3, 3])
+    np.testing.assert_allclose(B[:3, :3], rot_z(0.7), atol=1e-12)
+    np.testing.assert_allclose(pose_vector(B)[3:], [0.0, 0.0, 0.7], atol=1e-12)
+    np.testing.assert_allclose(B[2, :3], [0.0, 0.0, 1.0], atol=1e-12)  # z stays vertical
+    with pytest.raises(ValueError, match="4x4"):
+        floating_base(np.eye(3))
+
+
+def test_pose_in_base_hand_example():
+    # base at (1, 2, 0) yawed 90 deg: world +x is base -y, world +y is base +x
+    base = pose_matrix(np.array([1.0, 2.0, 0.0]), np.array([0.0, 0.0, np.pi / 2]))
+    shoe = pose_matrix(np.array([1.1, 2.3, 0.04]), np.array([0.05, 0.0, np.pi / 2 + 0.1]))
+    np.testing.assert_allclose(
+        pose_in_base(base, shoe), [0.3, -0.1, 0.04, 0.05, 0.0, 0.1], atol=1e-12
+    )
+    # the support foot itself, tilted: only its roll and pitch remain in its own base
+    support = pose_matrix(np.array([0.2, 0.0, 0.0]), np.array([0.03, -0.02, 0.4]))
+    p = pose_in_base(floating_base(support), support)
+    np.testing.assert_allclose(p, [0.0, 0.0, 0.0, 0.03, -0.02, 0.0], atol=1e-12)
