@@ -37,6 +37,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import get_args
 
 import py_trees
 
@@ -53,7 +54,14 @@ from behaviours.solution import StoreSolution, TransitionCallback
 from behaviours.store import TrajectoryStore
 from behaviours.update import Update
 from drivers.base import DEFAULT_MAX_SPEED_RAD_S, DEFAULT_SETTLE_TIMEOUT_S
-from tasks.plan import CalibrationSpec, MirrorRule, Plan, PlanStep, TransitionSpec
+from tasks.plan import (
+    CalibrationSpec,
+    MirrorRule,
+    OptimizerKind,
+    Plan,
+    PlanStep,
+    TransitionSpec,
+)
 
 __all__ = [
     "CalibrationFactory",
@@ -105,7 +113,7 @@ def _validate(spec: TransitionSpec) -> None:
         problems.append(f"perturbation_rad must be > 0, got {spec.perturbation_rad}")
     if not spec.max_step_rad > 0.0:
         problems.append(f"max_step_rad must be > 0, got {spec.max_step_rad}")
-    if spec.optimizer.kind not in ("gradient_descent", "armijo"):
+    if spec.optimizer.kind not in get_args(OptimizerKind):
         problems.append(f"unknown optimizer {spec.optimizer.kind!r}")
     if not spec.optimizer.step > 0.0:
         problems.append(f"optimizer step must be > 0, got {spec.optimizer.step}")
@@ -138,7 +146,7 @@ def build_transition(
             update_seq.add_child(Perturb(j, sign, **opts.moves()))
             update_seq.add_child(Measure("probe", name=f"Measure {j} {mark}", **opts.checks()))
     update_seq.add_child(Update(**opts.moves(), **opts.checks()))
-    if spec.optimizer.kind == "gradient_descent":
+    if spec.optimizer.kind != "armijo":  # Armijo's accepted trial is the new base point
         update_seq.add_child(Measure("base", name="Measure f(q_k)", **opts.checks()))
 
     # memory=False: the stopping rules are re-checked on every tick, so the

@@ -21,6 +21,11 @@ Optimizers (``TransitionSpec.optimizer``):
   returns to q, f(q) is recorded again and the next convergence check stops
   on ``min_improvement`` (a repeated cost differs by 0).
 
+- ``levenberg_marquardt``: J_j = (r(q + d+ e_j) - r(q - d- e_j)) / (d+ + d-)
+  from the residual vectors of the same probes (no extra search), and
+  d = -(J^T J + lambda diag(J^T J))^-1 J^T r(q).  lambda adapts between
+  updates (x4 after f rose, /3 after it fell), kept in ``SearchState.lm_lambda``.
+
 Every step is scaled so that no joint moves more than ``max_step_rad``
 (keeping the descent direction) and then clipped to the joint limits.
 """
@@ -45,6 +50,7 @@ from behaviours.blackboard import (
     write_abort,
 )
 from behaviours.collaborators import SearchLogger, Sensor, require
+from behaviours.cost import evaluate
 from behaviours.measure import MeasureError, take_measurement
 from behaviours.motion import FALLEN_REASON, MoveWatchdogError, PostureCommand
 from behaviours.safety import FALL_TILT_RAD, MIN_SUPPORT_LOAD_N, safe_targets
@@ -61,8 +67,16 @@ __all__ = [
     "Update",
     "armijo_sufficient_decrease",
     "central_difference_gradient",
+    "central_difference_jacobian",
     "descent_step",
+    "levenberg_marquardt_step",
 ]
+
+#: Levenberg-Marquardt damping bounds and adaptation factors.
+LM_LAMBDA_MIN, LM_LAMBDA_MAX = 1e-4, 1e4
+LM_RAISE, LM_LOWER = 4.0, 3.0
+#: A joint this close to a limit (rad) counts as at the limit for the LM step.
+LIMIT_MARGIN_RAD = 1e-3
 
 #: Probe spans (d+ + d-) below this (rad) give no derivative: g_j = 0.
 MIN_DIFFERENCE_SPAN_RAD = 1e-9
@@ -86,6 +100,41 @@ def central_difference_gradient(probes: Sequence[Probe], joints: Sequence[str]) 
         span = p.delta_rad - m.delta_rad
         g[i] = 0.0 if span < MIN_DIFFERENCE_SPAN_RAD else (p.cost - m.cost) / span
     return g
+
+
+def _probe_pair(probes: Sequence[Probe], joint: str) -> tuple[Probe, Probe]:
+    plus = [p for p in probes if p.kind == "probe" and p.joint == joint and p.sign > 0]
+    minus = [p for p in probes if p.kind == "probe" and p.joint == joint and p.sign < 0]
+    if not plus or not minus:
+        raise GradientError(
+            f"joint {joint}: need a + and a - probe, have {len(plus)} + and {len(minus)} -"
+        )
+    return plus[-1], minus[-1]
+
+
+def central_difference_jacobian(probes: Sequence[Probe], joints: Sequence[str]) -> np.ndarray:
+    """J (len(r) x n) of the weighted residual from one + and one - probe per joint."""
+    cols = []
+    for j in joints:
+        p, m = _probe_pair(probes, j)
+        span = p.delta_rad - m.delta_rad
+        diff = np.asarray(p.residual, dtype=float) - np.asarray(m.residual, dtype=float)
+        cols.append(np.zeros_like(diff) if span < MIN_DIFFERENCE_SPAN_RAD else diff / span)
+    return np.column_stack(cols)
+
+
+def levenberg_marquardt_step(J: np.ndarray, r: np.ndarray, lam: float) -> np.ndarray:
+    """d solving (J^T J + lam diag(J^T J)) d = -J^T r (Marquardt's scaling).
+
+    The diagonal is floored at a small fraction of its largest entry so that a
+    joint the objective does not see gets a tiny step rather than a singular
+    system.
+    """
+    JtJ = J.T @ J
+    diag = np.diag(JtJ).copy()
+    floor = 1e-6 * max(float(diag.max()) if diag.size else 0.0, 1e-12)
+    A = JtJ + lam * np.diag(np.maximum(diag, floor))
+    return -np.linalg.solve(A, J.T @ np.asarray(r, dtype=float))
 
 
 def descent_step(gradient: np.ndarray, step: float, max_step_rad: float) -> np.ndarray:
@@ -166,7 +215,10 @@ class Update(py_trees.behaviour.Behaviour):
             self._error = ("internal", str(e))
             return
         state.gradients.append(dict(zip(spec.joints, self._gradient.tolist(), strict=True)))
-        self._d0 = descent_step(self._gradient, spec.optimizer.step, spec.max_step_rad)
+        if spec.optimizer.kind == "levenberg_marquardt":
+            self._d0 = self._lm_displacement(state)
+        else:
+            self._d0 = descent_step(self._gradient, spec.optimizer.step, spec.max_step_rad)
         self._t = 1.0
         if spec.optimizer.kind == "armijo":
             if self.sensor is None:
@@ -218,6 +270,43 @@ class Update(py_trees.behaviour.Behaviour):
         self._command = None
 
     # --- helpers ---------------------------------------------------------
+    def _lm_displacement(self, state: SearchState) -> np.ndarray:
+        """The damped Gauss-Newton step at the base point, within the step bound."""
+        spec = state.spec
+        J = central_difference_jacobian(state.probes, spec.joints)
+        if state.base_measurement is not None:
+            r = evaluate(state.base_measurement, spec.objective).residual
+        else:  # the midpoint of the probes stands in for r(q)
+            r = np.mean([np.asarray(p.residual) for p in state.probes if p.kind == "probe"], 0)
+        lam = state.lm_lambda if state.lm_lambda is not None else spec.optimizer.lm_damping
+        if state.lm_lambda is not None and len(state.history) >= 2:
+            rose = state.history[-1] > state.history[-2]
+            lam = lam * LM_RAISE if rose else lam / LM_LOWER
+        state.lm_lambda = float(np.clip(lam, LM_LAMBDA_MIN, LM_LAMBDA_MAX))
+        d = levenberg_marquardt_step(J, r, state.lm_lambda)
+        # Projected step: a joint at a limit whose step points further out is
+        # dropped and the others re-solved, so clipping never bends the step.
+        assert self.driver is not None
+        limits = self.driver.joint_limits()
+        q = state.base_vector()
+        free = np.ones(len(spec.joints), dtype=bool)
+        for _ in range(len(spec.joints)):
+            blocked = [
+                i for i, j in enumerate(spec.joints)
+                if free[i] and ((d[i] > 0 and q[i] >= limits[j].upper_rad - LIMIT_MARGIN_RAD)
+                                or (d[i] < 0 and q[i] <= limits[j].lower_rad + LIMIT_MARGIN_RAD))
+            ]
+            if not blocked:
+                break
+            free[blocked] = False
+            d = np.zeros(len(spec.joints))
+            if free.any():
+                d[free] = levenberg_marquardt_step(J[:, free], r, state.lm_lambda)
+        biggest = float(np.max(np.abs(d))) if d.size else 0.0
+        if biggest > spec.max_step_rad > 0.0:
+            d *= spec.max_step_rad / biggest
+        return d
+
     def _state(self) -> SearchState:
         return self.blackboard.get(KEY_SEARCH)
 

@@ -25,7 +25,7 @@ __all__ = [
     "TransitionSpec",
 ]
 
-OptimizerKind = Literal["gradient_descent", "armijo"]
+OptimizerKind = Literal["gradient_descent", "armijo", "levenberg_marquardt"]
 
 
 @dataclass(frozen=True)
@@ -51,6 +51,12 @@ class OptimizerSpec:
 
     Armijo: start at ``step``, shrink by ``armijo_shrink`` until
     f(q - t g) <= f(q) - ``armijo_c`` * t * |g|^2, at most ``armijo_max_trials``.
+
+    Levenberg-Marquardt: the same probes give a finite-difference Jacobian J
+    of the weighted residual r (f = 1/2 r.r); the step solves
+    (J^T J + lambda diag(J^T J)) d = -J^T r.  lambda starts at ``lm_damping``
+    and adapts: x4 after an update that raised f, /3 after one that lowered it.
+    ``step`` is unused by it.
     """
 
     kind: OptimizerKind = "gradient_descent"
@@ -58,6 +64,7 @@ class OptimizerSpec:
     armijo_c: float = 1e-4
     armijo_shrink: float = 0.5
     armijo_max_trials: int = 4
+    lm_damping: float = 0.01
 
 
 @dataclass(frozen=True)

@@ -88,6 +88,7 @@ BUILTIN_SETTINGS: dict[str, Any] = {
         "armijo_c": 1.0e-4,
         "armijo_shrink": 0.5,
         "armijo_max_trials": 4,
+        "lm_damping": 0.01,
     },
     "convergence": {"cost_threshold": 0.01, "min_improvement": 1.0e-4, "max_updates": 30},
 }
@@ -252,8 +253,10 @@ class Weights(_Strict):
 class OptimizerSettings(_Strict):
     """The update rule q <- q - eta * grad f."""
 
-    kind: Literal["gradient_descent", "armijo"] | None = Field(
-        default=None, description="fixed-step gradient descent, or Armijo backtracking"
+    kind: Literal["gradient_descent", "armijo", "levenberg_marquardt"] | None = Field(
+        default=None,
+        description="fixed-step gradient descent (the paper), Armijo backtracking, or "
+        "Levenberg-Marquardt on the measured residual vector (same probes, fewer updates)",
     )
     step: Positive | None = Field(
         default=None, description="eta, rad^2 per cost unit (the initial step for Armijo)"
@@ -262,6 +265,9 @@ class OptimizerSettings(_Strict):
     armijo_shrink: UnitOpen | None = Field(default=None, description="Armijo step factor")
     armijo_max_trials: Count | None = Field(
         default=None, description="Armijo: at most this many step sizes per update"
+    )
+    lm_damping: Positive | None = Field(
+        default=None, description="Levenberg-Marquardt: initial damping lambda (relative)"
     )
 
 
