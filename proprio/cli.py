@@ -1,0 +1,122 @@
+"""``proprio``: the command line.
+
+Every command defaults to the embedded simulator (``--driver sim``), so a
+user without a robot gets the whole method.  Errors a user can fix (a bad task
+file, an unknown driver option, a missing tag) print one clear line and exit
+with status 2; they never show a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+__all__ = ["main", "parse_driver_options"]
+
+EXIT_USAGE = 2
+
+
+class CliError(Exception):
+    """A user-fixable problem; printed as one line, exit status 2."""
+
+
+def parse_driver_options(items: Sequence[str] | None) -> dict[str, str]:
+    """``["seed=3", "payload_kg=0.3"]`` -> ``{"seed": "3", "payload_kg": "0.3"}``."""
+    options: dict[str, str] = {}
+    for item in items or ():
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            raise CliError(f"--driver-opt {item!r}: expected KEY=VALUE")
+        options[key.strip()] = value.strip()
+    return options
+
+
+def _add_driver_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--driver", default="sim", help="driver name: sim (default) or nao")
+    p.add_argument(
+        "--driver-opt",
+        action="append",
+        metavar="KEY=VALUE",
+        help="driver/world option, repeatable (see `proprio drivers`)",
+    )
+    p.add_argument("--url", help="robot address for --driver nao (tcp://HOST:9559 or tcps://...)")
+    p.add_argument("--calibration", type=Path, help="shoe calibration file (JSON) to use")
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="proprio",
+        description="Model-free, learning-free humanoid movement control (CoP + foot objectives).",
+    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = sub.add_parser("probe", help="one snapshot of everything the controller can see")
+    _add_driver_args(p)
+    p.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    p.add_argument("--image", type=Path, help="save the camera frame with detections (PNG)")
+    p.add_argument("--base", choices=("left", "right"), default="right", help="floating base foot")
+
+    p = sub.add_parser("run", help="run a task file (walk, shift CoP, calibrate) on a driver")
+    p.add_argument("task", help="task file path or shipped task name (see `proprio tasks`)")
+    _add_driver_args(p)
+    p.add_argument("--out", type=Path, required=True, help="output directory")
+    p.add_argument("--resume", type=Path, help="continue a stopped run from its directory")
+    p.add_argument("--video", type=Path, help="record the simulated run to this MP4")
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
+
+    p = sub.add_parser("validate", help="check task files without moving a robot")
+    p.add_argument("files", nargs="+", help="task files")
+    p.add_argument("--rig", type=Path, help="rig layout YAML (default: the simulated rig)")
+
+    sub.add_parser("schema", help="print the task-file JSON Schema (for editor completion)")
+
+    p = sub.add_parser("show", help="print the behaviour tree a task file builds")
+    p.add_argument("task")
+    p.add_argument("--dot", action="store_true", help="Graphviz dot instead of ASCII")
+
+    p = sub.add_parser("plot", help="draw the figures of a run directory (PNG)")
+    p.add_argument("run_dir", type=Path)
+
+    sub.add_parser("tasks", help="list the shipped task files")
+
+    p = sub.add_parser("drivers", help="list drivers and their options")
+    p.add_argument("name", nargs="?", help="show one driver's options")
+
+    p = sub.add_parser("render", help="render a picture of the simulated rig (PNG)")
+    p.add_argument("out", type=Path)
+    p.add_argument("--driver-opt", action="append", metavar="KEY=VALUE")
+
+    p = sub.add_parser("naoqi-emulator", help="serve ALMotion/ALMemory backed by the simulator")
+    p.add_argument("--listen", default="tcp://127.0.0.1:9559")
+    p.add_argument("--driver-opt", action="append", metavar="KEY=VALUE")
+    return parser
+
+
+def _dispatch(args: argparse.Namespace) -> int:
+    from proprio import commands
+
+    handler = getattr(commands, "cmd_" + args.command.replace("-", "_"))
+    return int(handler(args) or 0)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    from proprio.errors import user_errors
+
+    try:
+        return _dispatch(args)
+    except CliError as exc:
+        print(f"proprio: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except user_errors() as exc:
+        print(f"proprio {args.command}: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print("proprio: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

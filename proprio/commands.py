@@ -1,0 +1,197 @@
+"""One function per ``proprio`` subcommand (``cmd_<name>``), called by :mod:`proprio.cli`."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from proprio.cli import CliError, parse_driver_options
+
+__all__ = [
+    "cmd_drivers",
+    "cmd_naoqi_emulator",
+    "cmd_plot",
+    "cmd_probe",
+    "cmd_render",
+    "cmd_run",
+    "cmd_schema",
+    "cmd_show",
+    "cmd_tasks",
+    "cmd_validate",
+]
+
+
+def open_driver(name: str, options: dict[str, str], url: str | None = None) -> Any:
+    """Build a driver; ``--url`` is passed to drivers that take one."""
+    from drivers.registry import make_driver
+
+    if url is not None:
+        if name == "sim":
+            raise CliError("--url is for --driver nao; the simulator needs no address")
+        options = {**options, "url": url}
+    return make_driver(name, options)
+
+
+def _calibration_for(rig: Any, path: Path | None) -> np.ndarray:
+    if path is None:
+        return rig.nominal_calibration()
+    from sensing.calibration import load_calibration
+
+    return load_calibration(path)
+
+
+def _fmt(v: Any, nd: int = 4) -> str:
+    if v is None:
+        return "undefined"
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_fmt(x, nd) for x in v) + "]"
+    if isinstance(v, float):
+        return f"{v:.{nd}f}"
+    return str(v)
+
+
+def cmd_probe(args: argparse.Namespace) -> int:
+    """Print one snapshot: joints, cells, GRF, CoP, tags, feet (and sim ground truth)."""
+    from proprio.probe import probe_snapshot
+
+    driver = open_driver(args.driver, parse_driver_options(args.driver_opt), args.url)
+    try:
+        calibration = _calibration_for(driver.rig(), args.calibration)
+        snap = probe_snapshot(driver, calibration, base_side=args.base, image_path=args.image)
+    finally:
+        driver.close()
+    if args.json:
+        json.dump(snap, sys.stdout, indent=2)
+        print()
+        return 0
+    print(f"driver: {args.driver}")
+    print("joints (rad):")
+    for name, q in snap["joints"].items():
+        print(f"  {name:16s} {q:+.4f}")
+    print("load cells:    raw (V)   force (N)")
+    for i, (s, f) in enumerate(zip(snap["load_cells"]["raw"], snap["load_cells"]["force_n"],
+                                   strict=True)):
+        print(f"  cell {i} ({'LR'[i // 4]})  {s:8.4f}  {f:8.3f}")
+    print(f"GRF: {_fmt(snap['grf_n'], 3)} N    CoP (m, world tag): {_fmt(snap['cop_m'])}")
+    if snap.get("cop_undefined_reason"):
+        print(f"  CoP undefined: {snap['cop_undefined_reason']}")
+    print(f"tags detected: {snap['tags_detected']}")
+    for side in ("left", "right"):
+        print(f"{side:5s} foot [x y z roll pitch yaw]: {_fmt(snap['feet'].get(side))}")
+    gt = snap.get("ground_truth")
+    if gt:
+        print("ground truth (simulator):")
+        print(f"  GRF {_fmt(gt['grf_n'], 3)} N   CoP {_fmt(gt['cop_m'])}")
+        for side in ("left", "right"):
+            print(f"  {side:5s} foot {_fmt(gt['feet'][side])}")
+    return 0
+
+
+def cmd_validate(args: argparse.Namespace) -> int:
+    """Validate task files against the joint names and the rig, without a robot."""
+    from drivers.nao_joints import NAO_JOINT_LIMITS
+    from sensing.rig import default_rig, load_rig
+    from tasks.loader import TaskError, validate_file
+
+    rig = load_rig(args.rig) if args.rig else default_rig()
+    failed = 0
+    for f in args.files:
+        try:
+            plan = validate_file(
+                Path(f),
+                joint_names=tuple(NAO_JOINT_LIMITS),
+                joint_limits=NAO_JOINT_LIMITS,
+                rig=rig,
+            )
+        except TaskError as exc:
+            failed += 1
+            print(f"FAIL {exc}")
+            continue
+        print(f"ok   {f}: {len(plan.transitions)} transitions, "
+              f"planned distance {plan.planned_distance_m:.3f} m")
+    return 2 if failed else 0
+
+
+def cmd_schema(args: argparse.Namespace) -> int:
+    from tasks.loader import json_schema
+
+    json.dump(json_schema(), sys.stdout, indent=2)
+    print()
+    return 0
+
+
+def cmd_tasks(args: argparse.Namespace) -> int:
+    from tasks.registry import shipped_tasks
+
+    for name, path in sorted(shipped_tasks().items()):
+        print(f"{name:24s} {path}")
+    return 0
+
+
+def cmd_drivers(args: argparse.Namespace) -> int:
+    from drivers.registry import DRIVERS, driver_options_help
+
+    names = [args.name] if args.name else sorted(DRIVERS)
+    for name in names:
+        if name not in DRIVERS:
+            raise CliError(f"unknown driver {name!r}; known drivers: {', '.join(sorted(DRIVERS))}")
+        print(f"{name}: {DRIVERS[name][2]}")
+        if args.name:
+            print(driver_options_help(name))
+    return 0
+
+
+def cmd_render(args: argparse.Namespace) -> int:
+    driver = open_driver("sim", parse_driver_options(args.driver_opt))
+    try:
+        driver.render_overview(args.out)
+    finally:
+        driver.close()
+    print(f"wrote {args.out}")
+    return 0
+
+
+def cmd_show(args: argparse.Namespace) -> int:
+    from proprio.runner import plan_for_display
+
+    from behaviours.display import ascii_tree, dot_tree
+
+    plan = plan_for_display(args.task)
+    print(dot_tree(plan) if args.dot else ascii_tree(plan))
+    return 0
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from proprio.runner import run_task
+
+    summary = run_task(
+        args.task,
+        driver_name=args.driver,
+        driver_options=parse_driver_options(args.driver_opt),
+        url=args.url,
+        out_dir=args.out,
+        resume_dir=args.resume,
+        calibration_path=args.calibration,
+        video_path=args.video,
+        quiet=args.quiet,
+    )
+    return 0 if summary.get("completed") else 1
+
+
+def cmd_plot(args: argparse.Namespace) -> int:
+    from proprio.plotting import plot_run
+
+    for path in plot_run(args.run_dir):
+        print(f"wrote {path}")
+    return 0
+
+
+def cmd_naoqi_emulator(args: argparse.Namespace) -> int:
+    from drivers.nao.emulator import serve
+
+    return serve(args.listen, parse_driver_options(args.driver_opt))

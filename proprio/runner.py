@@ -1,0 +1,285 @@
+"""``proprio run``: a task file, a driver, a tree, and what is left on disk.
+
+The order of a run is what keeps a robot and its results safe:
+
+1. load the task file (structure errors: nothing has moved);
+2. open the driver with the task's driver defaults under the user's options;
+3. measure once, standing still, for the parameters the task measures at
+   start (e.g. the foot spacing), then resolve and validate the plan
+   (value errors, e.g. a CoP target outside the support polygon: still
+   nothing has moved);
+4. build the tree, tick it to the end, printing progress;
+5. whatever happens (success, a fall, Ctrl-C, a lost robot), hold the robot,
+   keep ``trajectory.json`` (written after every solved transition) and write
+   ``summary.json`` saying where and why the run stopped.
+
+Run directory: ``summary.json``, ``trajectory.json`` (solved postures, for
+``--resume``), ``searches.jsonl`` (one row per search: joints, measurement,
+cost), ``plan.json`` (the resolved targets, for plots).
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import sys
+import time
+from collections.abc import Mapping
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any, TextIO
+
+import numpy as np
+import py_trees
+from py_trees.common import Status
+
+from behaviours import (
+    SearchState,
+    build_tree,
+    run_until_done,
+    snapshot,
+)
+from behaviours.blackboard import KEY_SEARCH, absolute_key
+from behaviours.store import SearchLog, TrajectoryStore, write_json_atomic
+from tasks.loader import load_task, required_measurements, resolve
+from tasks.plan import Plan
+from tasks.registry import find_task
+
+__all__ = ["RunError", "measure_start_parameters", "plan_for_display", "run_task"]
+
+SUMMARY_FILE = "summary.json"
+PLAN_FILE = "plan.json"
+SEARCH_LOG_FILE = "searches.jsonl"
+TRAJECTORY_FILE = "trajectory.json"
+
+
+class RunError(RuntimeError):
+    """A run cannot start or continue as asked (the message says why and what to do)."""
+
+
+def plan_for_display(task: str) -> Plan:
+    """The plan of a task with nominal measured values (for ``proprio show``)."""
+    from drivers.nao_joints import NAO_JOINT_LIMITS
+    from sensing.rig import default_rig
+
+    return resolve(load_task(find_task(task)), measured=None,
+                   joint_names=tuple(NAO_JOINT_LIMITS), joint_limits=NAO_JOINT_LIMITS,
+                   rig=default_rig())
+
+
+def measure_start_parameters(sensor: Any, quantities: frozenset[str]) -> dict[str, float]:
+    """Measure, standing still, the quantities a task asks for at start.
+
+    ``foot_spacing`` is the lateral distance between the shoe centres in the
+    right foot's floating base; ``half_foot_spacing`` is half of it.
+    """
+    if not quantities:
+        return {}
+    m = sensor.measure("right")
+    spacing = float(abs(m.feet_base["left"][1]))
+    return {"foot_spacing": spacing, "half_foot_spacing": spacing / 2.0}
+
+
+def _feet_midpoint(sensor: Any) -> np.ndarray:
+    m = sensor.measure("right")
+    return 0.5 * (m.feet_world["left"][:3, 3] + m.feet_world["right"][:3, 3])
+
+
+def _plan_dict(plan: Plan) -> dict[str, Any]:
+    return {
+        "name": plan.name,
+        "source": plan.source,
+        "parameters": dict(plan.parameters),
+        "planned_distance_m": plan.planned_distance_m,
+        "transitions": [asdict(t) for t in plan.transitions],
+    }
+
+
+class _Progress:
+    """One line per update: transition, update, cost, searches so far."""
+
+    def __init__(self, stream: TextIO | None, searches_before: int):
+        self.stream = stream
+        self.done_searches = searches_before
+        self._last: tuple[str, int] | None = None
+        self.t0 = time.perf_counter()
+
+    def transition_done(self, result: Any) -> None:
+        self.done_searches += result.searches
+        if self.stream:
+            flag = "converged" if result.converged else "stopped"
+            print(
+                f"  {result.name}: {flag} ({result.reason}) after {result.updates} updates, "
+                f"{result.searches} searches, cost {result.initial_cost:.4g} -> "
+                f"{result.final_cost:.4g}, CoP error {result.cop_error_mm:.1f} mm, "
+                f"foot error {result.foot_error_mm:.1f} mm",
+                file=self.stream,
+                flush=True,
+            )
+
+    def tick(self, tree: py_trees.trees.BehaviourTree) -> None:
+        if not self.stream:
+            return
+        state = py_trees.blackboard.Blackboard.storage.get(absolute_key(KEY_SEARCH))
+        if not isinstance(state, SearchState) or not state.history:
+            return
+        key = (state.name, len(state.history))
+        if key == self._last:
+            return
+        self._last = key
+        print(
+            f"[{time.perf_counter() - self.t0:7.1f}s] {state.name:22s} update {state.updates:3d}"
+            f"  cost {state.history[-1]:10.4g}  searches {state.searches:4d}"
+            f"  (total {self.done_searches + state.searches})",
+            file=self.stream,
+            flush=True,
+        )
+
+
+def _prepare_out_dir(out_dir: Path, resume_dir: Path | None) -> TrajectoryStore:
+    out_dir.mkdir(parents=True, exist_ok=True)
+    if resume_dir is None:
+        if (out_dir / TRAJECTORY_FILE).exists():
+            raise RunError(
+                f"{out_dir} already holds a run ({TRAJECTORY_FILE}); continue it with "
+                f"--resume {out_dir}, or choose another --out (nothing was overwritten)"
+            )
+        return TrajectoryStore.load(out_dir, missing_ok=True)
+    src = resume_dir / TRAJECTORY_FILE
+    if not src.exists():
+        raise RunError(f"--resume {resume_dir}: no {TRAJECTORY_FILE} there to continue from")
+    if resume_dir.resolve() != out_dir.resolve():
+        shutil.copy2(src, out_dir / TRAJECTORY_FILE)
+    return TrajectoryStore.load(out_dir)
+
+
+def run_task(
+    task: str,
+    *,
+    driver_name: str = "sim",
+    driver_options: Mapping[str, str] | None = None,
+    url: str | None = None,
+    out_dir: Path,
+    resume_dir: Path | None = None,
+    calibration_path: Path | None = None,
+    video_path: Path | None = None,
+    quiet: bool = False,
+    stream: TextIO | None = None,
+) -> dict[str, Any]:
+    """Run ``task`` and return the summary (also written to ``out_dir/summary.json``)."""
+    from proprio.commands import _calibration_for, open_driver
+    from sensing.sensor import RigSensor
+
+    wall0 = time.perf_counter()
+    out = None if quiet else (stream or sys.stdout)
+    path = find_task(task)
+    loaded = load_task(path)
+    # A first resolve with nominal values: catches value errors before the
+    # driver opens, and yields the task's driver defaults (includes merged).
+    from drivers.nao_joints import NAO_JOINT_LIMITS
+    from sensing.rig import default_rig
+
+    nominal = resolve(loaded, measured=None, joint_names=tuple(NAO_JOINT_LIMITS),
+                      joint_limits=None, rig=default_rig())
+    task_options = {k: str(v) for k, v in nominal.driver_options.get(driver_name, {}).items()}
+    options = {**task_options, **dict(driver_options or {})}
+    store = _prepare_out_dir(Path(out_dir), resume_dir)
+
+    driver = open_driver(driver_name, {k: str(v) for k, v in options.items()}, url)
+    status = Status.INVALID
+    interrupted = False
+    summary: dict[str, Any] = {}
+    try:
+        if video_path is not None:
+            if not hasattr(driver, "record_video"):
+                raise RunError(f"--video needs the simulator; driver {driver_name!r} cannot film")
+            driver.record_video(video_path)
+        rig = driver.rig()
+        sensor = RigSensor(driver, rig, calibration=_calibration_for(rig, calibration_path))
+        measured = measure_start_parameters(sensor, required_measurements(loaded))
+        limits = driver.joint_limits()
+        plan = resolve(loaded, measured=measured, joint_names=driver.joint_names(),
+                       joint_limits=limits, rig=rig)
+        write_json_atomic(Path(out_dir) / PLAN_FILE, _plan_dict(plan))
+        start_mid = _feet_midpoint(sensor)
+        if out:
+            print(f"proprio run {plan.name} on {driver_name}: {len(plan.transitions)} transitions,"
+                  f" planned distance {plan.planned_distance_m:.3f} m -> {out_dir}", file=out)
+        progress = _Progress(out, sum(r.searches for r in store.results()))
+        tree = build_tree(plan, resume=store if len(store) else None,
+                          on_transition_done=progress.transition_done)
+        with SearchLog(Path(out_dir) / SEARCH_LOG_FILE) as log:
+            tree.setup(driver=driver, sensor=sensor, store=store, logger=log)
+            try:
+                status = run_until_done(tree, post_tick=progress.tick)
+            except KeyboardInterrupt:
+                interrupted = True
+                tree.interrupt()
+        summary = _summary(plan, driver_name, options, store, status, interrupted,
+                           sensor, start_mid, wall0)
+    finally:
+        try:
+            if not summary:
+                summary = {"task": str(path), "driver": driver_name, "completed": False,
+                           "abort": {"kind": "error", "reason": str(sys.exc_info()[1])},
+                           **snapshot(), "wall_s": time.perf_counter() - wall0}
+            write_json_atomic(Path(out_dir) / SUMMARY_FILE, summary)
+        finally:
+            driver.close()
+    if out:
+        _print_summary(summary, out)
+    return summary
+
+
+def _summary(plan: Plan, driver_name: str, options: Mapping[str, str], store: TrajectoryStore,
+             status: Status, interrupted: bool, sensor: Any, start_mid: np.ndarray,
+             wall0: float) -> dict[str, Any]:
+    snap = snapshot()
+    results = [r.to_dict() for r in store.results()]
+    done = {r["name"] for r in results}
+    abort = snap["abort"]
+    if interrupted:
+        abort = {"kind": "interrupted", "reason": "stopped by the user (Ctrl-C)"}
+    fell = bool(abort and abort.get("kind") == "fallen")
+    distance = None
+    if not fell:
+        try:
+            end_mid = _feet_midpoint(sensor)
+            distance = float(np.linalg.norm((end_mid - start_mid)[:2]))
+        except Exception as exc:  # noqa: BLE001 - the summary must still be written
+            distance = None
+            abort = abort or {"kind": "sensing", "reason": f"final measurement failed: {exc}"}
+    steps = sum(1 for t in plan.transitions if t.planned_advance_m > 0 and t.name in done)
+    return {
+        "task": plan.name,
+        "source": plan.source,
+        "driver": driver_name,
+        "driver_options": dict(options),
+        "completed": status == Status.SUCCESS and not interrupted,
+        "transitions": results,
+        "total_searches": int(sum(r["searches"] for r in results)),
+        "steps_completed": steps,
+        "steps_planned": sum(1 for t in plan.transitions if t.planned_advance_m > 0),
+        "fell": fell,
+        "distance_m": distance,
+        "planned_distance_m": plan.planned_distance_m,
+        "abort": abort,
+        "current": snap["current"] if status != Status.SUCCESS else None,
+        "wall_s": time.perf_counter() - wall0,
+    }
+
+
+def _print_summary(summary: Mapping[str, Any], out: TextIO) -> None:
+    if summary.get("completed"):
+        d = summary.get("distance_m")
+        print(f"done: {len(summary.get('transitions', []))} transitions, "
+              f"{summary.get('total_searches')} searches, {summary.get('steps_completed')} steps, "
+              f"distance {d if d is None else round(d, 4)} m "
+              f"(planned {summary.get('planned_distance_m', 0):.3f}), "
+              f"{summary.get('wall_s', 0):.0f} s", file=out)
+    else:
+        abort = summary.get("abort") or {}
+        where = (summary.get("current") or {}).get("name") or abort.get("transition") or "?"
+        print(f"stopped in {where}: {abort.get('kind')}: {abort.get('reason')}. What was solved "
+              f"is kept; continue with --resume.", file=out)
+    json.dumps(summary)  # the summary must stay JSON-able

@@ -1,0 +1,89 @@
+"""The model-free boundary: only drivers/ may touch MuJoCo or a robot model.
+
+Two checks, because either alone can be fooled: a static scan of every import
+statement in the controller packages, and a fresh interpreter that imports the
+controller packages (and the CLI module) and must end with no ``mujoco`` in
+``sys.modules``.
+"""
+
+from __future__ import annotations
+
+import ast
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+CONTROLLER_PACKAGES = ("behaviours", "sensing", "tasks")
+FORBIDDEN_MODULES = ("mujoco", "drivers.sim", "drivers.nao")
+#: Files a controller package may not read: the simulated robot's facts.
+FORBIDDEN_TEXT = ("nao_v6.md", "MjModel", "mjcf")
+
+
+def _python_files(package: str) -> list[Path]:
+    return sorted((ROOT / package).rglob("*.py"))
+
+
+def _imported_modules(path: Path) -> list[str]:
+    tree = ast.parse(path.read_text(), filename=str(path))
+    names: list[str] = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            names += [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom) and node.module:
+            names.append(node.module)
+        elif isinstance(node, ast.Call) and getattr(node.func, "attr", "") == "import_module":
+            if node.args and isinstance(node.args[0], ast.Constant):
+                names.append(str(node.args[0].value))
+    return names
+
+
+@pytest.mark.parametrize("package", CONTROLLER_PACKAGES)
+def test_controller_packages_never_import_the_simulator(package: str) -> None:
+    files = _python_files(package)
+    assert files, f"{package}/ has no Python files: the scan would pass vacuously"
+    offenders = [
+        f"{path.relative_to(ROOT)} imports {mod}"
+        for path in files
+        for mod in _imported_modules(path)
+        if any(mod == bad or mod.startswith(bad + ".") for bad in FORBIDDEN_MODULES)
+    ]
+    assert not offenders, "model-free boundary crossed:\n" + "\n".join(offenders)
+
+
+@pytest.mark.parametrize("package", CONTROLLER_PACKAGES)
+def test_controller_packages_never_read_the_robot_model(package: str) -> None:
+    offenders = [
+        f"{path.relative_to(ROOT)} mentions {word!r}"
+        for path in _python_files(package)
+        for word in FORBIDDEN_TEXT
+        if word in path.read_text()
+    ]
+    assert not offenders, "\n".join(offenders)
+
+
+def test_importing_the_controller_loads_no_mujoco() -> None:
+    code = (
+        "import sys, importlib, pkgutil\n"
+        "for pkg in ('behaviours', 'sensing', 'tasks', 'drivers', 'drivers.registry',"
+        " 'proprio.cli'):\n"
+        "    m = importlib.import_module(pkg)\n"
+        "    for info in pkgutil.walk_packages(getattr(m, '__path__', []), pkg + '.'):\n"
+        "        if not info.name.startswith(('drivers.sim', 'drivers.nao')):\n"
+        "            importlib.import_module(info.name)\n"
+        "bad = [n for n in sys.modules if n == 'mujoco' or n.startswith('mujoco.')]\n"
+        "print(','.join(bad))\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True
+    )
+    assert out.stdout.strip() == "", f"mujoco loaded by the controller: {out.stdout}"
+
+
+def test_the_scan_catches_a_violation(tmp_path: Path) -> None:
+    """Guard against a scan that cannot fail."""
+    bad = tmp_path / "leak.py"
+    bad.write_text("import numpy\nfrom mujoco import MjModel\n")
+    assert "mujoco" in _imported_modules(bad)
