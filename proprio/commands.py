@@ -157,9 +157,8 @@ def cmd_render(args: argparse.Namespace) -> int:
 
 
 def cmd_show(args: argparse.Namespace) -> int:
-    from proprio.runner import plan_for_display
-
     from behaviours.display import ascii_tree, dot_tree
+    from proprio.runner import plan_for_display
 
     plan = plan_for_display(args.task)
     print(dot_tree(plan) if args.dot else ascii_tree(plan))

@@ -3,6 +3,10 @@
 # measured on the bench: cell positions from the shoe drawing, tag sizes with
 # a calliper, camera intrinsics from a checkerboard calibration.
 # Units: metres, radians, pixels; f = a*S + b with a in N/V, b in N.
+# Shoe tags: 60 mm markers (75 mm with their white margin) on a bracket in
+# front of the toes, 18 mm above the bench so a toe-down tilt of ~9 deg still
+# clears it; the size keeps foot poses within ~0.6 mm (median) even with
+# OpenCV's plain cornerSubPix corners at the ~0.7 m camera distance.
 name: sim_nao_v6
 left:
   cells:

@@ -1,0 +1,800 @@
+"""SimDriver: a MuJoCo NAO V6 standing on force-sensing shoes, seen by one camera.
+
+It implements :class:`drivers.base.Driver` exactly as a robot on a bench
+would: joint angles in, quasi-static posture commands out, raw load-cell
+volts, camera frames, torso tilt, and driver time (simulated seconds).  The
+physical truth a controller must never see (contact forces, true shoe poses,
+true calibration) is only reachable through :meth:`SimDriver.simulator_ground_truth`,
+which tests and benchmarks call.
+
+Timing model (why it looks like this): NAOqi runs a 50 Hz motion cycle and a
+joint command reaches the motors about three cycles later, so commands here
+are interpolated at bounded speed once per :data:`CONTROL_PERIOD_S` and pass a
+:data:`COMMAND_DELAY_CYCLES`-deep delay line before reaching the servos.  A
+load-cell read takes one sample period of driver time (so successive reads are
+independent samples of a physical signal, as on hardware).
+
+Settling: after the interpolated command has come out of the delay line, a
+move is "settled" once, over SETTLE_WINDOW_S, every joint speed stays below
+SETTLE_VELOCITY_RAD_S and every cell force within SETTLE_FORCE_BAND_N (far
+below the default reading noise); "timeout" after ``timeout_s``; "fallen" as
+soon as the torso tilts beyond FALL_TILT_RAD or sinks below
+FALL_HEIGHT_FRACTION of its StandInit height.
+
+``SimDriver.model`` / ``.data`` are the raw MuJoCo structures, public for
+tests and tools inside ``drivers/`` only; the controller never sees a driver
+beyond the :class:`drivers.base.Driver` protocol.
+"""
+
+from __future__ import annotations
+
+# (drivers/sim/__init__.py has already chosen MUJOCO_GL=egl before this import)
+import os
+from collections import deque
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from types import MappingProxyType
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from drivers.base import (
+    DEFAULT_MAX_SPEED_RAD_S,
+    DEFAULT_SETTLE_TIMEOUT_S,
+    CameraFrame,
+    DriverError,
+    DriverOptionError,
+    ImuSample,
+    JointLimit,
+    JointLimitError,
+    LoadCellSample,
+    SettleReport,
+)
+from drivers.sim.model import (
+    CONTROL_PERIOD_S,
+    JOINTS,
+    RIG_CAMERA_NAME,
+    STAND_INIT,
+    SimModelSpec,
+    build_mjcf,
+    world_tag_pose_mj,
+)
+from drivers.sim.options import (
+    CAMERA_NOISE_STREAM,
+    DRIFT_REFERENCE_LOAD_N,
+    DRIFT_STREAM,
+    LOADCELL_NOISE_STREAM,
+    SimOptions,
+    options_help,
+    parse_options,
+)
+from sensing.rig import N_CELLS, RigLayout, Side, default_rig
+from sensing.transforms import invert
+
+__all__ = [
+    "COMMAND_DELAY_CYCLES",
+    "FALL_HEIGHT_FRACTION",
+    "FALL_TILT_RAD",
+    "LOADCELL_PERIOD_S",
+    "POLL_SLICE_S",
+    "SETTLE_FORCE_BAND_N",
+    "SETTLE_VELOCITY_RAD_S",
+    "SETTLE_WINDOW_S",
+    "SimDriver",
+    "SimGroundTruth",
+    "SimMove",
+]
+
+#: Motion-cycle delay between a command and the servos (cycles of 20 ms).
+COMMAND_DELAY_CYCLES = 3
+#: Driver time one ``Move.poll()`` advances (s).
+POLL_SLICE_S = 0.1
+#: Load-cell sample period (s): each read lets this much driver time pass.
+LOADCELL_PERIOD_S = 0.01
+#: Settled = over the last SETTLE_WINDOW_S every joint speed is below
+#: SETTLE_VELOCITY_RAD_S and every cell force stays within SETTLE_FORCE_BAND_N.
+#: The band is well under the default 0.05 N reading noise, so a "settled"
+#: posture is steady at the level the controller can measure.
+SETTLE_WINDOW_S = 0.1
+SETTLE_VELOCITY_RAD_S = 0.01
+SETTLE_FORCE_BAND_N = 0.02
+#: Fallen = torso tilt above FALL_TILT_RAD, or torso below this fraction of
+#: its StandInit height.
+FALL_TILT_RAD = 0.7
+FALL_HEIGHT_FRACTION = 0.6
+#: Driver time the robot is let settle in StandInit before the clock starts (s).
+INITIAL_SETTLE_S = 1.5
+#: Penetration given to the cell spheres when placing the robot (m), close
+#: to the static one so the initial settle is short.
+INITIAL_PENETRATION_M = 0.0002
+#: Frames of camera noise drawn up front (see SimDriver._camera_noise_like).
+CAMERA_NOISE_BANK_FRAMES = 3
+#: Overview video frame size (px) and the size of render_overview's default.
+VIDEO_WIDTH_PX = 640
+VIDEO_HEIGHT_PX = 480
+#: Geom groups the rig camera sees (0 floor and tags, 1 robot/shoes; not
+#: group 3, the camera's own housing).
+_RIG_CAMERA_GROUPS = (1, 1, 1, 0, 0, 0)
+
+
+@dataclass(frozen=True)
+class SimGroundTruth:
+    """Simulator truth for tests and benchmarks only (never for the controller).
+
+    Frames: poses are 4x4 in the world-tag frame (the controller's world).
+
+    - ``cell_forces_n``: (8,) normal contact force of each load-cell sphere, rig order.
+    - ``grf_n``: sum of all foot-floor contact normal forces (N).
+    - ``cop_world``: [x, y] CoP of the floor contacts in the world-tag frame, or None.
+    - ``shoe_poses``: side -> shoe frame in the world-tag frame.
+    - ``weight_n``: total mass (robot, shoes, payload) times g (N).
+    - ``torso_pose``: Torso body frame in the world-tag frame.
+    - ``calibration``: (8, 2) true [a, b] of f = a*S + b per cell.
+    - ``camera_pose``: rig camera in the world-tag frame, OpenCV axes (x right, y down, z view).
+    - ``tag_poses``: "world"/"left"/"right" -> tag frame in the world-tag frame.
+    - ``fallen``: the driver's fall test (torso tilt or height) says fallen.
+    """
+
+    t: float
+    cell_forces_n: np.ndarray
+    grf_n: float
+    cop_world: np.ndarray | None
+    shoe_poses: dict[Side, np.ndarray]
+    weight_n: float
+    total_mass_kg: float
+    torso_pose: np.ndarray
+    calibration: np.ndarray
+    camera_pose: np.ndarray
+    tag_poses: dict[str, np.ndarray]
+    hardware_changed: bool
+    fallen: bool
+
+
+class SimMove:
+    """A posture command in progress; see :class:`drivers.base.Move`."""
+
+    def __init__(self, driver: SimDriver, names: tuple[str, ...], timeout_s: float) -> None:
+        self._d = driver
+        self._names = names
+        self._timeout_s = timeout_s
+        self._t0 = driver.now()
+        self._t_moved: float | None = None
+        self._cycles_at_target = 0
+        self._window: deque[tuple[float, np.ndarray]] = deque()
+        self._report: SettleReport | None = None
+        self._window_len = max(2, round(SETTLE_WINDOW_S / CONTROL_PERIOD_S) + 1)
+
+    @property
+    def done(self) -> bool:
+        """True once the move has reported."""
+        return self._report is not None
+
+    def poll(self) -> SettleReport | None:
+        """Advance ~POLL_SLICE_S of driver time; the report once settled/timed out/fallen."""
+        if self._report is not None:
+            return self._report
+        if self._d._active_move is not self:
+            return self._finish(False, "superseded")
+        n_cycles = max(1, round(POLL_SLICE_S / CONTROL_PERIOD_S))
+        for _ in range(n_cycles):
+            self._d._advance_cycles(1)
+            report = self._check()
+            if report is not None:
+                return report
+        return None
+
+    def cancel(self) -> None:
+        """Stop the interpolation where the command is now and hold it."""
+        if self._report is not None:
+            return
+        self._d._hold_command()
+        self._finish(False, "cancelled")
+
+    def _check(self) -> SettleReport | None:
+        d = self._d
+        if d._is_fallen():
+            return self._finish(False, "fallen")
+        if self._t_moved is None:
+            if d._command_at_target():
+                self._cycles_at_target += 1
+            # the command must also have come out of the delay line
+            if self._cycles_at_target > COMMAND_DELAY_CYCLES:
+                self._t_moved = d.now()
+            return None
+        self._window.append((float(np.max(np.abs(d._joint_velocities()))), d._cell_forces()))
+        while len(self._window) > self._window_len:
+            self._window.popleft()
+        if len(self._window) == self._window_len:
+            vmax = max(v for v, _ in self._window)
+            forces = np.array([f for _, f in self._window])
+            band = float(np.max(np.ptp(forces, axis=0)))
+            if vmax < SETTLE_VELOCITY_RAD_S and band < SETTLE_FORCE_BAND_N:
+                return self._finish(True, "settled")
+        if d.now() - self._t_moved >= self._timeout_s:
+            return self._finish(False, "timeout")
+        return None
+
+    def _finish(self, settled: bool, reason: str) -> SettleReport:
+        d = self._d
+        now = d.now()
+        t_moved = self._t_moved if self._t_moved is not None else now
+        err, name = d._max_joint_error()
+        self._report = SettleReport(
+            settled=settled,
+            reason=reason,
+            move_s=t_moved - self._t0,
+            settle_s=now - t_moved,
+            max_joint_error_rad=err,
+            max_joint_error_name=name,
+        )
+        if d._active_move is self:
+            d._active_move = None
+        return self._report
+
+
+class SimDriver:
+    """The simulated NAO V6 rig (MuJoCo).  Options: see :meth:`options_help`."""
+
+    name = "sim"
+
+    def __init__(self, **options: Any) -> None:
+        self._opts: SimOptions = parse_options(options)
+        self._rig: RigLayout = default_rig()
+        _check_intrinsics_supported(self._rig)
+        self._spec = SimModelSpec(
+            mass_scale=self._opts.mass_scale,
+            timestep_s=self._opts.timestep,
+            payload_body=self._opts.payload_body,
+        )
+        xml, assets = build_mjcf(self._rig, self._spec)
+        self.model = mujoco.MjModel.from_xml_string(xml, assets)
+        self.data = mujoco.MjData(self.model)
+        m = self.model
+        self._steps_per_cycle = max(1, round(CONTROL_PERIOD_S / m.opt.timestep))
+        self._step_count = 0
+
+        self._joint_names = tuple(j.name for j in JOINTS)
+        self._limits = MappingProxyType(
+            {j.name: JointLimit(j.name, j.lower, j.upper, j.max_velocity) for j in JOINTS}
+        )
+        self._qadr = np.array([m.joint(n).qposadr[0] for n in self._joint_names])
+        self._dadr = np.array([m.joint(n).dofadr[0] for n in self._joint_names])
+        self._act_names = tuple(m.actuator(i).name for i in range(m.nu))
+        self._act_index = {n: i for i, n in enumerate(self._act_names)}
+        # RHipYawPitch has no motor of its own: it maps onto LHipYawPitch's.
+        self._act_index["RHipYawPitch"] = self._act_index["LHipYawPitch"]
+        self._act_qadr = np.array([m.joint(n).qposadr[0] for n in self._act_names])
+        self._max_vel_act = np.array([self._limits[n].max_velocity_rad_s for n in self._act_names])
+        sides: tuple[Side, Side] = ("left", "right")
+        self._cell_geoms = np.array(
+            [m.geom(f"{s}_cell{k}").id for s in sides for k in range(4)], dtype=int
+        )
+        self._cell_of_geom = {int(g): i for i, g in enumerate(self._cell_geoms)}
+        self._floor_geom = m.geom("floor").id
+        self._shoe_sites = {s: m.site(f"{s}_shoe_frame").id for s in sides}
+        self._torso_body = m.body("Torso").id
+        self._imu_site = m.site("imu").id
+        self._payload_body = m.body("payload").id
+        self._payload_geom = m.geom("payload_geom").id
+        self._cam_id = m.camera(RIG_CAMERA_NAME).id
+        self._T_mj_wt = world_tag_pose_mj(self._rig, self._spec.layout)
+        self._T_wt_mj = invert(self._T_mj_wt)
+        self._tag_sites = {k: m.site(f"{k}_tag_frame").id for k in ("world", "left", "right")}
+
+        # calibration: nominal, and the drift draws (fixed by the seed)
+        self._cal_nominal = self._rig.nominal_calibration()
+        drift_rng = np.random.default_rng([self._opts.seed, DRIFT_STREAM])
+        self._drift_u = drift_rng.uniform(-1.0, 1.0, N_CELLS)
+        self._drift_v = drift_rng.uniform(-1.0, 1.0, N_CELLS)
+        self._cal_true = self._cal_nominal.copy()
+        self._noise_rng = np.random.default_rng([self._opts.seed, LOADCELL_NOISE_STREAM])
+        self._cam_rng = np.random.default_rng([self._opts.seed, CAMERA_NOISE_STREAM])
+        self._hardware_changed = False
+        self.hardware_log: list[tuple[float, str]] = []
+
+        # command state (actuator order)
+        self._command = np.array([STAND_INIT[n] for n in self._act_names])
+        self._target = self._command.copy()
+        self._speed = self._max_vel_act.copy()
+        self._delay: deque[np.ndarray] = deque()
+        self._active_move: SimMove | None = None
+
+        self._renderer: mujoco.Renderer | None = None
+        self._noise_bank: np.ndarray | None = None
+        self._video_renderer: mujoco.Renderer | None = None
+        self._video_writer: Any = None
+        self._video_period = 0.0
+        self._video_next_t = 0.0
+        self._closed = False
+
+        if self._opts.hardware_change == "start":
+            self._apply_hardware()
+        self._place_in_stand_init()
+
+    # ------------------------------------------------------------------ options
+
+    @staticmethod
+    def options_help() -> str:
+        """The world options, one per line, with units and defaults."""
+        return options_help()
+
+    @property
+    def options(self) -> SimOptions:
+        """The validated world options."""
+        return self._opts
+
+    # ------------------------------------------------------------------ Driver
+
+    def joint_names(self) -> tuple[str, ...]:
+        """The 24 joints in NAOqi's body order (no hand open/close joints)."""
+        return self._joint_names
+
+    def joint_limits(self) -> Mapping[str, JointLimit]:
+        """Table limits and NAOqi getLimits() maximum velocities, read-only."""
+        return self._limits
+
+    def rig(self) -> RigLayout:
+        """The rig layout the world was built from (``sensing.rig.default_rig()``)."""
+        return self._rig
+
+    def read_joints(self) -> dict[str, float]:
+        """Measured joint angles (rad): exact encoder readings of the simulation."""
+        q = self.data.qpos[self._qadr]
+        return {n: float(v) for n, v in zip(self._joint_names, q, strict=True)}
+
+    def begin_move(
+        self,
+        targets: Mapping[str, float],
+        *,
+        max_speed_rad_s: float = DEFAULT_MAX_SPEED_RAD_S,
+        timeout_s: float = DEFAULT_SETTLE_TIMEOUT_S,
+    ) -> SimMove:
+        """Validate, then start interpolating; a move already running is cancelled.
+
+        The speed is also capped per joint by its NAOqi maximum velocity.
+        """
+        self._check_open()
+        resolved = self._validate_targets(targets)
+        if not (np.isfinite(max_speed_rad_s) and max_speed_rad_s > 0):
+            raise DriverError(f"max_speed_rad_s must be > 0, got {max_speed_rad_s!r}")
+        if not (np.isfinite(timeout_s) and timeout_s >= 0):
+            raise DriverError(f"timeout_s must be >= 0, got {timeout_s!r}")
+        if self._active_move is not None:
+            self._active_move.cancel()
+        for name, q in resolved.items():
+            i = self._act_index[name]
+            self._target[i] = q
+            self._speed[i] = min(max_speed_rad_s, self._max_vel_act[i])
+        move = SimMove(self, tuple(resolved), timeout_s)
+        self._active_move = move
+        return move
+
+    def move_to(
+        self,
+        targets: Mapping[str, float],
+        *,
+        max_speed_rad_s: float = DEFAULT_MAX_SPEED_RAD_S,
+        timeout_s: float = DEFAULT_SETTLE_TIMEOUT_S,
+    ) -> SettleReport:
+        """Blocking ``begin_move``: poll until settled, timed out or fallen."""
+        move = self.begin_move(targets, max_speed_rad_s=max_speed_rad_s, timeout_s=timeout_s)
+        while (report := move.poll()) is None:
+            pass
+        return report
+
+    def read_load_cells(self) -> LoadCellSample:
+        """Raw volts S = (f + noise - b_true) / a_true after one sample period."""
+        self._check_open()
+        self._advance_steps(self._steps_for(LOADCELL_PERIOD_S))
+        f = self._cell_forces()
+        noise = self._noise_rng.normal(0.0, self._opts.loadcell_noise_n, N_CELLS)
+        a, b = self._cal_true[:, 0], self._cal_true[:, 1]
+        raw = (f + noise - b) / a
+        return LoadCellSample(t=self.now(), raw_v=raw)
+
+    def capture(self) -> CameraFrame:
+        """Render the rig camera (RGB uint8, the rig's resolution), plus pixel noise."""
+        self._check_open()
+        cam = self._rig.camera
+        if self._renderer is None:
+            self._renderer = _make_renderer(self.model, cam.height_px, cam.width_px)
+        opt = mujoco.MjvOption()
+        opt.geomgroup[:] = _RIG_CAMERA_GROUPS
+        self._renderer.update_scene(self.data, camera=self._cam_id, scene_option=opt)
+        img = self._renderer.render()
+        if self._opts.camera_noise > 0:
+            noisy = img.astype(np.float32)
+            noisy += self._camera_noise_like(img.shape)
+            np.rint(noisy, out=noisy)
+            np.clip(noisy, 0.0, 255.0, out=noisy)
+            img = noisy.astype(np.uint8)
+        else:
+            img = img.copy()
+        return CameraFrame(t=self.now(), image=img)
+
+    def _camera_noise_like(self, shape: tuple[int, ...]) -> np.ndarray:
+        """Gaussian pixel noise (std camera_noise) of ``shape``, cheaply.
+
+        Drawing ~3.7 M normals per frame costs more than rendering it, so a
+        bank of CAMERA_NOISE_BANK_FRAMES frames of noise is drawn once and each
+        frame takes a window at a random offset (with a random sign): frames
+        get different noise, pixels within a frame stay independent.
+        """
+        n = int(np.prod(shape))
+        if self._noise_bank is None or self._noise_bank.size < n * CAMERA_NOISE_BANK_FRAMES:
+            self._noise_bank = np.float32(self._opts.camera_noise) * self._cam_rng.standard_normal(
+                n * CAMERA_NOISE_BANK_FRAMES, dtype=np.float32
+            )
+        start = int(self._cam_rng.integers(0, self._noise_bank.size - n + 1))
+        window = self._noise_bank[start : start + n].reshape(shape)
+        return window if self._cam_rng.random() < 0.5 else -window
+
+    def read_imu(self) -> ImuSample:
+        """Torso roll/pitch as NAO's AngleX/AngleY (Z-Y-X Euler angles of the IMU site)."""
+        R = self.data.site_xmat[self._imu_site].reshape(3, 3)
+        roll = float(np.arctan2(R[2, 1], R[2, 2]))
+        pitch = float(np.arcsin(np.clip(-R[2, 0], -1.0, 1.0)))
+        yaw = float(np.arctan2(R[1, 0], R[0, 0]))
+        gyro = self.data.sensor("gyro").data
+        acc = self.data.sensor("accelerometer").data
+        extra = {
+            "AngleZ": yaw,
+            "GyroscopeX": float(gyro[0]),
+            "GyroscopeY": float(gyro[1]),
+            "GyroscopeZ": float(gyro[2]),
+            "AccelerometerX": float(acc[0]),
+            "AccelerometerY": float(acc[1]),
+            "AccelerometerZ": float(acc[2]),
+        }
+        return ImuSample(t=self.now(), roll_rad=roll, pitch_rad=pitch, extra=extra)
+
+    def now(self) -> float:
+        """Simulated seconds since the driver was built (after its initial settle)."""
+        return float(self.data.time)
+
+    def wait(self, seconds: float) -> None:
+        """Let ``seconds`` of driver time pass (rounded to physics steps), holding the command."""
+        self._check_open()
+        if not np.isfinite(seconds) or seconds < 0:
+            raise DriverError(f"wait needs seconds >= 0, got {seconds!r}")
+        self._advance_steps(self._steps_for(seconds))
+
+    def hardware_change(self, description: str) -> None:
+        """Apply payload and drift now (``hardware_change=on_request``); else only log it.
+
+        The first call applies them; later calls are logged and change nothing
+        more (the world options describe one hardware change).
+        """
+        self.hardware_log.append((self.now(), description))
+        if self._opts.hardware_change == "on_request" and not self._hardware_changed:
+            self._apply_hardware()
+
+    def close(self) -> None:
+        """Finish a video being recorded and free the renderers (idempotent)."""
+        if self._closed:
+            return
+        self._closed = True
+        self._stop_video()
+        for r in (self._renderer, self._video_renderer):
+            if r is not None:
+                r.close()
+        self._renderer = self._video_renderer = None
+
+    def __enter__(self) -> SimDriver:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # ------------------------------------------------------------------ truth
+
+    def simulator_ground_truth(self) -> SimGroundTruth:
+        """Physical truth for tests and benchmarks (never for the controller)."""
+        m, d = self.model, self.data
+        cells = self._cell_forces()
+        grf = 0.0
+        moment = np.zeros(2)
+        f6 = np.zeros(6)
+        for i in range(d.ncon):
+            c = d.contact[i]
+            if self._floor_geom not in (c.geom1, c.geom2):
+                continue
+            mujoco.mj_contactForce(m, d, i, f6)
+            fn = max(float(f6[0]), 0.0)
+            grf += fn
+            moment += fn * (self._T_wt_mj[:3, :3] @ c.pos + self._T_wt_mj[:3, 3])[:2]
+        cop = moment / grf if grf > 1e-6 else None
+        shoes: dict[Side, np.ndarray] = {
+            s: self._site_pose_wt(sid) for s, sid in self._shoe_sites.items()
+        }
+        torso = self._T_wt_mj @ _pose(d.xpos[self._torso_body], d.xmat[self._torso_body])
+        cam = self._T_wt_mj @ _pose(d.cam_xpos[self._cam_id], d.cam_xmat[self._cam_id])
+        cam[:3, 1:3] *= -1.0  # MuJoCo camera (y up, looks -z) -> OpenCV (y down, looks +z)
+        tags = {k: self._site_pose_wt(sid) for k, sid in self._tag_sites.items()}
+        mass = float(mujoco.mj_getTotalmass(m))
+        return SimGroundTruth(
+            t=self.now(),
+            cell_forces_n=cells,
+            grf_n=grf,
+            cop_world=cop,
+            shoe_poses=shoes,
+            weight_n=mass * float(np.linalg.norm(m.opt.gravity)),
+            total_mass_kg=mass,
+            torso_pose=torso,
+            calibration=self._cal_true.copy(),
+            camera_pose=cam,
+            tag_poses=tags,
+            hardware_changed=self._hardware_changed,
+            fallen=self._is_fallen(),
+        )
+
+    # ------------------------------------------------------------------ extras
+
+    def record_video(self, path: str | Path, fps: float = 25.0) -> None:
+        """Record an overview video (640x480) of everything that happens from now on.
+
+        A frame is rendered every 1/fps of driver time while the simulation
+        advances (moves, waits, reads); the file is finished on :meth:`close`
+        or when another recording starts.
+        """
+        import imageio.v2 as imageio
+
+        self._check_open()
+        if not fps > 0:
+            raise DriverError(f"fps must be > 0, got {fps!r}")
+        self._stop_video()
+        if self._video_renderer is None:
+            self._video_renderer = _make_renderer(self.model, VIDEO_HEIGHT_PX, VIDEO_WIDTH_PX)
+        self._video_writer = imageio.get_writer(
+            str(path), fps=fps, codec="libx264", quality=7, macro_block_size=16
+        )
+        self._video_period = 1.0 / fps
+        self._video_next_t = self.now()
+        self._video_frame()
+
+    def render_overview(self, path_png: str | Path, width: int = 960, height: int = 720) -> None:
+        """Save a picture of the whole rig: robot, shoes, tags and the camera (PNG)."""
+        import imageio.v2 as imageio
+
+        self._check_open()
+        renderer = _make_renderer(self.model, height, width)
+        try:
+            renderer.update_scene(
+                self.data, camera=self._overview_camera(), scene_option=_overview_option()
+            )
+            imageio.imwrite(str(path_png), renderer.render())
+        finally:
+            renderer.close()
+
+    # ------------------------------------------------------------------ internals
+
+    def _check_open(self) -> None:
+        if self._closed:
+            raise DriverError("the sim driver is closed")
+
+    def _validate_targets(self, targets: Mapping[str, float]) -> dict[str, float]:
+        """Resolved actuator targets; raises JointLimitError before anything moves."""
+        resolved: dict[str, float] = {}
+        for name, value in targets.items():
+            if name not in self._limits:
+                raise JointLimitError(
+                    f"unknown joint {name!r}; known joints: {', '.join(self._joint_names)}"
+                )
+            lim = self._limits[name]
+            try:
+                q = float(value)
+            except (TypeError, ValueError):
+                raise JointLimitError(f"{name}: target {value!r} is not a number") from None
+            if not np.isfinite(q) or not lim.contains(q):
+                raise JointLimitError(
+                    f"{name}: target {q!r} rad outside its limits "
+                    f"[{lim.lower_rad}, {lim.upper_rad}] rad"
+                )
+            resolved[name] = lim.clip(q)
+        # one motor for both HipYawPitch joints: LHipYawPitch wins if both are named
+        if "RHipYawPitch" in resolved:
+            r = resolved.pop("RHipYawPitch")
+            resolved.setdefault("LHipYawPitch", r)
+        return resolved
+
+    def _steps_for(self, seconds: float) -> int:
+        return round(seconds / self.model.opt.timestep)
+
+    def _advance_cycles(self, n: int) -> None:
+        """Advance n whole control cycles (aligning to the cycle grid first)."""
+        to_boundary = (-self._step_count) % self._steps_per_cycle
+        self._advance_steps(to_boundary + n * self._steps_per_cycle)
+
+    def _advance_steps(self, n: int) -> None:
+        """Step physics n times, running the 50 Hz control tick on the cycle grid."""
+        m, d = self.model, self.data
+        while n > 0:
+            if self._step_count % self._steps_per_cycle == 0:
+                self._control_tick()
+            k = min(n, self._steps_per_cycle - self._step_count % self._steps_per_cycle)
+            mujoco.mj_step(m, d, nstep=k)
+            self._step_count += k
+            n -= k
+            if self._video_writer is not None and d.time >= self._video_next_t - 1e-9:
+                self._video_frame()
+        # keep derived quantities (contacts, forces, sensors) consistent with qpos
+        mujoco.mj_forward(m, d)
+
+    def _control_tick(self) -> None:
+        """One NAOqi motion cycle: step the interpolation, push it through the delay line."""
+        step = np.clip(
+            self._target - self._command,
+            -self._speed * CONTROL_PERIOD_S,
+            self._speed * CONTROL_PERIOD_S,
+        )
+        self._command = self._command + step
+        self._delay.append(self._command.copy())
+        if len(self._delay) > COMMAND_DELAY_CYCLES:
+            self.data.ctrl[:] = self._delay.popleft()
+
+    def _command_at_target(self) -> bool:
+        return bool(np.all(self._command == self._target))
+
+    def _hold_command(self) -> None:
+        self._target = self._command.copy()
+
+    def _joint_velocities(self) -> np.ndarray:
+        return self.data.qvel[self._dadr]
+
+    def _max_joint_error(self) -> tuple[float, str]:
+        """Largest |measured - target| over all motors (and the coupled RHipYawPitch)."""
+        q = self.data.qpos[self._act_qadr]
+        err = np.abs(q - self._target)
+        i = int(np.argmax(err))
+        worst, name = float(err[i]), self._act_names[i]
+        r = abs(
+            float(self.data.qpos[self.model.joint("RHipYawPitch").qposadr[0]])
+            - self._target[self._act_index["LHipYawPitch"]]
+        )
+        if r > worst:
+            worst, name = r, "RHipYawPitch"
+        return worst, name
+
+    def _cell_forces(self) -> np.ndarray:
+        """(8,) normal contact force of each cell sphere on the floor (N)."""
+        m, d = self.model, self.data
+        f = np.zeros(N_CELLS)
+        f6 = np.zeros(6)
+        for i in range(d.ncon):
+            c = d.contact[i]
+            k = self._cell_of_geom.get(int(c.geom1), self._cell_of_geom.get(int(c.geom2)))
+            if k is None:
+                continue
+            mujoco.mj_contactForce(m, d, i, f6)
+            f[k] += max(float(f6[0]), 0.0)
+        return f
+
+    def _site_pose_wt(self, site: int) -> np.ndarray:
+        d = self.data
+        return self._T_wt_mj @ _pose(d.site_xpos[site], d.site_xmat[site])
+
+    def _is_fallen(self) -> bool:
+        d = self.data
+        R = d.xmat[self._torso_body].reshape(3, 3)
+        tilt = float(np.arccos(np.clip(R[2, 2], -1.0, 1.0)))
+        return tilt > FALL_TILT_RAD or d.xpos[self._torso_body][2] < FALL_HEIGHT_FRACTION * self._z0
+
+    def _apply_hardware(self) -> None:
+        """Mount the payload and drift the load cells (the world options' hardware change)."""
+        m = self.model
+        kg = self._opts.payload_kg
+        if kg > 0:
+            half = float(m.geom_size[self._payload_geom][0])
+            m.body_mass[self._payload_body] = kg
+            m.body_inertia[self._payload_body] = kg * (2 * half) ** 2 / 6.0
+            m.geom_rgba[self._payload_geom][3] = 1.0
+        d = self._opts.loadcell_drift
+        a_nom, b_nom = self._cal_nominal[:, 0], self._cal_nominal[:, 1]
+        self._cal_true = np.column_stack(
+            [a_nom * (1.0 + d * self._drift_u), b_nom + d * self._drift_v * DRIFT_REFERENCE_LOAD_N]
+        )
+        self._hardware_changed = True
+
+    def _place_in_stand_init(self) -> None:
+        """Pose StandInit with flat shoes on the floor, centred at the origin, and settle."""
+        m, d = self.model, self.data
+        mujoco.mj_resetData(m, d)
+        for n, q in STAND_INIT.items():
+            d.qpos[m.joint(n).qposadr[0]] = q
+        d.qpos[0:3] = (0.0, 0.0, 0.4)
+        d.qpos[3:7] = (1.0, 0.0, 0.0, 0.0)
+        mujoco.mj_kinematics(m, d)
+        # rotate the torso so the shoes are level (StandInit's pitches sum to -0.1 rad)
+        R_shoe = d.site_xmat[self._shoe_sites["left"]].reshape(3, 3)
+        quat = np.zeros(4)
+        mujoco.mju_mat2Quat(quat, R_shoe.T.flatten())
+        d.qpos[3:7] = quat
+        mujoco.mj_kinematics(m, d)
+        mid = 0.5 * (d.site_xpos[self._shoe_sites["left"]] + d.site_xpos[self._shoe_sites["right"]])
+        d.qpos[0:3] -= mid
+        d.qpos[2] -= INITIAL_PENETRATION_M
+        d.ctrl[:] = self._command
+        mujoco.mj_forward(m, d)
+        self._z0 = float(d.xpos[self._torso_body][2])
+        self._advance_steps(self._steps_for(INITIAL_SETTLE_S))
+        d.time = 0.0
+        self._step_count = 0
+
+    def _video_frame(self) -> None:
+        assert self._video_renderer is not None and self._video_writer is not None
+        self._video_renderer.update_scene(
+            self.data, camera=self._overview_camera(), scene_option=_overview_option()
+        )
+        self._video_writer.append_data(self._video_renderer.render())
+        self._video_next_t += self._video_period
+        if self._video_next_t <= self.data.time:  # never fall behind by more than a frame
+            self._video_next_t = self.data.time + self._video_period
+
+    def _stop_video(self) -> None:
+        if self._video_writer is not None:
+            self._video_writer.close()
+            self._video_writer = None
+
+    def _overview_camera(self) -> mujoco.MjvCamera:
+        """A free camera framing robot, shoes, world tag and the rig camera."""
+        cam = mujoco.MjvCamera()
+        cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+        torso = self.data.xpos[self._torso_body]
+        cam.lookat[:] = (torso[0] + 0.2, 0.04, 0.17)
+        cam.distance = 1.35
+        cam.azimuth = 205.0
+        cam.elevation = -24.0
+        return cam
+
+
+def _make_renderer(model: mujoco.MjModel, height: int, width: int) -> mujoco.Renderer:
+    """An offscreen renderer; a clear error when MuJoCo picked no headless GL backend."""
+    try:
+        return mujoco.Renderer(model, height, width)
+    except (mujoco.FatalError, ImportError, RuntimeError) as exc:
+        raise DriverError(
+            f"cannot create an offscreen MuJoCo renderer ({exc}); MuJoCo chose its OpenGL "
+            f"backend at its first import with MUJOCO_GL={os.environ.get('MUJOCO_GL')!r}: "
+            "import drivers.sim before mujoco, or run with MUJOCO_GL=egl"
+        ) from exc
+
+
+def _overview_option() -> mujoco.MjvOption:
+    opt = mujoco.MjvOption()
+    opt.geomgroup[:] = (1, 1, 1, 1, 0, 0)
+    opt.flags[mujoco.mjtVisFlag.mjVIS_CAMERA] = True
+    return opt
+
+
+def _pose(pos: np.ndarray, xmat: np.ndarray) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, :3] = np.asarray(xmat).reshape(3, 3)
+    T[:3, 3] = pos
+    return T
+
+
+def _check_intrinsics_supported(rig: RigLayout) -> None:
+    """MuJoCo renders a centred pinhole with square pixels and no distortion.
+
+    A rig file asking for anything else cannot be simulated faithfully, so
+    say so instead of rendering images that disagree with the intrinsics.
+    """
+    c = rig.camera
+    problems = []
+    if abs(c.fx - c.fy) > 1e-6 * c.fy:
+        problems.append(f"fx={c.fx} != fy={c.fy}")
+    if abs(c.cx - (c.width_px / 2 - 0.5)) > 1e-6 or abs(c.cy - (c.height_px / 2 - 0.5)) > 1e-6:
+        problems.append(
+            f"principal point ({c.cx}, {c.cy}) is not the image centre "
+            f"({c.width_px / 2 - 0.5}, {c.height_px / 2 - 0.5})"
+        )
+    if any(abs(k) > 0 for k in c.dist):
+        problems.append(f"distortion {c.dist} is not zero")
+    if problems:
+        raise DriverOptionError(
+            "the sim camera cannot render the rig's intrinsics: " + "; ".join(problems)
+        )
+    if c.width_px > 4096 or c.height_px > 4096:
+        raise DriverOptionError(f"camera resolution {c.width_px}x{c.height_px} is too large")

@@ -1,0 +1,198 @@
+"""World options of the simulated rig: parsing, validation and documentation.
+
+Options arrive as ``KEY=VALUE`` strings from the CLI (``--driver-option``) or
+as Python values from code; both go through :func:`parse_options`, which
+rejects unknown keys and bad values with a :class:`DriverOptionError` that
+names the option, the value, and what is allowed.
+
+How drift is drawn (``loadcell_drift = d``), so tests and calibration
+benchmarks can reason about it: with ``u, v ~ U(-1, 1)`` (8 each, from
+``numpy.random.default_rng([seed, DRIFT_STREAM])``),
+
+    a_true[i] = a_nom[i] * (1 + d * u[i])
+    b_true[i] = b_nom[i] + d * v[i] * DRIFT_REFERENCE_LOAD_N
+
+``DRIFT_REFERENCE_LOAD_N`` is about one eighth of the robot's weight, the load
+a cell typically carries in double support, so ``d`` reads as "relative error
+of a typical reading" for both gain and offset.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from typing import Any, Literal
+
+from drivers.base import DriverOptionError
+from drivers.sim.model import BODY_NAMES, DEFAULT_TIMESTEP_S
+
+__all__ = [
+    "CAMERA_NOISE_STREAM",
+    "DRIFT_REFERENCE_LOAD_N",
+    "DRIFT_STREAM",
+    "HARDWARE_CHANGE_MODES",
+    "LOADCELL_NOISE_STREAM",
+    "MAX_TIMESTEP_S",
+    "MIN_TIMESTEP_S",
+    "SimOptions",
+    "options_help",
+    "parse_options",
+]
+
+#: Offset drift scale (N): ~1/8 of the NAO's weight (5.5 kg * 9.81 / 8).
+DRIFT_REFERENCE_LOAD_N = 6.5
+#: Random-stream tags under the seed: independent streams, so e.g. changing
+#: the camera noise never changes the drawn drift.
+DRIFT_STREAM = 1
+LOADCELL_NOISE_STREAM = 2
+CAMERA_NOISE_STREAM = 3
+#: Largest accepted physics step (s): beyond it the stiff servos go unstable.
+MAX_TIMESTEP_S = 0.004
+#: Smallest accepted physics step (s): below it a search gets too slow to be useful.
+MIN_TIMESTEP_S = 0.0002
+
+HardwareChangeMode = Literal["start", "on_request"]
+HARDWARE_CHANGE_MODES: tuple[str, ...] = ("start", "on_request")
+
+
+@dataclass(frozen=True)
+class SimOptions:
+    """Validated world options (units in the names)."""
+
+    seed: int = 0
+    payload_kg: float = 0.0
+    payload_body: str = "Head"
+    mass_scale: float = 1.0
+    loadcell_noise_n: float = 0.05
+    loadcell_drift: float = 0.0
+    camera_noise: float = 0.0
+    hardware_change: HardwareChangeMode = "start"
+    timestep: float = DEFAULT_TIMESTEP_S
+
+
+@dataclass(frozen=True)
+class _OptionDoc:
+    parse: Callable[[str, Any], Any]
+    help: str
+
+
+def _fail(key: str, value: Any, why: str) -> DriverOptionError:
+    return DriverOptionError(f"sim option {key}={value!r}: {why}")
+
+
+def _as_float(key: str, value: Any) -> float:
+    if isinstance(value, bool):
+        raise _fail(key, value, "expected a number")
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise _fail(key, value, "expected a number") from None
+    if not math.isfinite(x):
+        raise _fail(key, value, "expected a finite number")
+    return x
+
+
+def _int(key: str, value: Any) -> int:
+    if isinstance(value, bool):
+        raise _fail(key, value, "expected an integer")
+    if isinstance(value, int):
+        x = value
+    else:
+        try:
+            x = int(str(value).strip(), 10)
+        except ValueError:
+            raise _fail(key, value, "expected an integer") from None
+    if x < 0:
+        raise _fail(key, value, "expected an integer >= 0")
+    return x
+
+
+def _nonneg(key: str, value: Any) -> float:
+    x = _as_float(key, value)
+    if x < 0:
+        raise _fail(key, value, "must be >= 0")
+    return x
+
+
+def _positive(key: str, value: Any) -> float:
+    x = _as_float(key, value)
+    if x <= 0:
+        raise _fail(key, value, "must be > 0")
+    return x
+
+
+def _drift(key: str, value: Any) -> float:
+    x = _nonneg(key, value)
+    if x >= 1.0:
+        raise _fail(key, value, "must be in [0, 1) (a gain may not reach zero)")
+    return x
+
+
+def _body(key: str, value: Any) -> str:
+    name = str(value).strip()
+    if name not in BODY_NAMES:
+        raise _fail(key, value, f"unknown body; known bodies: {', '.join(BODY_NAMES)}")
+    return name
+
+
+def _mode(key: str, value: Any) -> str:
+    mode = str(value).strip()
+    if mode not in HARDWARE_CHANGE_MODES:
+        raise _fail(key, value, f"expected one of {', '.join(HARDWARE_CHANGE_MODES)}")
+    return mode
+
+
+def _timestep(key: str, value: Any) -> float:
+    x = _positive(key, value)
+    if not MIN_TIMESTEP_S <= x <= MAX_TIMESTEP_S:
+        raise _fail(key, value, f"must be in [{MIN_TIMESTEP_S}, {MAX_TIMESTEP_S}] s")
+    return x
+
+
+_OPTIONS: dict[str, _OptionDoc] = {
+    "seed": _OptionDoc(_int, "int >= 0, default 0: seeds noise, drift and nothing else"),
+    "payload_kg": _OptionDoc(
+        _nonneg, "kg >= 0, default 0: extra mass rigidly mounted at payload_body's CoM"
+    ),
+    "payload_body": _OptionDoc(_body, "body name, default Head: where the payload is mounted"),
+    "mass_scale": _OptionDoc(
+        _positive, "> 0, default 1: scales every link mass and inertia (not the shoes)"
+    ),
+    "loadcell_noise_n": _OptionDoc(
+        _nonneg, "N >= 0, default 0.05: Gaussian force noise std of each cell reading"
+    ),
+    "loadcell_drift": _OptionDoc(
+        _drift,
+        "[0, 1), default 0: relative drift d of each cell; "
+        f"a = a_nom*(1+d*u), b = b_nom + d*v*{DRIFT_REFERENCE_LOAD_N} N, u,v ~ U(-1,1) from seed",
+    ),
+    "camera_noise": _OptionDoc(
+        _nonneg, "std >= 0 on the 0-255 scale, default 0: Gaussian pixel noise on camera frames"
+    ),
+    "hardware_change": _OptionDoc(
+        _mode,
+        "start | on_request, default start: when payload and drift take effect "
+        "(on_request: at the first hardware_change() call)",
+    ),
+    "timestep": _OptionDoc(
+        _timestep,
+        f"s in [{MIN_TIMESTEP_S}, {MAX_TIMESTEP_S}], default {DEFAULT_TIMESTEP_S}: physics step",
+    ),
+}
+
+
+def parse_options(raw: Mapping[str, Any]) -> SimOptions:
+    """Validate ``KEY=VALUE`` options (strings or Python values) into :class:`SimOptions`."""
+    values: dict[str, Any] = {}
+    for key, value in raw.items():
+        if key not in _OPTIONS:
+            known = ", ".join(_OPTIONS)
+            raise DriverOptionError(f"unknown sim option {key}={value!r}; known options: {known}")
+        values[key] = _OPTIONS[key].parse(key, value)
+    return SimOptions(**values)
+
+
+def options_help() -> str:
+    """One line per option: ``key: units, default: meaning``."""
+    return "\n".join(f"{k}: {d.help}" for k, d in _OPTIONS.items())

@@ -1,0 +1,143 @@
+"""World options of the sim driver: parsing, validation, documentation.
+
+These run without building a model (``drivers.sim.options`` does not import
+MuJoCo), except the last two, which check that SimDriver itself routes its
+keyword options through the same validation.
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from drivers.base import DriverOptionError
+from drivers.sim.model import BODY_NAMES, DEFAULT_TIMESTEP_S
+from drivers.sim.options import (
+    DRIFT_REFERENCE_LOAD_N,
+    HARDWARE_CHANGE_MODES,
+    SimOptions,
+    options_help,
+    parse_options,
+)
+
+KNOWN = (
+    "seed",
+    "payload_kg",
+    "payload_body",
+    "mass_scale",
+    "loadcell_noise_n",
+    "loadcell_drift",
+    "camera_noise",
+    "hardware_change",
+    "timestep",
+)
+
+
+def test_defaults() -> None:
+    opts = parse_options({})
+    assert opts == SimOptions()
+    assert (opts.seed, opts.payload_kg, opts.payload_body, opts.mass_scale) == (0, 0.0, "Head", 1.0)
+    assert (opts.loadcell_noise_n, opts.loadcell_drift, opts.camera_noise) == (0.05, 0.0, 0.0)
+    assert opts.hardware_change == "start"
+    assert opts.timestep == DEFAULT_TIMESTEP_S
+
+
+def test_strings_from_the_cli_are_parsed() -> None:
+    opts = parse_options(
+        {
+            "seed": "7",
+            "payload_kg": "0.25",
+            "payload_body": "Torso",
+            "mass_scale": "1.1",
+            "loadcell_noise_n": "0",
+            "loadcell_drift": "0.1",
+            "camera_noise": "2.5",
+            "hardware_change": "on_request",
+            "timestep": "0.001",
+        }
+    )
+    assert opts == SimOptions(7, 0.25, "Torso", 1.1, 0.0, 0.1, 2.5, "on_request", 0.001)
+
+
+def test_python_values_are_accepted() -> None:
+    opts = parse_options({"seed": 3, "payload_kg": 1, "camera_noise": 1.5})
+    assert (opts.seed, opts.payload_kg, opts.camera_noise) == (3, 1.0, 1.5)
+
+
+def test_unknown_option_names_it_and_lists_the_known_ones() -> None:
+    with pytest.raises(DriverOptionError) as err:
+        parse_options({"paylod_kg": "1"})
+    msg = str(err.value)
+    assert "paylod_kg" in msg and "'1'" in msg
+    for key in KNOWN:
+        assert key in msg
+
+
+@pytest.mark.parametrize(
+    ("key", "value"),
+    [
+        ("seed", "x"),
+        ("seed", "1.5"),
+        ("seed", "-1"),
+        ("seed", True),
+        ("payload_kg", "-0.1"),
+        ("payload_kg", "heavy"),
+        ("payload_kg", "nan"),
+        ("payload_kg", "inf"),
+        ("payload_body", "Tail"),
+        ("mass_scale", "0"),
+        ("mass_scale", "-1"),
+        ("loadcell_noise_n", "-0.01"),
+        ("loadcell_drift", "-0.1"),
+        ("loadcell_drift", "1.0"),
+        ("loadcell_drift", "lots"),
+        ("camera_noise", "-1"),
+        ("hardware_change", "later"),
+        ("timestep", "0"),
+        ("timestep", "0.1"),
+        ("timestep", "fast"),
+    ],
+)
+def test_bad_values_name_option_and_value(key: str, value: object) -> None:
+    with pytest.raises(DriverOptionError) as err:
+        parse_options({key: value})
+    msg = str(err.value)
+    assert key in msg
+    assert repr(value) in msg
+
+
+def test_unknown_body_lists_the_bodies() -> None:
+    with pytest.raises(DriverOptionError) as err:
+        parse_options({"payload_body": "Tail"})
+    for body in BODY_NAMES:
+        assert body in str(err.value)
+
+
+def test_hardware_change_modes_listed_in_error() -> None:
+    with pytest.raises(DriverOptionError) as err:
+        parse_options({"hardware_change": "later"})
+    for mode in HARDWARE_CHANGE_MODES:
+        assert mode in str(err.value)
+
+
+def test_help_documents_every_option_with_default() -> None:
+    text = options_help()
+    lines = text.splitlines()
+    assert [line.split(":")[0] for line in lines] == list(KNOWN)
+    assert all("default" in line for line in lines)
+    assert str(DRIFT_REFERENCE_LOAD_N) in text  # the drift formula is documented
+    assert "kg" in text and " N " in text
+
+
+def test_sim_driver_rejects_bad_options_before_building() -> None:
+    from drivers.sim.driver import SimDriver
+
+    with pytest.raises(DriverOptionError, match="mass_scale"):
+        SimDriver(mass_scale="0")
+    with pytest.raises(DriverOptionError, match="known options"):
+        SimDriver(colour="blue")
+
+
+def test_registry_exposes_help() -> None:
+    from drivers.registry import driver_options_help
+
+    assert driver_options_help("sim") == options_help()
