@@ -21,6 +21,9 @@ def user_errors() -> tuple[type[BaseException], ...]:
         ("sensing.calibration", "CalibrationDataError"),
         ("behaviours.safety", "SafetyAbort"),
         ("proprio.runner", "RunError"),
+        ("proprio.plotting", "PlotError"),
+        ("behaviours.builder", "PlanBuildError"),
+        ("behaviours.store", "StoreFormatError"),
     ):
         try:
             mod = __import__(module, fromlist=[name])

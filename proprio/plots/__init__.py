@@ -1,0 +1,1 @@
+"""Figure families of ``proprio plot`` (one module each, ``plot(run_dir) -> list[Path]``)."""
