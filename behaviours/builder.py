@@ -6,14 +6,55 @@ One transition::
       SetObjective <name>
       [ReplayStored|MirrorStoredTrajectory <start_from>]   only when start_from is set
       Measure f(q0)
+      [EstimateNoise]                                            only with optimizer.noise
       Selector "until converged" (memory=False)
         Converged?
         SuccessIsRunning "iterate"
           Sequence "update" (memory=True)
             Perturb j +, Measure j +, Perturb j -, Measure j -    for each searched joint j
             Update
-            Measure f(q_k)                                       gradient descent only
+            Measure f(q_k)                                       not for Armijo
       StoreSolution <name>
+
+The update sequence depends on the optimizer kind:
+
+- ``gradient_descent``, ``armijo``, ``levenberg_marquardt``: as above (2n
+  probes per update).
+- ``levenberg_marquardt`` with ``jacobian_refresh`` > 1: the probes are
+  guarded, so an update that Broyden-updates J costs only its base
+  measurement::
+
+      Selector "Jacobian" (memory=True)
+        Inverter "Broyden update"
+          NeedJacobian?
+        Sequence "measure J" (memory=True)
+          Perturb j +, Measure j +, Perturb j -, Measure j -
+      Update
+      Measure f(q_k)
+
+- ``trust_region``: the same guard around n forward probes (a probe at a
+  limit goes to the other side), then Update, whose accepted trial is the
+  new base point (no separate base measurement)::
+
+      Selector "model" (memory=True)
+        Inverter "model from the measured points"
+          NeedJacobian?
+        Sequence "probe model" (memory=True)
+          Perturb j +, Measure j +                              for each searched joint j
+      Update
+
+- ``spsa``: two probes of all joints at once::
+
+      Perturb all +, Measure all +, Perturb all -, Measure all -
+      Update
+      Measure f(q_k)
+
+In a warm-started transition (``start_from``) NeedJacobian first inherits
+the source's measured Jacobian (mirrored for a mirror step,
+:mod:`behaviours.optimizers.warm`); the step then never probes.
+
+With ``optimizer.noise`` every Measure is an AveragingMeasure (the mean of
+as many measurements of the settled posture as the noise estimate asks for).
 
 The "until converged" selector is the loop: while ``Converged?`` fails it
 runs the update sequence, whose SUCCESS ``SuccessIsRunning`` turns into
@@ -46,7 +87,8 @@ from behaviours.hardware import HardwareChange
 from behaviours.measure import Measure
 from behaviours.motion import MoveToPosture
 from behaviours.objective import SetObjective
-from behaviours.perturb import Perturb
+from behaviours.optimizers.leaves import AveragingMeasure, EstimateNoise, NeedJacobian
+from behaviours.perturb import Perturb, PerturbAll
 from behaviours.replay import ReplayPath, ReplayStored
 from behaviours.run import InitRun
 from behaviours.safety import FALL_TILT_RAD, MIN_SUPPORT_LOAD_N
@@ -95,6 +137,9 @@ class MotionOptions:
     timeout_s: float = DEFAULT_SETTLE_TIMEOUT_S
     max_tilt_rad: float = FALL_TILT_RAD
     min_support_load_n: float = MIN_SUPPORT_LOAD_N
+    #: Warm starts replay the stored change from where the robot is (True) or
+    #: the stored absolute angles (False); see :mod:`behaviours.replay`.
+    replay_relative: bool = True
 
     def moves(self) -> dict[str, float]:
         return {"max_speed_rad_s": self.max_speed_rad_s, "timeout_s": self.timeout_s}
@@ -121,10 +166,105 @@ def _validate(spec: TransitionSpec) -> None:
         0.0 < spec.optimizer.armijo_shrink < 1.0 and spec.optimizer.armijo_max_trials >= 1
     ):
         problems.append("armijo needs 0 < armijo_shrink < 1 and armijo_max_trials >= 1")
+    problems += _optimizer_problems(spec)
     if spec.convergence.max_updates < 0:
         problems.append(f"max_updates must be >= 0, got {spec.convergence.max_updates}")
     if problems:
         raise PlanBuildError(f"transition {spec.name!r}: " + "; ".join(problems))
+
+
+def _optimizer_problems(spec: TransitionSpec) -> list[str]:
+    """Settings of the optimizers in :mod:`behaviours.optimizers` that cannot work."""
+    opt, problems = spec.optimizer, []
+    if opt.jacobian_refresh < 1:
+        problems.append(f"jacobian_refresh must be >= 1, got {opt.jacobian_refresh}")
+    if opt.kind == "trust_region" and not (
+        opt.tr_radius > 0.0
+        and 0.0 < opt.tr_accept < 1.0
+        and opt.tr_max_trials >= 1
+        and opt.tr_min_radius > 0.0
+    ):
+        problems.append(
+            "trust_region needs tr_radius > 0, 0 < tr_accept < 1, tr_max_trials >= 1 "
+            "and tr_min_radius > 0"
+        )
+    if opt.kind == "spsa" and not (opt.spsa_alpha > 0.0 and opt.spsa_stability >= 0.0):
+        problems.append("spsa needs spsa_alpha > 0 and spsa_stability >= 0")
+    noise = opt.noise_handling
+    if noise is not None and not (
+        noise.samples >= 2 and noise.max_repeats >= 1 and noise.k > 0.0
+        and 0.0 < noise.cost_fraction < 1.0
+    ):
+        problems.append(
+            "noise needs samples >= 2, max_repeats >= 1, k > 0 and 0 < cost_fraction < 1"
+        )
+    return problems
+
+
+def _guarded_probes(
+    name: str,
+    label: str,
+    skip_label: str,
+    probes: list[py_trees.behaviour.Behaviour],
+    rule: MirrorRule | None,
+) -> py_trees.composites.Selector:
+    """Probes that run only when NeedJacobian? says so.
+
+    Selector(memory=True): the condition is decided once per update.  Its
+    Inverter makes "no refresh needed" a SUCCESS that skips the probes;
+    a probe that fails (a fall) still fails the selector, hence the update.
+    """
+    probe_seq = py_trees.composites.Sequence(name=label, memory=True)
+    probe_seq.add_children(probes)
+    guard = py_trees.composites.Selector(name=name, memory=True)
+    guard.add_children(
+        [py_trees.decorators.Inverter(name=skip_label, child=NeedJacobian(rule=rule)), probe_seq]
+    )
+    return guard
+
+
+def _update_sequence(
+    spec: TransitionSpec, opts: MotionOptions, rule: MirrorRule | None
+) -> py_trees.composites.Sequence:
+    """One update's leaves for the optimizer kind of ``spec`` (see the module docstring)."""
+    opt = spec.optimizer
+    measure = AveragingMeasure if opt.noise_handling is not None else Measure
+    # memory=True: each probe/measure runs once per update, in order; a RUNNING
+    # move resumes where it is instead of restarting the update from the top.
+    update_seq = py_trees.composites.Sequence(name="update", memory=True)
+    update = Update(**opts.moves(), **opts.checks())
+    base = measure("base", name="Measure f(q_k)", **opts.checks())
+    if opt.kind == "spsa":
+        for sign, mark in ((1, "+"), (-1, "-")):
+            update_seq.add_child(PerturbAll(sign, **opts.moves()))
+            update_seq.add_child(measure("probe", name=f"Measure all {mark}", **opts.checks()))
+        update_seq.add_children([update, base])
+        return update_seq
+    if opt.kind == "trust_region":
+        forward: list[py_trees.behaviour.Behaviour] = []
+        for j in spec.joints:
+            forward.append(Perturb(j, 1, flip_at_limit=True, **opts.moves()))
+            forward.append(measure("probe", name=f"Measure {j}", **opts.checks()))
+        update_seq.add_child(
+            _guarded_probes("model", "probe model", "model from the measured points", forward, rule)
+        )
+        update_seq.add_child(update)  # its accepted trial is the new base point
+        return update_seq
+    central: list[py_trees.behaviour.Behaviour] = []
+    for j in spec.joints:
+        for sign, mark in ((1, "+"), (-1, "-")):
+            central.append(Perturb(j, sign, **opts.moves()))
+            central.append(measure("probe", name=f"Measure {j} {mark}", **opts.checks()))
+    if opt.kind == "levenberg_marquardt" and opt.jacobian_refresh > 1:
+        update_seq.add_child(
+            _guarded_probes("Jacobian", "measure J", "Broyden update", central, rule)
+        )
+    else:
+        update_seq.add_children(central)
+    update_seq.add_child(update)
+    if opt.kind != "armijo":  # Armijo's accepted trial is the new base point
+        update_seq.add_child(base)
+    return update_seq
 
 
 def build_transition(
@@ -138,16 +278,7 @@ def build_transition(
     """The subtree of one transition (see the module docstring)."""
     _validate(spec)
     opts = options or MotionOptions()
-    # memory=True: each probe/measure runs once per update, in order; a RUNNING
-    # move resumes where it is instead of restarting the update from the top.
-    update_seq = py_trees.composites.Sequence(name="update", memory=True)
-    for j in spec.joints:
-        for sign, mark in ((1, "+"), (-1, "-")):
-            update_seq.add_child(Perturb(j, sign, **opts.moves()))
-            update_seq.add_child(Measure("probe", name=f"Measure {j} {mark}", **opts.checks()))
-    update_seq.add_child(Update(**opts.moves(), **opts.checks()))
-    if spec.optimizer.kind != "armijo":  # Armijo's accepted trial is the new base point
-        update_seq.add_child(Measure("base", name="Measure f(q_k)", **opts.checks()))
+    update_seq = _update_sequence(spec, opts, rule)
 
     # memory=False: the stopping rules are re-checked on every tick, so the
     # loop ends as soon as an update's base measurement satisfies one.  The
@@ -165,10 +296,17 @@ def build_transition(
     if spec.start_from is not None:
         seq.add_child(
             ReplayStored(
-                spec.start_from, mirror=spec.mirror, rule=rule, path=replay_path, **opts.moves()
+                spec.start_from,
+                mirror=spec.mirror,
+                rule=rule,
+                path=replay_path,
+                relative=opts.replay_relative,
+                **opts.moves(),
             )
         )
     seq.add_child(Measure("base", name="Measure f(q0)", **opts.checks()))
+    if spec.optimizer.noise_handling is not None:
+        seq.add_child(EstimateNoise(**opts.checks()))
     seq.add_child(loop)
     seq.add_child(StoreSolution(spec.name, on_done=on_transition_done))
     return seq

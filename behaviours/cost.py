@@ -2,7 +2,9 @@
 
     f(q) = 1/2 ( ||C - C_d||^2_wc + sum_{j in targets} ||P[j] - P_d[j]||^2_wp )
 
-with weighted norms ``||e||^2_w = sum_i w_i e_i^2``.  The *residual* is the
+with weighted norms ``||e||^2_w = sum_i w_i e_i^2``, plus, when the objective
+has ``load_targets``, ``w_load * (F_j / F - l_j)^2`` per targeted shoe j (the
+share of the GRF it carries; measured by the shoes, no model).  The *residual* is the
 vector ``r = sqrt(w) * e`` over every term of the objective, so that
 ``f = 1/2 r.r`` (the CoP's x, y first when the objective has a CoP term, then
 x, y, z, alpha, beta, gamma of each targeted foot in ``SIDES`` order).  Angle
@@ -122,6 +124,15 @@ def evaluate(measurement: Measurement, objective: Objective) -> CostBreakdown:
         err[_POSITION_DIM:] = wrap_angle(err[_POSITION_DIM:])
         foot_errors[side] = err
         parts.append(sqrt_wp * err)
+    if objective.load_targets:
+        total = float(measurement.grf_n)
+        if total <= 0.0:
+            raise CostUndefinedError("the objective has a load term but the shoes carry no load")
+        sqrt_wl = float(np.sqrt(max(objective.w_load, 0.0)))
+        for side in SIDES:
+            if side in objective.load_targets:
+                share = float(measurement.grf_side_n[side]) / total
+                parts.append(np.array([sqrt_wl * (share - objective.load_targets[side])]))
     r = np.concatenate(parts) if parts else np.zeros(0)
     return CostBreakdown(
         cost=float(0.5 * r @ r), residual=r, cop_error_m=cop_error, foot_errors=foot_errors

@@ -7,6 +7,13 @@ gradient then uses the offsets actually commanded); when the base point
 sits at the limit on this side, the offset vanishes, no move is made and
 the base measurement stands in for the probe: the difference for this
 joint becomes one-sided, which is recorded in ``SearchState.one_sided``.
+With noise handling (``optimizer.noise``) the perturbation of a joint may
+have been raised above ``perturbation_rad`` against the measured noise
+(``OptimizerState.perturbation``).
+
+:class:`PerturbAll` is SPSA's probe: every searched joint at once, offset by
+``sign * c_k * Delta_j`` with Delta random signs drawn once per update
+(:mod:`behaviours.optimizers.spsa`).
 """
 
 from __future__ import annotations
@@ -26,6 +33,8 @@ from behaviours.blackboard import (
 )
 from behaviours.collaborators import require
 from behaviours.motion import FALLEN_REASON, MoveWatchdogError, PostureCommand
+from behaviours.optimizers import state as memory_of
+from behaviours.optimizers.spsa import spsa_directions, spsa_gains
 from behaviours.safety import safe_targets
 from drivers.base import (
     DEFAULT_MAX_SPEED_RAD_S,
@@ -34,11 +43,24 @@ from drivers.base import (
     JointLimitError,
 )
 
-__all__ = ["MIN_PROBE_RAD", "Perturb"]
+__all__ = ["MIN_PROBE_RAD", "Perturb", "PerturbAll", "perturbation_of"]
 
 #: A probe offset shorter than this (rad) is treated as "at the limit": no
 #: move, the base measurement is reused (one-sided difference).
 MIN_PROBE_RAD = 1e-4
+
+
+def perturbation_of(
+    client: py_trees.blackboard.Client, state: SearchState, joint: str | None = None
+) -> float:
+    """The probe offset of ``joint`` (rad): ``perturbation_rad``, or the larger one
+    the noise handling chose for it (``joint=None``: the largest of them)."""
+    spec = state.spec
+    h = spec.perturbation_rad
+    if spec.optimizer.noise_handling is not None:
+        chosen = memory_of.current(client, state).perturbation
+        h = max([h, *chosen.values()]) if joint is None else max(h, chosen.get(joint, h))
+    return min(h, spec.max_step_rad)
 
 
 class Perturb(py_trees.behaviour.Behaviour):
@@ -67,13 +89,19 @@ class Perturb(py_trees.behaviour.Behaviour):
         *,
         max_speed_rad_s: float = DEFAULT_MAX_SPEED_RAD_S,
         timeout_s: float = DEFAULT_SETTLE_TIMEOUT_S,
+        flip_at_limit: bool = False,
     ):
         if sign not in (1, -1):
             raise ValueError(f"sign must be +1 or -1, got {sign}")
         super().__init__(name=name or f"Perturb {joint} {'+' if sign > 0 else '-'}")
         self.joint, self.sign = joint, sign
+        #: A forward-difference probe (the trust region's) goes to the other
+        #: side when this side is at a limit, instead of reusing the base.
+        self.flip_at_limit = flip_at_limit
         self.max_speed_rad_s, self.timeout_s = max_speed_rad_s, timeout_s
-        self.blackboard = attach_client(self, write=(KEY_SEARCH, KEY_COMMANDED, KEY_ABORT))
+        self.blackboard = attach_client(
+            self, read=(memory_of.KEY_OPTIMIZER,), write=(KEY_SEARCH, KEY_COMMANDED, KEY_ABORT)
+        )
         self.driver: Driver | None = None
         self._command: PostureCommand | None = None
         self._error: tuple[str, str] | None = None
@@ -89,14 +117,14 @@ class Perturb(py_trees.behaviour.Behaviour):
         if self.joint not in state.base_q:
             self._error = ("internal", f"{self.joint} is not searched in {spec.name!r}")
             return
-        h = min(spec.perturbation_rad, spec.max_step_rad)
-        wanted = dict(state.base_q)
-        wanted[self.joint] = state.base_q[self.joint] + self.sign * h
-        targets, clamped = safe_targets(
-            wanted, state.base_q, self.driver.joint_limits(), spec.max_step_rad
-        )
-        delta = targets[self.joint] - state.base_q[self.joint]
-        side = "+" if self.sign > 0 else "-"
+        h = perturbation_of(self.blackboard, state, self.joint)
+        sign = self.sign
+        targets, clamped, delta = self._probe(state, sign, h)
+        if abs(delta) < MIN_PROBE_RAD and self.flip_at_limit:
+            other = self._probe(state, -sign, h)
+            if abs(other[2]) >= MIN_PROBE_RAD:
+                sign, (targets, clamped, delta) = -sign, other
+        side = "+" if sign > 0 else "-"
         reuse = abs(delta) < MIN_PROBE_RAD
         if reuse:
             targets = dict(state.base_q)
@@ -109,7 +137,7 @@ class Perturb(py_trees.behaviour.Behaviour):
         state.pending = PendingCommand(
             kind="probe",
             joint=self.joint,
-            sign=self.sign,
+            sign=sign,
             delta_rad=delta,
             q=dict(targets),
             reuse_base=reuse,
@@ -132,6 +160,18 @@ class Perturb(py_trees.behaviour.Behaviour):
         commanded.update(targets)
         self.blackboard.set(KEY_COMMANDED, commanded, overwrite=True)
         self.feedback_message = f"{self.joint} {side}{abs(delta):.4f} rad"
+
+    def _probe(
+        self, state: SearchState, sign: int, h: float
+    ) -> tuple[dict[str, float], tuple[str, ...], float]:
+        """(targets, clamped joints, commanded offset) of the probe on side ``sign``."""
+        assert self.driver is not None
+        wanted = dict(state.base_q)
+        wanted[self.joint] = state.base_q[self.joint] + sign * h
+        targets, clamped = safe_targets(
+            wanted, state.base_q, self.driver.joint_limits(), state.spec.max_step_rad
+        )
+        return targets, clamped, targets[self.joint] - state.base_q[self.joint]
 
     def update(self) -> Status:
         if self._error is not None:
@@ -158,6 +198,140 @@ class Perturb(py_trees.behaviour.Behaviour):
             )
             self.blackboard.set(KEY_SEARCH, state, overwrite=True)
             self.feedback_message = f"settle timeout ({report.reason}), measuring anyway"
+        return Status.SUCCESS
+
+    def terminate(self, new_status: Status) -> None:
+        if self._command is not None and new_status == Status.INVALID:
+            self._command.cancel()
+        self._command = None
+
+    def _fail(self, kind: str, reason: str) -> Status:
+        state = read_optional(self.blackboard, KEY_SEARCH, None)
+        write_abort(
+            self.blackboard,
+            kind=kind,
+            reason=reason,
+            leaf=self.name,
+            transition=state.name if state is not None else None,
+            t=self.driver.now() if self.driver is not None else None,
+        )
+        self.feedback_message = f"{kind}: {reason}"
+        return Status.FAILURE
+
+
+class PerturbAll(py_trees.behaviour.Behaviour):
+    """SPSA probe: every searched joint at once, on side ``sign`` of the base point.
+
+    The offset of joint j is ``sign * c_k * Delta_j`` with c_k the SPSA
+    perturbation gain of update k (from ``perturbation_rad``, or the larger
+    noise-chosen one) and Delta in {-1, +1}^n drawn by the ``sign=+1`` probe
+    of the update (reproducible from ``spsa_seed`` and k) and kept in
+    ``OptimizerState.spsa_delta`` for the ``sign=-1`` one.  Offsets are
+    bounded by the step bound and clipped to the limits (the gradient uses
+    the offsets actually commanded).
+
+    Lifecycle as :class:`Perturb`: ``setup(driver=...)``; ``initialise()``
+    records ``SearchState.pending`` (joint None) and begins the move;
+    ``update()`` RUNNING while moving, SUCCESS settled or timed out
+    (recorded), FAILURE with ``/proprio/abort`` on a fall, a refused target
+    or the watchdog; ``terminate(INVALID)`` cancels the move.
+    """
+
+    def __init__(
+        self,
+        sign: int,
+        name: str | None = None,
+        *,
+        max_speed_rad_s: float = DEFAULT_MAX_SPEED_RAD_S,
+        timeout_s: float = DEFAULT_SETTLE_TIMEOUT_S,
+    ):
+        if sign not in (1, -1):
+            raise ValueError(f"sign must be +1 or -1, got {sign}")
+        super().__init__(name=name or f"Perturb all {'+' if sign > 0 else '-'}")
+        self.sign = sign
+        self.max_speed_rad_s, self.timeout_s = max_speed_rad_s, timeout_s
+        self.blackboard = attach_client(
+            self, write=(KEY_SEARCH, KEY_COMMANDED, KEY_ABORT, memory_of.KEY_OPTIMIZER)
+        )
+        self.driver: Driver | None = None
+        self._command: PostureCommand | None = None
+        self._error: tuple[str, str] | None = None
+
+    def setup(self, **kwargs: object) -> None:
+        self.driver = require(kwargs, "driver", self.name)
+
+    def initialise(self) -> None:
+        assert self.driver is not None, "setup(driver=...) was not called"
+        self._command, self._error = None, None
+        state: SearchState = self.blackboard.get(KEY_SEARCH)
+        spec, opt = state.spec, state.spec.optimizer
+        memory = memory_of.current(self.blackboard, state)
+        n = len(spec.joints)
+        if self.sign > 0 or memory.spsa_delta is None or memory.spsa_delta.size != n:
+            memory.spsa_delta = spsa_directions(opt.spsa_seed, state.updates, n)
+        memory_of.store(self.blackboard, memory)
+        _, c_k = spsa_gains(
+            state.updates,
+            a=opt.step,
+            c=perturbation_of(self.blackboard, state),
+            stability=opt.spsa_stability,
+            alpha=opt.spsa_alpha,
+            gamma=opt.spsa_gamma,
+        )
+        wanted = {
+            j: state.base_q[j] + self.sign * c_k * float(memory.spsa_delta[i])
+            for i, j in enumerate(spec.joints)
+        }
+        targets, clamped = safe_targets(
+            wanted, state.base_q, self.driver.joint_limits(), spec.max_step_rad
+        )
+        side = "+" if self.sign > 0 else "-"
+        if clamped:
+            state.clamped.append(
+                {"update": state.updates, "joints": list(clamped), "side": side, "phase": "spsa"}
+            )
+        state.pending = PendingCommand(
+            kind="probe", joint=None, sign=self.sign, delta_rad=self.sign * c_k, q=dict(targets)
+        )
+        self.blackboard.set(KEY_SEARCH, state, overwrite=True)
+        try:
+            self._command = PostureCommand(
+                self.driver,
+                targets,
+                max_speed_rad_s=self.max_speed_rad_s,
+                timeout_s=self.timeout_s,
+            )
+        except JointLimitError as e:
+            self._error = ("joint_limit", str(e))
+            return
+        commanded = dict(read_optional(self.blackboard, KEY_COMMANDED, {}))
+        commanded.update(targets)
+        self.blackboard.set(KEY_COMMANDED, commanded, overwrite=True)
+        self.feedback_message = f"all joints {side}{c_k:.4f} rad x random signs"
+
+    def update(self) -> Status:
+        if self._error is not None:
+            return self._fail(*self._error)
+        assert self._command is not None
+        try:
+            report = self._command.poll()
+        except MoveWatchdogError as e:
+            return self._fail("watchdog", str(e))
+        if report is None:
+            return Status.RUNNING
+        if report.reason == FALLEN_REASON:
+            return self._fail("fallen", f"robot fell during probe {self.name}: {report}")
+        if not report.settled:
+            state: SearchState = self.blackboard.get(KEY_SEARCH)
+            state.timeouts.append(
+                {
+                    "update": state.updates,
+                    "label": self.name,
+                    "reason": report.reason,
+                    "max_joint_error_rad": report.max_joint_error_rad,
+                }
+            )
+            self.blackboard.set(KEY_SEARCH, state, overwrite=True)
         return Status.SUCCESS
 
     def terminate(self, new_status: Status) -> None:

@@ -5,6 +5,13 @@ points of a solved transition (its searched joints) are replayed one after
 another -- mirrored left/right with :mod:`behaviours.mirror` when asked --
 and the transition being started then refines from where the replay ended.
 ``path="final"`` moves straight to the solved posture instead.
+
+Replays are *relative* by default: the stored change q_k - q_0 (mirrored when
+asked) is added to where the robot is now.  A mirrored step never starts from
+exactly the mirror of the stored start (feet slide a few millimetres, the
+redundant pitch joints settle elsewhere), and absolute angles would make the
+robot jump there first: in the simulated walk that jump began onto_right at
+an 83 mm CoP error.  ``relative=False`` replays the absolute angles.
 """
 
 from __future__ import annotations
@@ -46,6 +53,7 @@ class ReplayStored(WaypointMove):
         mirror: bool = False,
         rule: MirrorRule | None = None,
         path: ReplayPath = "trajectory",
+        relative: bool = True,
         name: str | None = None,
         max_speed_rad_s: float = DEFAULT_MAX_SPEED_RAD_S,
         timeout_s: float = DEFAULT_SETTLE_TIMEOUT_S,
@@ -56,7 +64,7 @@ class ReplayStored(WaypointMove):
         super().__init__(
             name or f"{label} {source}", max_speed_rad_s=max_speed_rad_s, timeout_s=timeout_s
         )
-        self.source, self.mirror, self.path = source, mirror, path
+        self.source, self.mirror, self.path, self.relative = source, mirror, path, relative
         self.rule = rule if rule is not None else MirrorRule()
         self.store: TrajectoryStore | None = None
 
@@ -75,7 +83,29 @@ class ReplayStored(WaypointMove):
             points.append(dict(sol.final))
         if self.mirror:
             points = [mirror_posture(p, self.rule) for p in points]
-        return points
+        if not self.relative or not sol.trajectory:
+            return points  # absolute (nothing to be relative to without a stored q_0)
+        start = dict(sol.trajectory[0])
+        if self.mirror:
+            start = mirror_posture(start, self.rule)
+        now = self._current(start)
+        return [{j: now[j] + q - start[j] if j in start else q for j, q in p.items()}
+                for p in points]
+
+    def _current(self, joints: dict[str, float]) -> dict[str, float]:
+        """Where each joint is now: last commanded by this run, else measured."""
+        commanded = read_optional(self.blackboard, KEY_COMMANDED, {})
+        measured: dict[str, float] | None = None
+        now: dict[str, float] = {}
+        for j in joints:
+            if j in commanded:
+                now[j] = float(commanded[j])
+            else:
+                if measured is None:
+                    assert self.driver is not None
+                    measured = self.driver.read_joints()
+                now[j] = float(measured[j])
+        return now
 
     def arrived(self) -> None:
         state: SearchState | None = read_optional(self.blackboard, KEY_SEARCH, None)

@@ -25,6 +25,26 @@ Optimizers (``TransitionSpec.optimizer``):
   from the residual vectors of the same probes (no extra search), and
   d = -(J^T J + lambda diag(J^T J))^-1 J^T r(q).  lambda adapts between
   updates (x4 after f rose, /3 after it fell), kept in ``SearchState.lm_lambda``.
+  With ``jacobian_refresh`` N > 1 an update without probes (the builder
+  skips them, :class:`~behaviours.optimizers.leaves.NeedJacobian`) takes J
+  from the last one by a Broyden rank-1 update with the last step and the
+  measured residual change (:mod:`behaviours.optimizers.broyden`).
+
+- ``trust_region``: a linear model of r fitted to the points measured so
+  far (:mod:`behaviours.optimizers.trust_region`); the step minimises the
+  model inside the trust radius and the joint limits; each trial is a
+  search (moved to, settled, measured) and is accepted when the ratio of
+  actual to predicted decrease reaches ``tr_accept`` (its measurement is the
+  new base point, as for Armijo); a rejected trial refits the model and a
+  shorter step is tried, at most ``tr_max_trials`` per update.  When none
+  is accepted: with a model built from older points the update asks for
+  fresh probes (no update is counted, the robot goes back to q); with a
+  freshly probed model, or a radius below ``tr_min_radius``, the robot
+  returns to q and f(q) is recorded again (the search stops on
+  ``min_improvement``).
+
+- ``spsa``: g from the two all-joint probes (:mod:`behaviours.optimizers.spsa`),
+  d = -a_k g.
 
 Every step is scaled so that no joint moves more than ``max_step_rad``
 (keeping the descent direction) and then clipped to the joint limits.
@@ -32,6 +52,7 @@ Every step is scaled so that no joint moves more than ``max_step_rad``
 
 from __future__ import annotations
 
+import weakref
 from collections.abc import Sequence
 from typing import Any
 
@@ -53,6 +74,20 @@ from behaviours.collaborators import SearchLogger, Sensor, require
 from behaviours.cost import evaluate
 from behaviours.measure import MeasureError, take_measurement
 from behaviours.motion import FALLEN_REASON, MoveWatchdogError, PostureCommand
+from behaviours.optimizers import state as memory_of
+from behaviours.optimizers.broyden import broyden_update
+from behaviours.optimizers.leaves import search_repeats
+from behaviours.optimizers.noise import AveragingSensor, perturbation_for
+from behaviours.optimizers.spsa import spsa_gains, spsa_gradient
+from behaviours.optimizers.trust_region import (
+    box_step,
+    fit_linear_model,
+    predicted_decrease,
+    step_bounds,
+    update_radius,
+)
+from behaviours.optimizers.warm import StoredModel
+from behaviours.perturb import perturbation_of
 from behaviours.safety import FALL_TILT_RAD, MIN_SUPPORT_LOAD_N, safe_targets
 from drivers.base import (
     DEFAULT_MAX_SPEED_RAD_S,
@@ -80,6 +115,10 @@ LIMIT_MARGIN_RAD = 1e-3
 
 #: Probe spans (d+ + d-) below this (rad) give no derivative: g_j = 0.
 MIN_DIFFERENCE_SPAN_RAD = 1e-9
+#: Trust region: a predicted decrease below this (cost units) is no step at all.
+MIN_PREDICTED_DECREASE = 1e-12
+#: Trust region: the model is fitted to at most this many points per joint.
+MODEL_POINTS_PER_JOINT = 3
 
 
 class GradientError(RuntimeError):
@@ -161,15 +200,19 @@ class Update(py_trees.behaviour.Behaviour):
     Lifecycle:
 
     - ``setup(driver=..., sensor=..., logger=None)``: keeps the collaborators
-      (the sensor and logger serve Armijo trial searches).
-    - ``initialise()``: computes g from ``SearchState.probes`` (stored in
-      ``SearchState.gradients``), the first candidate q_new (bounded by the
-      step bound and the limits) and begins the move.
-    - ``update()``: RUNNING while moving (and, for Armijo, while trials are
-      measured and retried); SUCCESS once the robot settled at the new base
-      point: ``base_q`` and ``updates`` advance and the probes are cleared;
-      FAILURE with ``/proprio/abort`` on a fall, a refused target, a failed
-      trial measurement or the move watchdog.
+      (the sensor and logger serve Armijo and trust-region trial searches;
+      with noise handling a trial averages several measurements).
+    - ``initialise()``: computes g (stored in ``SearchState.gradients``) --
+      from the probes, a Broyden-updated or fitted model, or the SPSA pair
+      -- the first candidate q_new (bounded by the step bound and the
+      limits) and begins the move.
+    - ``update()``: RUNNING while moving (and, for Armijo and the trust
+      region, while trials are measured and retried); SUCCESS once the robot
+      settled at the new base point: ``base_q`` and ``updates`` advance and
+      the probes are cleared (a trust-region update that asks for new
+      probes instead ends SUCCESS without advancing); FAILURE with
+      ``/proprio/abort`` on a fall, a refused target, a failed trial
+      measurement or the move watchdog.
     - ``terminate(INVALID)``: cancels a move in progress.
     """
 
@@ -185,23 +228,40 @@ class Update(py_trees.behaviour.Behaviour):
         super().__init__(name=name)
         self.max_speed_rad_s, self.timeout_s = max_speed_rad_s, timeout_s
         self.max_tilt_rad, self.min_support_load_n = max_tilt_rad, min_support_load_n
-        self.blackboard = attach_client(self, write=(KEY_SEARCH, KEY_COMMANDED, KEY_ABORT))
+        self.blackboard = attach_client(
+            self,
+            write=(
+                KEY_SEARCH, KEY_COMMANDED, KEY_ABORT, memory_of.KEY_OPTIMIZER, memory_of.KEY_MODELS
+            ),
+        )
         self.driver: Driver | None = None
         self.sensor: Sensor | None = None
         self.search_log: SearchLogger | None = None
         self._command: PostureCommand | None = None
         self._error: tuple[str, str] | None = None
-        self._phase = "idle"  # "step" | "trial" | "return"
+        self._phase = "idle"  # "step" | "trial" | "return" | "return_refresh" | "done"
         self._gradient = np.zeros(0)
         self._d0 = np.zeros(0)  # first displacement: -eta g within the step bound
         self._t = 1.0  # fraction of _d0 tried (Armijo shrinks it)
         self._trials = 0
         self._target: dict[str, float] = {}
+        # trust region: the model of this update
+        self._J = np.zeros((0, 0))
+        self._r0 = np.zeros(0)
+        self._predicted = 0.0
+        self._fresh = False
+        self._store: object | None = None
 
     def setup(self, **kwargs: Any) -> None:
         self.driver = require(kwargs, "driver", self.name)
-        self.sensor = kwargs.get("sensor")
+        sensor = kwargs.get("sensor")
+        self.sensor = (
+            None
+            if sensor is None
+            else AveragingSensor(sensor, lambda: search_repeats(self.blackboard), self._extra)
+        )
         self.search_log = kwargs.get("logger")
+        self._store = kwargs.get("store")
 
     # --- lifecycle -------------------------------------------------------
     def initialise(self) -> None:
@@ -209,30 +269,47 @@ class Update(py_trees.behaviour.Behaviour):
         self._command, self._error, self._trials = None, None, 0
         state = self._state()
         spec = state.spec
+        kind = spec.optimizer.kind
+        needs_sensor = kind in ("armijo", "trust_region")
+        if needs_sensor and self.sensor is None:
+            label = "Armijo" if kind == "armijo" else "the trust region"
+            self._error = ("internal", f"{self.name}: {label} needs setup(sensor=...)")
+            return
         try:
-            self._gradient = central_difference_gradient(state.probes, spec.joints)
+            if kind == "levenberg_marquardt":
+                self._d0 = self._lm_update(state)
+            elif kind == "trust_region":
+                if not self._tr_begin(state):
+                    return
+            elif kind == "spsa":
+                self._gradient = self._spsa_gradient(state)
+                a_k, _ = spsa_gains(
+                    state.updates,
+                    a=spec.optimizer.step,
+                    c=spec.perturbation_rad,
+                    stability=spec.optimizer.spsa_stability,
+                    alpha=spec.optimizer.spsa_alpha,
+                    gamma=spec.optimizer.spsa_gamma,
+                )
+                self._d0 = descent_step(self._gradient, a_k, spec.max_step_rad)
+            else:
+                self._gradient = central_difference_gradient(state.probes, spec.joints)
+                self._adapt_perturbation(state, central=True)
+                self._d0 = descent_step(self._gradient, spec.optimizer.step, spec.max_step_rad)
         except GradientError as e:
             self._error = ("internal", str(e))
             return
         state.gradients.append(dict(zip(spec.joints, self._gradient.tolist(), strict=True)))
-        if spec.optimizer.kind == "levenberg_marquardt":
-            self._d0 = self._lm_displacement(state)
-        else:
-            self._d0 = descent_step(self._gradient, spec.optimizer.step, spec.max_step_rad)
         self._t = 1.0
-        if spec.optimizer.kind == "armijo":
-            if self.sensor is None:
-                self._error = ("internal", f"{self.name}: Armijo needs setup(sensor=...)")
-                return
-            self._phase = "trial"
-        else:
-            self._phase = "step"
+        self._phase = "trial" if needs_sensor else "step"
         self._begin(self._candidate(state, self._t))
         self.blackboard.set(KEY_SEARCH, state, overwrite=True)
 
     def update(self) -> Status:
         if self._error is not None:
             return self._fail(*self._error)
+        if self._phase == "done":  # a trust-region update that asked for new probes
+            return Status.SUCCESS
         assert self._command is not None
         try:
             report = self._command.poll()
@@ -255,13 +332,24 @@ class Update(py_trees.behaviour.Behaviour):
         if self._phase == "step":
             self._advance(state, self._target)
             return Status.SUCCESS
+        if self._phase == "return_refresh":
+            state.probes = []
+            state.pending = None
+            self.blackboard.set(KEY_SEARCH, state, overwrite=True)
+            self.feedback_message = "no acceptable trust-region step: new probes next"
+            return Status.SUCCESS
         if self._phase == "return":
-            state.armijo_failures += 1
+            if state.spec.optimizer.kind == "armijo":
+                state.armijo_failures += 1
+                self.feedback_message = "no Armijo trial decreased f: stayed at the base point"
+            else:
+                self.feedback_message = "no acceptable trust-region step: stayed at the base point"
             self._advance(state, dict(state.base_q))
             state.record_base(state.history[-1], None)
             self.blackboard.set(KEY_SEARCH, state, overwrite=True)
-            self.feedback_message = "no Armijo trial decreased f: stayed at the base point"
             return Status.SUCCESS
+        if state.spec.optimizer.kind == "trust_region":
+            return self._after_tr_trial(state)
         return self._after_trial(state)
 
     def terminate(self, new_status: Status) -> None:
@@ -269,15 +357,38 @@ class Update(py_trees.behaviour.Behaviour):
             self._command.cancel()
         self._command = None
 
-    # --- helpers ---------------------------------------------------------
-    def _lm_displacement(self, state: SearchState) -> np.ndarray:
+    # --- Levenberg-Marquardt ----------------------------------------------
+    def _base_residual(self, state: SearchState) -> np.ndarray:
+        if state.base_measurement is not None:
+            return evaluate(state.base_measurement, state.spec.objective).residual
+        # the midpoint of the probes stands in for r(q)
+        return np.mean([np.asarray(p.residual) for p in state.probes if p.kind == "probe"], 0)
+
+    def _lm_update(self, state: SearchState) -> np.ndarray:
+        """J (probed, or Broyden-updated when this update has no probes), the LM step."""
+        spec = state.spec
+        memory = memory_of.current(self.blackboard, state)
+        r = self._base_residual(state)
+        q = state.base_vector()
+        if any(p.kind == "probe" for p in state.probes) or memory.jacobian is None:
+            self._gradient = central_difference_gradient(state.probes, spec.joints)
+            J = central_difference_jacobian(state.probes, spec.joints)
+            self._adapt_perturbation(state, central=True)
+            memory.jacobian_age = 0
+        elif memory.last_q is None or memory.last_r is None:  # inherited by a warm start
+            J = memory.jacobian
+            self._gradient = J.T @ r
+        else:
+            J = broyden_update(memory.jacobian, q - memory.last_q, r - memory.last_r)
+            self._gradient = J.T @ r
+        memory.jacobian, memory.last_q, memory.last_r = J, q, np.asarray(r, dtype=float)
+        memory.jacobian_age += 1
+        self._remember(state, memory)
+        return self._lm_displacement(state, J, r)
+
+    def _lm_displacement(self, state: SearchState, J: np.ndarray, r: np.ndarray) -> np.ndarray:
         """The damped Gauss-Newton step at the base point, within the step bound."""
         spec = state.spec
-        J = central_difference_jacobian(state.probes, spec.joints)
-        if state.base_measurement is not None:
-            r = evaluate(state.base_measurement, spec.objective).residual
-        else:  # the midpoint of the probes stands in for r(q)
-            r = np.mean([np.asarray(p.residual) for p in state.probes if p.kind == "probe"], 0)
         lam = state.lm_lambda if state.lm_lambda is not None else spec.optimizer.lm_damping
         if state.lm_lambda is not None and len(state.history) >= 2:
             rose = state.history[-1] > state.history[-2]
@@ -306,6 +417,215 @@ class Update(py_trees.behaviour.Behaviour):
         if biggest > spec.max_step_rad > 0.0:
             d *= spec.max_step_rad / biggest
         return d
+
+    # --- SPSA ----------------------------------------------------------------
+    def _spsa_gradient(self, state: SearchState) -> np.ndarray:
+        plus = [p for p in state.probes if p.kind == "probe" and p.joint is None and p.sign > 0]
+        minus = [p for p in state.probes if p.kind == "probe" and p.joint is None and p.sign < 0]
+        if not plus or not minus:
+            raise GradientError(
+                f"SPSA needs a + and a - all-joint probe, have {len(plus)} + and {len(minus)} -"
+            )
+        q = state.base_vector()
+        p, m = plus[-1], minus[-1]
+        d_plus = np.array([p.q[j] for j in state.spec.joints]) - q
+        d_minus = np.array([m.q[j] for j in state.spec.joints]) - q
+        return spsa_gradient(p.cost, m.cost, d_plus, d_minus)
+
+    # --- trust region --------------------------------------------------------
+    def _tr_begin(self, state: SearchState) -> bool:
+        """Fit the model, plan the first trial; False when the update ended at once."""
+        spec, opt = state.spec, state.spec.optimizer
+        memory = memory_of.current(self.blackboard, state)
+        q = state.base_vector()
+        r = np.asarray(self._base_residual(state), dtype=float)
+        if memory.radius is None:
+            memory.radius = min(opt.tr_radius, spec.max_step_rad)
+        fresh = [
+            memory_of.ModelPoint(q=self._vector(state, p.q), r=np.asarray(p.residual, float))
+            for p in state.probes
+            if p.kind == "probe" and p.search_index is not None
+        ]
+        # an inherited model (warm start) counts as fresh: a warm step never probes
+        self._fresh = bool(fresh) or memory.transferred
+        if fresh:
+            self._adapt_perturbation(state, central=False)
+            memory.refresh = False
+            points = fresh
+        else:
+            points = memory.points
+        if not memory.points or np.max(np.abs(memory.points[-1].q - q)) > 0.0:
+            memory.points.append(memory_of.ModelPoint(q=q, r=r))
+        memory.points.extend(fresh)
+        del memory.points[: -MODEL_POINTS_PER_JOINT * len(spec.joints) - 1]
+        self._J = fit_linear_model(q, r, points, scale=memory.radius, prior=memory.jacobian)
+        memory.jacobian = self._J
+        self._r0 = r
+        self._gradient = self._J.T @ r
+        self._remember(state, memory)
+        state.probes = []
+        if not self._tr_plan(state, memory):
+            self._tr_give_up(state, memory, moved=False)
+            return False
+        return True
+
+    def _tr_plan(self, state: SearchState, memory: memory_of.OptimizerState) -> bool:
+        """The step of the current model and radius into ``_d0``; False: no decrease left."""
+        assert self.driver is not None and memory.radius is not None
+        limits = self.driver.joint_limits()
+        joints = state.spec.joints
+        lo, hi = step_bounds(
+            state.base_vector(),
+            np.array([limits[j].lower_rad for j in joints]),
+            np.array([limits[j].upper_rad for j in joints]),
+            min(memory.radius, state.spec.max_step_rad),
+            LIMIT_MARGIN_RAD,
+        )
+        self._d0 = box_step(self._J, self._r0, lo, hi)
+        self._t = 1.0
+        self._predicted = predicted_decrease(self._J, self._r0, self._d0)
+        return self._predicted > MIN_PREDICTED_DECREASE and float(np.max(np.abs(self._d0))) > 0
+
+    def _tr_give_up(
+        self, state: SearchState, memory: memory_of.OptimizerState, *, moved: bool
+    ) -> None:
+        """No acceptable step: new probes next, or (fresh model / radius spent) stop.
+
+        ``moved``: the robot is at a rejected trial and goes back to the base point.
+        """
+        opt = state.spec.optimizer
+        assert memory.radius is not None
+        stop = self._fresh or memory.radius < opt.tr_min_radius
+        if not stop:
+            memory.refresh = True
+            memory.radius = max(memory.radius, opt.tr_min_radius)
+        memory_of.store(self.blackboard, memory)
+        if stop:
+            self._phase = "return"
+            self._begin(dict(state.base_q))
+        elif moved:
+            self._phase = "return_refresh"
+            self._begin(dict(state.base_q))
+        else:
+            self._phase = "done"
+        self.blackboard.set(KEY_SEARCH, state, overwrite=True)
+
+    def _after_tr_trial(self, state: SearchState) -> Status:
+        assert self.driver is not None and self.sensor is not None
+        opt = state.spec.optimizer
+        try:
+            sample = take_measurement(
+                state,
+                sensor=self.sensor,
+                driver=self.driver,
+                logger=self.search_log,
+                kind="trial",
+                q_commanded=self._target,
+                sign=0,
+                max_tilt_rad=self.max_tilt_rad,
+                min_support_load_n=self.min_support_load_n,
+            )
+        except MeasureError as e:
+            return self._fail(e.kind, e.reason)
+        memory = memory_of.current(self.blackboard, state)
+        assert memory.radius is not None
+        self._trials += 1
+        q0 = state.base_vector()
+        qt = self._vector(state, self._target)
+        rt = np.asarray(sample.breakdown.residual, dtype=float)
+        memory.points.append(memory_of.ModelPoint(q=qt, r=rt))
+        rho = (state.history[-1] - sample.cost) / self._predicted
+        step_inf = float(np.max(np.abs(qt - q0)))
+        memory.radius = update_radius(memory.radius, rho, step_inf, r_max=state.spec.max_step_rad)
+        if rho >= opt.tr_accept:
+            self._advance(state, self._target)
+            state.record_base(sample.cost, sample.measurement)
+            self._remember(state, memory)
+            self.blackboard.set(KEY_SEARCH, state, overwrite=True)
+            self.feedback_message = (
+                f"trust region: accepted rho = {rho:.3g}, radius {memory.radius:.4g} "
+                f"({self._trials} trial(s))"
+            )
+            return Status.SUCCESS
+        # rejected: the trial is a new point of the model; refit and try a shorter step
+        self._J = fit_linear_model(
+            q0, self._r0, memory.points, scale=memory.radius, prior=self._J
+        )
+        memory.jacobian = self._J
+        self._remember(state, memory)
+        if (
+            self._trials < opt.tr_max_trials
+            and memory.radius >= opt.tr_min_radius
+            and self._tr_plan(state, memory)
+        ):
+            self._begin(self._candidate(state, 1.0))
+        else:
+            self._tr_give_up(state, memory, moved=True)
+        self.blackboard.set(KEY_SEARCH, state, overwrite=True)
+        if self._error is not None:
+            return self._fail(*self._error)
+        return Status.SUCCESS if self._phase == "done" else Status.RUNNING
+
+    # --- noise -----------------------------------------------------------------
+    def _adapt_perturbation(self, state: SearchState, *, central: bool) -> None:
+        """Raise the perturbation of joints whose finite difference drowns in the noise."""
+        noise = state.spec.optimizer.noise_handling
+        if noise is None:
+            return
+        memory = memory_of.current(self.blackboard, state)
+        if memory.sigma is None:
+            return
+        base_r = None if central else np.asarray(self._base_residual(state), dtype=float)
+        for j in state.spec.joints:
+            h = perturbation_of(self.blackboard, state, j)
+            if central:
+                try:
+                    p, m = _probe_pair(state.probes, j)
+                except GradientError:
+                    continue
+                span = p.delta_rad - m.delta_rad
+                diff = np.asarray(p.residual, float) - np.asarray(m.residual, float)
+                full = 2.0 * h
+            else:
+                ps = [x for x in state.probes if x.kind == "probe" and x.joint == j]
+                if not ps or base_r is None:
+                    continue
+                span = abs(ps[-1].delta_rad)
+                diff = np.asarray(ps[-1].residual, float) - base_r
+                full = h
+            if span < MIN_DIFFERENCE_SPAN_RAD:
+                continue
+            signal = float(np.linalg.norm(diff)) * full / abs(span)
+            memory.perturbation[j] = perturbation_for(
+                h, signal, sigma=memory.sigma, repeats=memory.repeats, k=noise.k,
+                h_max=state.spec.max_step_rad,
+            )
+        memory_of.store(self.blackboard, memory)
+
+    def _remember(self, state: SearchState, memory: memory_of.OptimizerState) -> None:
+        """Store ``memory``, and its model for later warm starts (``/proprio/models``)."""
+        memory_of.store(self.blackboard, memory)
+        if memory.jacobian is None:
+            return
+        models = dict(read_optional(self.blackboard, memory_of.KEY_MODELS, {}))
+        models[state.name] = StoredModel(
+            joints=tuple(state.spec.joints),
+            objective=state.spec.objective,
+            jacobian=np.array(memory.jacobian, copy=True),
+            store=None if self._store is None else weakref.ref(self._store),
+        )
+        self.blackboard.set(memory_of.KEY_MODELS, models, overwrite=True)
+
+    def _extra(self, n: int) -> None:
+        state = self._state()
+        memory = memory_of.current(self.blackboard, state)
+        memory.extra_measurements += n
+        memory_of.store(self.blackboard, memory)
+
+    # --- helpers ---------------------------------------------------------
+    @staticmethod
+    def _vector(state: SearchState, q: dict[str, float]) -> np.ndarray:
+        return np.array([q[j] for j in state.spec.joints], dtype=float)
 
     def _state(self) -> SearchState:
         return self.blackboard.get(KEY_SEARCH)

@@ -15,7 +15,9 @@ The order of a run is what keeps a robot and its results safe:
 
 Run directory: ``summary.json``, ``trajectory.json`` (solved postures, for
 ``--resume``), ``searches.jsonl`` (one row per search: joints, measurement,
-cost), ``plan.json`` (the resolved targets, for plots).
+cost), ``plan.json`` (the resolved targets, for plots); a calibration task
+also leaves ``calibration.json`` and ``calibration_data.json``
+(:mod:`behaviours.calibration`).
 """
 
 from __future__ import annotations
@@ -167,6 +169,7 @@ def run_task(
     stream: TextIO | None = None,
 ) -> dict[str, Any]:
     """Run ``task`` and return the summary (also written to ``out_dir/summary.json``)."""
+    from behaviours.calibration import calibration_factory
     from proprio.commands import _calibration_for, open_driver
     from sensing.sensor import RigSensor
 
@@ -207,7 +210,9 @@ def run_task(
                   f" planned distance {plan.planned_distance_m:.3f} m -> {out_dir}", file=out)
         progress = _Progress(out, sum(r.searches for r in store.results()))
         tree = build_tree(plan, resume=store if len(store) else None,
-                          on_transition_done=progress.transition_done)
+                          on_transition_done=progress.transition_done,
+                          calibration_factory=lambda spec: calibration_factory(
+                              spec, Path(out_dir), plan=plan))
         with SearchLog(Path(out_dir) / SEARCH_LOG_FILE) as log:
             tree.setup(driver=driver, sensor=sensor, store=store, logger=log)
             try:

@@ -623,11 +623,14 @@ class _Resolver:
     @staticmethod
     def _objective(base: Side, cop: tuple[float, float] | None,
                    feet: dict[Side, tuple[float, float, float, float, float, float]],
-                   settings: dict[str, Any]) -> Objective:
+                   settings: dict[str, Any],
+                   load: dict[Side, float] | None = None) -> Objective:
         return Objective(
             base_side=base, cop_target_m=cop, feet_targets=feet,
             w_c=tuple(settings["weights"]["cop"]),  # type: ignore[arg-type]
             w_p=tuple(settings["weights"]["foot"]),  # type: ignore[arg-type]
+            load_targets=dict(load or {}),
+            w_load=float(settings["weights"].get("load", 0.0)),
         )
 
     def _spec(self, *, name: str, joints: tuple[str, ...], objective: Objective,
@@ -662,7 +665,17 @@ class _Resolver:
                 vals = [self._eval(v, at.child("feet", side, i)) for i, v in enumerate(raw)]
                 vals += [0.0] * (6 - len(vals))
                 feet[side] = tuple(vals)  # type: ignore[assignment]
-        objective = self._objective(t.base, cop, feet, settings)
+        load: dict[Side, float] = {}
+        if t.load is not None:
+            for side in SIDES:
+                raw_share = getattr(t.load, side)
+                if raw_share is not None:
+                    share = self._eval(raw_share, at.child("load", side))
+                    if not 0.0 <= share <= 1.0:
+                        raise at.child("load", side).error(
+                            "a load share is a fraction of the GRF, between 0 and 1", raw_share)
+                    load[side] = share
+        objective = self._objective(t.base, cop, feet, settings, load)
         self._check_objective(objective, at, at.child("cop"),
                               None if t.cop is None else list(t.cop))
         if t.start_from is not None:
@@ -690,7 +703,7 @@ class _Resolver:
         settings = _deep_merge(original.settings, _overrides(m))
         flipped = mirror_objective(original.spec.objective)
         objective = self._objective(flipped.base_side, flipped.cop_target_m,
-                                    flipped.feet_targets, settings)
+                                    flipped.feet_targets, settings, flipped.load_targets)
         self._check_objective(objective, at, at.child("of"), m.of)
         spec = self._spec(
             name=name, joints=tuple(joints), objective=objective, settings=settings,

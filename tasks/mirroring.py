@@ -92,4 +92,6 @@ def mirror_objective(objective: Objective) -> Objective:
         },
         w_c=objective.w_c,
         w_p=objective.w_p,
+        load_targets={other_side(s): v for s, v in objective.load_targets.items()},
+        w_load=objective.w_load,
     )

@@ -8,8 +8,9 @@ with the values measured at start, into a :class:`Plan`: a flat list of
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Any, Literal
 
 from sensing.rig import Side
 
@@ -18,6 +19,7 @@ __all__ = [
     "ConvergenceSpec",
     "HardwareChangeSpec",
     "MirrorRule",
+    "NoiseSpec",
     "Objective",
     "OptimizerSpec",
     "Plan",
@@ -25,7 +27,9 @@ __all__ = [
     "TransitionSpec",
 ]
 
-OptimizerKind = Literal["gradient_descent", "armijo", "levenberg_marquardt"]
+OptimizerKind = Literal[
+    "gradient_descent", "armijo", "levenberg_marquardt", "trust_region", "spsa"
+]
 
 
 @dataclass(frozen=True)
@@ -36,6 +40,11 @@ class Objective:
     side to [x, y, z, alpha, beta, gamma]; a side absent from it has no term.
     ``w_c`` (2 weights, 1/m^2) and ``w_p`` (6 weights: 1/m^2 for x, y, z and
     1/rad^2 for the angles) weight Eq. 1.
+
+    ``load_targets`` (an extension of Eq. 1, empty by default) maps a side to
+    the fraction of the GRF its shoe should carry, weighted by ``w_load``.  In
+    double support many force splits give the same CoP; "shift the weight
+    onto the right foot" is only said by the split itself.
     """
 
     base_side: Side
@@ -43,6 +52,33 @@ class Objective:
     feet_targets: dict[Side, tuple[float, float, float, float, float, float]]
     w_c: tuple[float, float]
     w_p: tuple[float, float, float, float, float, float]
+    load_targets: dict[Side, float] = field(default_factory=dict)
+    w_load: float = 0.0
+
+
+@dataclass(frozen=True)
+class NoiseSpec:
+    """Noise handling of a transition's search (:mod:`behaviours.optimizers.noise`).
+
+    At the start of the transition the base point is measured ``samples``
+    times (no move in between) and the residual noise sigma (the norm of the
+    per-component standard deviations) is estimated.  Then:
+
+    - each search is the mean of ``repeats`` measurements, with ``repeats``
+      the smallest count (at most ``max_repeats``) for which the noise adds
+      at most ``cost_fraction`` of the cost threshold to f (1/2 sigma^2 / repeats);
+    - after each finite-difference refresh, a joint whose measured signal
+      |r(q + h e_j) - r(q - h e_j)| is below ``k`` times its noise gets a
+      larger perturbation h_j next time (at most ``max_step_rad``).
+
+    ``enabled: false`` switches it off where a task's defaults switched it on.
+    """
+
+    enabled: bool = True
+    samples: int = 4
+    k: float = 3.0
+    max_repeats: int = 4
+    cost_fraction: float = 0.1
 
 
 @dataclass(frozen=True)
@@ -55,8 +91,28 @@ class OptimizerSpec:
     Levenberg-Marquardt: the same probes give a finite-difference Jacobian J
     of the weighted residual r (f = 1/2 r.r); the step solves
     (J^T J + lambda diag(J^T J)) d = -J^T r.  lambda starts at ``lm_damping``
-    and adapts: x4 after an update that raised f, /3 after one that lowered it.
-    ``step`` is unused by it.
+    and adapts: x4 after an update that raised f, /3 after it lowered it.
+    ``jacobian_refresh`` N > 1: J is measured by the probes every N updates
+    only (and after an update that raised f); in between it is corrected by
+    Broyden's rank-1 update from the step and the measured change of r, and
+    the update costs one search (its base measurement).  ``step`` is unused.
+
+    Trust region (``trust_region``): a linear model of r built from the
+    points measured so far (first n forward-difference probes, then every
+    trial), the step minimises |r + J d| inside the box |d_j| <= radius and
+    the joint limits; a trial is accepted when actual/predicted decrease >=
+    ``tr_accept``; the radius starts at ``tr_radius`` (at most
+    ``max_step_rad``), doubles after a very good step at the boundary and
+    halves after a poor or rejected one; at most ``tr_max_trials`` trials per
+    update; below ``tr_min_radius`` the search stops.
+
+    SPSA (``spsa``): every joint perturbed at once by +/- c_k Delta (Delta
+    random signs, ``spsa_seed``), g = (f+ - f-) / (2 c_k) Delta, step
+    a_k g with a_k = ``step`` / (k + 1 + ``spsa_stability``)^``spsa_alpha``
+    and c_k = perturbation / (k + 1)^``spsa_gamma``.
+
+    ``noise``: None, or how repeated measurements and the perturbation size
+    follow the measured noise (:class:`NoiseSpec`; a mapping is converted).
     """
 
     kind: OptimizerKind = "gradient_descent"
@@ -65,6 +121,26 @@ class OptimizerSpec:
     armijo_shrink: float = 0.5
     armijo_max_trials: int = 4
     lm_damping: float = 0.01
+    jacobian_refresh: int = 1
+    tr_radius: float = 0.05
+    tr_accept: float = 0.1
+    tr_max_trials: int = 3
+    tr_min_radius: float = 0.002
+    spsa_stability: float = 2.0
+    spsa_alpha: float = 0.602
+    spsa_gamma: float = 0.101
+    spsa_seed: int = 0
+    noise: NoiseSpec | None = None
+
+    def __post_init__(self) -> None:
+        noise: Any = self.noise
+        if isinstance(noise, Mapping):
+            object.__setattr__(self, "noise", NoiseSpec(**dict(noise)))
+
+    @property
+    def noise_handling(self) -> NoiseSpec | None:
+        """``noise`` when it is set and enabled, else None."""
+        return self.noise if self.noise is not None and self.noise.enabled else None
 
 
 @dataclass(frozen=True)

@@ -51,6 +51,7 @@ __all__ = [
     "MeasuredParameter",
     "MirrorItem",
     "MirrorRuleSettings",
+    "NoiseSettings",
     "OptimizerSettings",
     "RepeatItem",
     "SequenceItem",
@@ -81,7 +82,11 @@ ITEM_KINDS: tuple[str, ...] = (
 BUILTIN_SETTINGS: dict[str, Any] = {
     "perturbation_rad": 0.01,
     "max_step_rad": 0.05,
-    "weights": {"cop": [1.0e4, 1.0e4], "foot": [1.0e4, 1.0e4, 1.0e4, 1.0e3, 1.0e3, 1.0e3]},
+    "weights": {
+        "cop": [1.0e4, 1.0e4],
+        "foot": [1.0e4, 1.0e4, 1.0e4, 1.0e3, 1.0e3, 1.0e3],
+        "load": 100.0,
+    },
     "optimizer": {
         "kind": "gradient_descent",
         "step": 3.0e-4,
@@ -89,6 +94,15 @@ BUILTIN_SETTINGS: dict[str, Any] = {
         "armijo_shrink": 0.5,
         "armijo_max_trials": 4,
         "lm_damping": 0.01,
+        "jacobian_refresh": 1,
+        "tr_radius": 0.05,
+        "tr_accept": 0.1,
+        "tr_max_trials": 3,
+        "tr_min_radius": 0.002,
+        "spsa_stability": 2.0,
+        "spsa_alpha": 0.602,
+        "spsa_gamma": 0.101,
+        "spsa_seed": 0,
     },
     "convergence": {"cost_threshold": 0.01, "min_improvement": 1.0e-4, "max_updates": 30},
 }
@@ -234,8 +248,19 @@ ParameterDef = Annotated[
 # ------------------------------------------------------------------------- settings
 
 
+class LoadTargets(_Strict):
+    """Share of the total GRF a shoe should carry (fractions, 0..1)."""
+
+    left: ExprValue | None = None
+    right: ExprValue | None = None
+
+
 class Weights(_Strict):
     """Weights of Eq. 1 (the diagonal weighted norms)."""
+
+    load: NonNegative | None = Field(
+        default=None, description="weight of each load-share term (per unit share squared)"
+    )
 
     cop: tuple[NonNegative, NonNegative] | None = Field(
         default=None, description="[w_x, w_y] of the CoP term, 1/m^2"
@@ -250,16 +275,57 @@ class Weights(_Strict):
     )
 
 
-class OptimizerSettings(_Strict):
-    """The update rule q <- q - eta * grad f."""
+class NoiseSettings(_Strict):
+    """Noise handling: repeated measurements and perturbation size from the measured noise.
 
-    kind: Literal["gradient_descent", "armijo", "levenberg_marquardt"] | None = Field(
+    Left out (the default): no noise handling, one measurement per search and
+    the fixed ``perturbation_rad``.  ``noise: {}`` switches it on with the
+    defaults below.
+    """
+
+    enabled: bool | None = Field(
+        default=None, description="false switches off noise handling the defaults switched on"
+    )
+    samples: Annotated[int, Strict(), Field(ge=2, le=20)] | None = Field(
         default=None,
-        description="fixed-step gradient descent (the paper), Armijo backtracking, or "
-        "Levenberg-Marquardt on the measured residual vector (same probes, fewer updates)",
+        description="measurements of the start posture (no move between them) from which "
+        "the residual noise is estimated; default 4",
+    )
+    k: Positive | None = Field(
+        default=None,
+        description="a finite difference must exceed k times its noise, else that joint's "
+        "perturbation grows (at most max_step_rad); default 3",
+    )
+    max_repeats: Annotated[int, Strict(), Field(ge=1, le=20)] | None = Field(
+        default=None,
+        description="at most this many measurements averaged per search; default 4",
+    )
+    cost_fraction: UnitOpen | None = Field(
+        default=None,
+        description="repeat measurements until the noise adds at most this fraction of "
+        "cost_threshold to the measured cost; default 0.1",
+    )
+
+
+class OptimizerSettings(_Strict):
+    """The update rule: how the searches of an update become a step."""
+
+    kind: (
+        Literal["gradient_descent", "armijo", "levenberg_marquardt", "trust_region", "spsa"]
+        | None
+    ) = Field(
+        default=None,
+        description="gradient_descent: fixed-step central differences (the paper, 2n+1 "
+        "searches per update); armijo: the same with backtracking; levenberg_marquardt: "
+        "damped Gauss-Newton on the measured residual vector (with jacobian_refresh > 1, "
+        "Broyden updates between Jacobian refreshes: 1 search per update); trust_region: "
+        "a linear model of the residual from the points measured so far, steps inside a "
+        "trust radius and the joint limits; spsa: all joints perturbed at once (2 probe "
+        "searches per update whatever the number of joints)",
     )
     step: Positive | None = Field(
-        default=None, description="eta, rad^2 per cost unit (the initial step for Armijo)"
+        default=None,
+        description="eta, rad^2 per cost unit (the initial step for Armijo, the gain a of SPSA)",
     )
     armijo_c: UnitOpen | None = Field(default=None, description="Armijo sufficient-decrease c")
     armijo_shrink: UnitOpen | None = Field(default=None, description="Armijo step factor")
@@ -268,6 +334,46 @@ class OptimizerSettings(_Strict):
     )
     lm_damping: Positive | None = Field(
         default=None, description="Levenberg-Marquardt: initial damping lambda (relative)"
+    )
+    jacobian_refresh: Count | None = Field(
+        default=None,
+        description="Levenberg-Marquardt: measure the Jacobian by probes every N updates "
+        "(and after an update that raised the cost); in between, Broyden rank-1 updates "
+        "from the measured change of the residual.  1 (default): probe every update",
+    )
+    tr_radius: Positive | None = Field(
+        default=None,
+        description="trust_region: initial trust radius, largest joint change of a step, "
+        "rad (at most max_step_rad)",
+    )
+    tr_accept: UnitOpen | None = Field(
+        default=None,
+        description="trust_region: accept a step when actual/predicted decrease >= this",
+    )
+    tr_max_trials: Count | None = Field(
+        default=None, description="trust_region: at most this many trial steps per update"
+    )
+    tr_min_radius: Positive | None = Field(
+        default=None, description="trust_region: stop when the radius falls below this, rad"
+    )
+    spsa_stability: NonNegative | None = Field(
+        default=None, description="SPSA: A of the gain a_k = step / (k + 1 + A)^alpha"
+    )
+    spsa_alpha: Positive | None = Field(
+        default=None, description="SPSA: decay exponent of the step gain (Spall: 0.602)"
+    )
+    spsa_gamma: NonNegative | None = Field(
+        default=None,
+        description="SPSA: decay exponent of the perturbation c_k = perturbation_rad / "
+        "(k + 1)^gamma (Spall: 0.101)",
+    )
+    spsa_seed: Annotated[int, Strict(), Field(ge=0)] | None = Field(
+        default=None, description="SPSA: seed of the random perturbation signs"
+    )
+    noise: NoiseSettings | None = Field(
+        default=None,
+        description="repeated measurements and perturbation size chosen against the "
+        "measured noise (off when left out)",
     )
 
 
@@ -372,6 +478,11 @@ class TransitionItem(Settings):
         description="CoP target [x, y], m, or null for no CoP term (the key is required)"
     )
     feet: FeetTargets = Field(default_factory=FeetTargets)
+    load: LoadTargets | None = Field(
+        default=None,
+        description="share of the GRF each shoe should carry (0..1), e.g. {left: 0.05} to "
+        "unload the left foot before sliding it; weighted by weights.load",
+    )
     advance_m: ExprValue = Field(
         default=0.0,
         description="planned forward advance of the robot (midpoint of the shoes) during "

@@ -16,6 +16,10 @@ description: >-
   with the four roll joints (a -> b of the gait cycle).
 
 parameters:
+  # The CoP goes this far inside the right shoe's centre, towards the left
+  # foot (m): at the centre itself the left foot unloads at the edge of NAO's
+  # roll range (HipRoll ~0.38 rad) and the search sits on the lift-off kink.
+  d: 0.015
   # w: half the lateral distance between the shoe centres, measured at
   # start (the feet start parallel, side by side).
   w: {measure: half_foot_spacing, nominal: 0.056}
@@ -40,12 +44,16 @@ start_posture:
 
 defaults:
   perturbation_rad: 0.01      # +/- probe per joint for the central differences
-  max_step_rad: 0.05          # largest joint change per update
+  max_step_rad: 0.03          # no joint moves more than this per update: bigger asymmetric
+                              # roll steps push the loaded shoes apart (they slide)
   weights:
     cop: [1.0e4, 1.0e4]                                # 1/m^2: 1 cm error costs 0.5
     foot: [1.0e4, 1.0e4, 1.0e4, 1.0e3, 1.0e3, 1.0e3]   # x y z (1/m^2), roll pitch yaw (1/rad^2)
-  optimizer: {kind: gradient_descent, step: 3.0e-4}    # eta, rad^2 per cost unit
-  convergence: {cost_threshold: 0.01, min_improvement: 1.0e-4, max_updates: 30}
+  # Levenberg-Marquardt on the measured residuals (same 2n probes per update as
+  # the paper's gradient; the paper's fixed step needs ~3x more updates here).
+  optimizer: {kind: levenberg_marquardt, lm_damping: 0.01}
+  # cost 0.1 = a combined CoP + foot error of about 4.5 mm.
+  convergence: {cost_threshold: 0.1, min_improvement: 0.005, max_updates: 30}
 
 # Per-driver option defaults; `--driver-opt KEY=VALUE` overrides them.
 driver_options: {}
@@ -55,7 +63,7 @@ sequence:
       name: a_b
       base: right
       joints: roll
-      cop: [0, 0]                  # centre of the right shoe
+      cop: [0, d]                  # just inside the right shoe's centre (see d)
       feet:
         left: [0, W, 0]            # left shoe stays beside the right one, flat
         right: [0, 0, 0]

@@ -15,7 +15,8 @@
 #
 # `advance_m` is the planned forward advance of the midpoint between the
 # shoes: s/2 for a half step, s for a full step (planned distance 5 s).
-# DRAFT numbers: the lead tunes s, the CoP targets and the settings.
+# STATUS: the slide (b->d) works; the whole walk does not finish yet (the torso
+# lean drifts over the steps): see docs/notes/walk-tuning.md.
 name: walk
 description: >-
   Double-support walk: 6 footsteps of step length s, the right leg's cycle
@@ -24,11 +25,21 @@ description: >-
 parameters:
   w: {measure: half_foot_spacing, nominal: 0.056}   # half the shoe spacing
   W: 2*w                                            # shoe spacing
-  s: 0.03                                           # step length (m), draft
+  s: 0.03                                           # step length (m)
+  # "CoP onto the support shoe" aims this far inside the shoe's centre (m),
+  # towards the other foot: at the centre itself the other foot is unloaded
+  # at the edge of NAO's roll-joint range (HipRoll ~0.38 rad) and the search
+  # sits on the lift-off kink.  The paper's NAO run also chose a target
+  # nearer the centre of the double-support polygon.
+  d: 0.015
 
 joint_groups:
   roll: [LHipRoll, LAnkleRoll, RHipRoll, RAnkleRoll]
   pitch: [LHipPitch, LKneePitch, LAnklePitch, RHipPitch, RKneePitch, RAnklePitch]
+  # A slide moves the free foot with the pitch joints while the roll joints
+  # keep it unloaded: both groups together.
+  legs: [LHipRoll, LAnkleRoll, RHipRoll, RAnkleRoll,
+         LHipPitch, LKneePitch, LAnklePitch, RHipPitch, RKneePitch, RAnklePitch]
 
 # NAO's StandInit leg posture (rad), feet parallel.
 start_posture:
@@ -52,13 +63,21 @@ mirror:
   negate: [HipRoll, AnkleRoll, ShoulderRoll, ElbowYaw, ElbowRoll, WristYaw, HeadYaw]
 
 defaults:
-  perturbation_rad: 0.01
-  max_step_rad: 0.05
+  perturbation_rad: 0.01      # +/- probe per joint (rad)
+  max_step_rad: 0.03          # no joint moves more than this per update (rad): bigger
+                              # asymmetric roll steps push the loaded shoes apart
   weights:
     cop: [1.0e4, 1.0e4]
     foot: [1.0e4, 1.0e4, 1.0e4, 1.0e3, 1.0e3, 1.0e3]
-  optimizer: {kind: gradient_descent, step: 3.0e-4}
-  convergence: {cost_threshold: 0.01, min_improvement: 1.0e-4, max_updates: 30}
+    # Share of the GRF on a shoe: a CoP target alone does not unload the free
+    # foot (many force splits give the same CoP), and a loaded shoe does not
+    # slide.  A share error of 0.1 costs 1.5.
+    load: 300.0
+  # Levenberg-Marquardt on the measured residuals: the same 2n probes per
+  # update as the paper's gradient, ~3x fewer updates (see README, optimizers).
+  optimizer: {kind: levenberg_marquardt, lm_damping: 0.01}
+  # cost 0.05 = a combined CoP + foot error of about 3 mm.
+  convergence: {cost_threshold: 0.05, min_improvement: 0.005, max_updates: 35}
 
 driver_options: {}
 
@@ -69,14 +88,16 @@ sequence:
       name: a_b
       base: right
       joints: roll
-      cop: [0, 0]
+      cop: [0, d]
       feet: {left: [0, W, 0], right: [0, 0, 0]}
+      load: {left: 0.0}       # all the weight on the right shoe
   - transition:               # b -> d: slide the left foot forward by s
       name: b_d
       base: right
-      joints: pitch
-      cop: [s/2, 0]           # CoP forward by s/2, still on the right shoe
+      joints: legs
+      cop: [s/2, d]           # CoP forward by s/2, still on the right shoe
       feet: {left: [s, W, 0], right: [0, 0, 0]}
+      load: {left: 0.0}       # the unloaded shoe slides freely
       advance_m: s/2
   - transition:               # d -> e: CoP to the middle of the feet
       name: d_e
@@ -84,6 +105,7 @@ sequence:
       joints: roll
       cop: [s/2, w]
       feet: {left: [s, W, 0], right: [0, 0, 0]}
+      load: {left: 0.5}       # loaded again, so it holds while the CoP moves
 
   # --- two full cycles; each foot moves from s behind to s ahead ------------
   - repeat:
@@ -94,14 +116,18 @@ sequence:
             name: onto_left          # CoP onto the left shoe
             base: left
             joints: roll
-            cop: [0, 0]
+            # Table I, e->f: C_d = -[s', 0]. The CoP is s/2 behind the left shoe's
+            # centre (between the feet) and roll joints cannot move it forward.
+            cop: [-s/2, -d]
             feet: {right: [-s, -W, 0], left: [0, 0, 0]}
+            load: {right: 0.0}
         - transition:
             name: right_forward      # slide the right foot from -s to +s
             base: left
-            joints: pitch
-            cop: [s/2, 0]
+            joints: legs
+            cop: [s/2, -d]
             feet: {right: [s, -W, 0], left: [0, 0, 0]}
+            load: {right: 0.0}
             advance_m: s
         - transition:
             name: centre_after_right # CoP to the middle of the feet
@@ -109,6 +135,7 @@ sequence:
             joints: roll
             cop: [s/2, -w]
             feet: {right: [s, -W, 0], left: [0, 0, 0]}
+            load: {right: 0.5}
         # Left foot: the same cycle mirrored, in the right foot's base.
         - mirror: {of: onto_left, name: onto_right}
         - mirror: {of: right_forward, name: left_forward}
@@ -119,15 +146,17 @@ sequence:
       name: close_onto_left
       base: left
       joints: roll
-      cop: [0, 0]
+      cop: [-s/2, -d]
       feet: {right: [-s, -W, 0], left: [0, 0, 0]}
+      load: {right: 0.0}
       start_from: onto_left      # same targets: replay that solution first
   - transition:
       name: close_right          # slide the right foot from -s to beside the left
       base: left
-      joints: pitch
-      cop: [0, 0]
+      joints: legs
+      cop: [0, -d]
       feet: {right: [0, -W, 0], left: [0, 0, 0]}
+      load: {right: 0.0}
       advance_m: s/2
   - transition:
       name: close_centre         # CoP back between the feet: standing again
@@ -135,3 +164,4 @@ sequence:
       joints: roll
       cop: [0, -w]
       feet: {right: [0, -W, 0], left: [0, 0, 0]}
+      load: {right: 0.5}

@@ -22,6 +22,7 @@ from fakes import (
 from py_trees.common import Status
 
 from behaviours import (
+    MotionOptions,
     PlanBuildError,
     SearchLog,
     TrajectoryStore,
@@ -235,7 +236,8 @@ def test_mirrored_transition_replays_the_stored_trajectory_then_refines():
         roll_spec("e->f", cop_target=(0.0, 0.04), start_from="a->b", mirror=True),
     )
     plan = Plan(name=plan.name, source="", steps=plan.steps, mirror_rule=rule)
-    status, d, s, store, _ = run(plan)
+    # e->f returns from a->b's end, so the absolute mirrored angles are its warm start
+    status, d, s, store, _ = run(plan, options=MotionOptions(replay_relative=False))
     assert status == Status.SUCCESS
     r1, r2 = bb("results")
     # right after a->b's moves (2n probes + 1 step per update) come its mirrored base points

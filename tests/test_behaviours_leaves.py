@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import py_trees
 import pytest
 from fakes import (
     NAO_LEG_LIMITS,
@@ -123,7 +124,7 @@ def stored() -> TrajectoryStore:
 def test_mirrored_replay_follows_the_stored_trajectory_on_the_other_side():
     d = FakeDriver(polls_per_move=1)
     start_search(d, roll_spec(name="e->f"))
-    leaf = MirrorStoredTrajectory("a->b")
+    leaf = MirrorStoredTrajectory("a->b", relative=False)
     leaf.setup(driver=d, store=stored())
     statuses = tick_statuses(leaf, 20)
     assert statuses == [R] * 5 + [S]  # 3 moves of 1 poll each; each settle starts the next
@@ -141,7 +142,7 @@ def test_mirrored_replay_follows_the_stored_trajectory_on_the_other_side():
 def test_replay_final_only_and_unmirrored():
     d = FakeDriver(polls_per_move=0)
     start_search(d, roll_spec(name="x"))
-    leaf = ReplayStored("a->b", path="final")
+    leaf = ReplayStored("a->b", path="final", relative=False)
     leaf.setup(driver=d, store=stored())
     assert tick_statuses(leaf, 5) == [S]
     assert d.commands == [{"LHipRoll": -0.2, "RHipRoll": -0.25, "RKneePitch": 2.115}]
@@ -198,3 +199,21 @@ def test_store_write_error_fails_the_leaf(tmp_path):
     leaf.setup(driver=d, store=TrajectoryStore(blocker / "sub"))
     leaf.tick_once()
     assert leaf.status == F and bb("abort").kind == "store"
+
+
+def test_relative_mirrored_replay_adds_the_mirrored_change_to_where_the_robot_is():
+    """A warm start from a state that is not the mirror of the stored start
+    replays the stored *change*, so the robot never jumps to absolute angles."""
+    d = FakeDriver(polls_per_move=0)
+    start_search(d, roll_spec(name="e->f"))
+    py_trees.blackboard.Blackboard.set(
+        "/proprio/commanded", {"RHipRoll": 0.05, "LHipRoll": -0.03, "LKneePitch": 1.0}
+    )
+    leaf = MirrorStoredTrajectory("a->b")  # relative by default
+    leaf.setup(driver=d, store=stored())
+    assert tick_statuses(leaf, 10)[-1] == S
+    # stored: q0 = (0, 0, 2.0) -> final = (-0.2, -0.25, 2.115); mirrored change:
+    # RHipRoll +0.2, LHipRoll +0.25, LKneePitch +0.115
+    assert d.commands[-1] == pytest.approx(
+        {"RHipRoll": 0.25, "LHipRoll": 0.22, "LKneePitch": 1.115}
+    )

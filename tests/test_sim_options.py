@@ -14,6 +14,7 @@ from drivers.sim.model import BODY_NAMES, DEFAULT_TIMESTEP_S
 from drivers.sim.options import (
     DRIFT_REFERENCE_LOAD_N,
     HARDWARE_CHANGE_MODES,
+    PAYLOAD_AT_MODES,
     SimOptions,
     options_help,
     parse_options,
@@ -26,9 +27,11 @@ KNOWN = (
     "mass_scale",
     "loadcell_noise_n",
     "loadcell_drift",
+    "shoe_friction",
     "camera_noise",
     "hardware_change",
     "timestep",
+    "payload_at",
 )
 
 
@@ -51,11 +54,16 @@ def test_strings_from_the_cli_are_parsed() -> None:
             "loadcell_noise_n": "0",
             "loadcell_drift": "0.1",
             "camera_noise": "2.5",
+            "shoe_friction": "0.6",
             "hardware_change": "on_request",
             "timestep": "0.001",
         }
     )
-    assert opts == SimOptions(7, 0.25, "Torso", 1.1, 0.0, 0.1, 2.5, "on_request", 0.001)
+    assert opts == SimOptions(
+        seed=7, payload_kg=0.25, payload_body="Torso", mass_scale=1.1, loadcell_noise_n=0.0,
+        loadcell_drift=0.1, camera_noise=2.5, shoe_friction=0.6, hardware_change="on_request",
+        timestep=0.001,
+    )
 
 
 def test_python_values_are_accepted() -> None:
@@ -92,6 +100,7 @@ def test_unknown_option_names_it_and_lists_the_known_ones() -> None:
         ("loadcell_drift", "lots"),
         ("camera_noise", "-1"),
         ("hardware_change", "later"),
+        ("payload_at", "never"),
         ("timestep", "0"),
         ("timestep", "0.1"),
         ("timestep", "fast"),
@@ -141,3 +150,36 @@ def test_registry_exposes_help() -> None:
     from drivers.registry import driver_options_help
 
     assert driver_options_help("sim") == options_help()
+
+
+def test_payload_at_defaults_to_the_hardware_change() -> None:
+    assert parse_options({}).payload_at == "hardware_change"
+    assert parse_options({"payload_at": "start"}).payload_at == "start"
+    with pytest.raises(DriverOptionError) as err:
+        parse_options({"payload_at": "later"})
+    for mode in PAYLOAD_AT_MODES:
+        assert mode in str(err.value)
+
+
+@pytest.mark.sim
+def test_payload_at_start_mounts_it_before_the_drift() -> None:
+    """The MFSC scenario: the payload is on from the start, only the cells wait."""
+    from drivers.sim.driver import SimDriver
+
+    g = 9.81
+    kwargs = {"loadcell_noise_n": 0, "loadcell_drift": 0.1, "payload_kg": 0.3}
+    bare = SimDriver(loadcell_noise_n=0)
+    driver = SimDriver(**kwargs, payload_at="start", hardware_change="on_request")
+    try:
+        gt0 = driver.simulator_ground_truth()
+        nominal = driver.rig().nominal_calibration()
+        w_bare = bare.simulator_ground_truth().weight_n
+        assert gt0.weight_n - w_bare == pytest.approx(0.3 * g, rel=1e-3)  # payload on
+        assert not gt0.hardware_changed and (gt0.calibration == nominal).all()  # cells not yet
+        driver.hardware_change("shoes serviced")
+        gt1 = driver.simulator_ground_truth()
+        assert gt1.hardware_changed and not (gt1.calibration == nominal).all()
+        assert gt1.weight_n == pytest.approx(gt0.weight_n)  # mounted once, not twice
+    finally:
+        bare.close()
+        driver.close()

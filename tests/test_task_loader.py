@@ -428,7 +428,11 @@ def test_shift_cop_is_table_one_a_to_b(rig: RigLayout) -> None:
     (t,) = validate_file("shift_cop", joint_names=NAO_JOINTS, rig=rig).transitions
     assert t.objective.base_side == "right"
     assert set(t.joints) == {"LHipRoll", "LAnkleRoll", "RHipRoll", "RAnkleRoll"}
-    assert t.objective.cop_target_m == (0.0, 0.0)
+    # Table I's C_d = [0, 0], moved d inside the right shoe's centre (towards the
+    # left foot): at the centre itself the roll joints are at NAO's limits.
+    d = validate_file("shift_cop", joint_names=NAO_JOINTS, rig=rig).parameters["d"]
+    assert 0.0 < d <= 0.02
+    assert t.objective.cop_target_m == pytest.approx((0.0, d))
     assert t.objective.feet_targets["left"] == pytest.approx((0, 0.112, 0, 0, 0, 0))
 
 

@@ -247,6 +247,7 @@ class SimDriver:
             mass_scale=self._opts.mass_scale,
             timestep_s=self._opts.timestep,
             payload_body=self._opts.payload_body,
+            shoe_friction=self._opts.shoe_friction,
         )
         xml, assets = build_mjcf(self._rig, self._spec)
         self.model = mujoco.MjModel.from_xml_string(xml, assets)
@@ -309,6 +310,8 @@ class SimDriver:
         self._video_next_t = 0.0
         self._closed = False
 
+        if self._opts.payload_at == "start":
+            self._mount_payload()
         if self._opts.hardware_change == "start":
             self._apply_hardware()
         self._place_in_stand_init()
@@ -682,7 +685,19 @@ class SimDriver:
         return tilt > FALL_TILT_RAD or d.xpos[self._torso_body][2] < FALL_HEIGHT_FRACTION * self._z0
 
     def _apply_hardware(self) -> None:
-        """Mount the payload and drift the load cells (the world options' hardware change)."""
+        """Mount the payload (unless ``payload_at=start`` mounted it already) and drift
+        the load cells: the world options' hardware change."""
+        if self._opts.payload_at == "hardware_change":
+            self._mount_payload()
+        d = self._opts.loadcell_drift
+        a_nom, b_nom = self._cal_nominal[:, 0], self._cal_nominal[:, 1]
+        self._cal_true = np.column_stack(
+            [a_nom * (1.0 + d * self._drift_u), b_nom + d * self._drift_v * DRIFT_REFERENCE_LOAD_N]
+        )
+        self._hardware_changed = True
+
+    def _mount_payload(self) -> None:
+        """Give the payload body its mass (``payload_kg``; nothing when 0) and show it."""
         m = self.model
         kg = self._opts.payload_kg
         if kg > 0:
@@ -690,12 +705,6 @@ class SimDriver:
             m.body_mass[self._payload_body] = kg
             m.body_inertia[self._payload_body] = kg * (2 * half) ** 2 / 6.0
             m.geom_rgba[self._payload_geom][3] = 1.0
-        d = self._opts.loadcell_drift
-        a_nom, b_nom = self._cal_nominal[:, 0], self._cal_nominal[:, 1]
-        self._cal_true = np.column_stack(
-            [a_nom * (1.0 + d * self._drift_u), b_nom + d * self._drift_v * DRIFT_REFERENCE_LOAD_N]
-        )
-        self._hardware_changed = True
 
     def _place_in_stand_init(self) -> None:
         """Pose StandInit with flat shoes on the floor, centred at the origin, and settle."""
@@ -738,14 +747,20 @@ class SimDriver:
             self._video_writer = None
 
     def _overview_camera(self) -> mujoco.MjvCamera:
-        """A free camera framing robot, shoes, world tag and the rig camera."""
+        """A free camera framing robot, shoes, world tag and the rig camera.
+
+        A three-quarter view from the robot's front left, looking down enough
+        that the floor tags read as squares: the rig camera stands on the left
+        with its lens towards the feet, the robot on the right; the view
+        follows the torso forward so a walk stays in frame.
+        """
         cam = mujoco.MjvCamera()
         cam.type = mujoco.mjtCamera.mjCAMERA_FREE
         torso = self.data.xpos[self._torso_body]
-        cam.lookat[:] = (torso[0] + 0.2, 0.04, 0.17)
-        cam.distance = 1.35
-        cam.azimuth = 205.0
-        cam.elevation = -24.0
+        cam.lookat[:] = (torso[0] + 0.37, 0.07, 0.26)
+        cam.distance = 1.2
+        cam.azimuth = 240.0
+        cam.elevation = -32.0
         return cam
 
 

@@ -50,6 +50,8 @@ __all__ = [
     "RIG_CAMERA_NAME",
     "SERVO_FORCE_LIMIT_NM",
     "SERVO_KP_NM_PER_RAD",
+    "ROLL_SERVO_KP_NM_PER_RAD",
+    "ROLL_SERVO_KV_NM_S_PER_RAD",
     "SERVO_KV_NM_S_PER_RAD",
     "SHOE_PLATE_MASS_KG",
     "SOLE_CENTRE_LEFT_M",
@@ -83,10 +85,21 @@ CONTROL_PERIOD_S = 0.02
 #: (real NAO joints are compliant too: backlash and soft servos).  The
 #: ±5 N·m force limit is NAO's, so single support still saturates HipRoll.
 SERVO_KP_NM_PER_RAD = 100.0
+#: Roll-servo stiffness (N·m/rad) of HipRoll and AnkleRoll.  In a symmetric
+#: stance these joints carry almost no load, so they track within 0.01 rad at
+#: any kp; what their stiffness sets is how hard a single-joint roll probe in
+#: double support (a closed chain) pushes the feet apart.  At kp 100 an
+#: asymmetric 0.065 rad step saturates 5 N·m and slides a loaded shoe ~27 mm
+#: sideways; at 40 it stays within friction.  Soft roll joints also make
+#: HipRoll sag under a single-leg load, as on the real NAO (the seed paper's
+#: first hardware problem).
+ROLL_SERVO_KP_NM_PER_RAD = 40.0
 #: Servo derivative gain (N·m·s/rad): with the joint damping this makes a leg
 #: joint about critically damped for its ~0.05 kg·m² effective inertia
 #: (armature plus link): 2·sqrt(100·0.05) ≈ 4.5 = 3.4 + 1.08.
 SERVO_KV_NM_S_PER_RAD = 3.4
+#: Roll-servo derivative gain: critically damped as above, 2·sqrt(40·0.05) - 1.08.
+ROLL_SERVO_KV_NM_S_PER_RAD = 1.7
 #: NAO's joint torque limit used by the public model (N·m).
 SERVO_FORCE_LIMIT_NM = 5.0
 #: Joint damping (N·m·s/rad), armature (kg·m²), friction loss (N·m): nao_v6.md.
@@ -289,6 +302,7 @@ class SimModelSpec:
     mass_scale: float = 1.0
     timestep_s: float = DEFAULT_TIMESTEP_S
     payload_body: str = "Head"
+    shoe_friction: float = CELL_FRICTION
     layout: WorldLayout = field(default_factory=default_world_layout)
 
 
@@ -388,7 +402,7 @@ def _leg_xml(side: str, scale: float, rig: RigLayout, spec: SimModelSpec) -> str
     fx0, fx1 = SOLE_X_RANGE_M
     foot_half = (0.5 * (fx1 - fx0), 0.5 * (foot_y1 - foot_y0), 0.012)
     foot_centre = (0.5 * (fx0 + fx1), 0.5 * (foot_y0 + foot_y1), FOOT_SOLE_Z_M + foot_half[2])
-    shoe = _shoe_xml(side, rig)
+    shoe = _shoe_xml(side, rig, spec.shoe_friction)
     return f"""
     <body name="{side}Pelvis" pos="0 {0.050 * s:.9g} -0.085">
       {_inertial_xml("Pelvis", side, scale)}
@@ -467,7 +481,7 @@ def _quat_from_matrix(R: np.ndarray) -> np.ndarray:
     return q / np.linalg.norm(q)
 
 
-def _shoe_xml(side: str, rig: RigLayout) -> str:
+def _shoe_xml(side: str, rig: RigLayout, friction: float = CELL_FRICTION) -> str:
     """The force-sensing shoe: plate, 4 cell spheres, tag bracket and tag, rigid to the foot."""
     layout = rig.left if side == "L" else rig.right
     lname = "left" if side == "L" else "right"
@@ -489,7 +503,7 @@ def _shoe_xml(side: str, rig: RigLayout) -> str:
         cells.append(
             f'<geom name="{lname}_cell{k}" type="sphere" size="{r:.9g}" '
             f'pos="{_fmt((px, py, r))}" material="cell" contype="0" conaffinity="1" '
-            f'condim="3" friction="{CELL_FRICTION} 0.005 0.0001" priority="1" '
+            f'condim="3" friction="{friction:.9g} 0.005 0.0001" priority="1" '
             f'solref="{_fmt(CELL_SOLREF)}" solimp="{_fmt(CELL_SOLIMP)}" group="1"/>'
         )
         # the load-cell housing between sphere and plate (visual only)
@@ -658,9 +672,12 @@ def build_mjcf(rig: RigLayout, spec: SimModelSpec) -> tuple[str, dict[str, bytes
     for j in JOINTS:
         if j.name == "RHipYawPitch":
             continue  # one motor: LHipYawPitch drives both through the equality
+        roll = j.name.endswith(("HipRoll", "AnkleRoll"))
+        kp = ROLL_SERVO_KP_NM_PER_RAD if roll else SERVO_KP_NM_PER_RAD
+        kv = ROLL_SERVO_KV_NM_S_PER_RAD if roll else SERVO_KV_NM_S_PER_RAD
         ctrl.append(
-            f'<position name="{j.name}" joint="{j.name}" kp="{SERVO_KP_NM_PER_RAD}" '
-            f'kv="{SERVO_KV_NM_S_PER_RAD}" ctrlrange="{j.lower:.9g} {j.upper:.9g}" '
+            f'<position name="{j.name}" joint="{j.name}" kp="{kp}" '
+            f'kv="{kv}" ctrlrange="{j.lower:.9g} {j.upper:.9g}" '
             f'forcerange="{-SERVO_FORCE_LIMIT_NM} {SERVO_FORCE_LIMIT_NM}"/>'
         )
     cam = _camera_xml(rig.camera, lay)

@@ -35,6 +35,7 @@ __all__ = [
     "LOADCELL_NOISE_STREAM",
     "MAX_TIMESTEP_S",
     "MIN_TIMESTEP_S",
+    "PAYLOAD_AT_MODES",
     "SimOptions",
     "options_help",
     "parse_options",
@@ -52,8 +53,18 @@ MAX_TIMESTEP_S = 0.004
 #: Smallest accepted physics step (s): below it a search gets too slow to be useful.
 MIN_TIMESTEP_S = 0.0002
 
+#: Friction of the shoe pads on the bench (coefficient).
+DEFAULT_SHOE_FRICTION = 1.0
+
 HardwareChangeMode = Literal["start", "on_request"]
 HARDWARE_CHANGE_MODES: tuple[str, ...] = ("start", "on_request")
+#: When the payload is mounted: with the hardware change (whenever
+#: ``hardware_change`` says that is) or at start, before anything is measured.
+#: ``payload_at=start`` + ``hardware_change=on_request`` is the MFSC scenario:
+#: the reference is recorded with the payload already on the robot and only
+#: the load cells change at the hardware change (see sensing.calibration).
+PayloadAt = Literal["hardware_change", "start"]
+PAYLOAD_AT_MODES: tuple[str, ...] = ("hardware_change", "start")
 
 
 @dataclass(frozen=True)
@@ -67,8 +78,10 @@ class SimOptions:
     loadcell_noise_n: float = 0.05
     loadcell_drift: float = 0.0
     camera_noise: float = 0.0
+    shoe_friction: float = DEFAULT_SHOE_FRICTION
     hardware_change: HardwareChangeMode = "start"
     timestep: float = DEFAULT_TIMESTEP_S
+    payload_at: PayloadAt = "hardware_change"
 
 
 @dataclass(frozen=True)
@@ -143,6 +156,13 @@ def _mode(key: str, value: Any) -> str:
     return mode
 
 
+def _payload_at(key: str, value: Any) -> str:
+    mode = str(value).strip()
+    if mode not in PAYLOAD_AT_MODES:
+        raise _fail(key, value, f"expected one of {', '.join(PAYLOAD_AT_MODES)}")
+    return mode
+
+
 def _timestep(key: str, value: Any) -> float:
     x = _positive(key, value)
     if not MIN_TIMESTEP_S <= x <= MAX_TIMESTEP_S:
@@ -167,6 +187,11 @@ _OPTIONS: dict[str, _OptionDoc] = {
         "[0, 1), default 0: relative drift d of each cell; "
         f"a = a_nom*(1+d*u), b = b_nom + d*v*{DRIFT_REFERENCE_LOAD_N} N, u,v ~ U(-1,1) from seed",
     ),
+    "shoe_friction": _OptionDoc(
+        _positive,
+        f"> 0, default {DEFAULT_SHOE_FRICTION}: sliding friction coefficient of the shoes' "
+        "load-cell pads on the bench (a double-support step slides the free foot)",
+    ),
     "camera_noise": _OptionDoc(
         _nonneg, "std >= 0 on the 0-255 scale, default 0: Gaussian pixel noise on camera frames"
     ),
@@ -178,6 +203,11 @@ _OPTIONS: dict[str, _OptionDoc] = {
     "timestep": _OptionDoc(
         _timestep,
         f"s in [{MIN_TIMESTEP_S}, {MAX_TIMESTEP_S}], default {DEFAULT_TIMESTEP_S}: physics step",
+    ),
+    "payload_at": _OptionDoc(
+        _payload_at,
+        "hardware_change | start, default hardware_change: when payload_kg is mounted "
+        "(start: before anything is measured, so only the drift waits for hardware_change)",
     ),
 }
 

@@ -1,0 +1,124 @@
+"""Warm-started models: a repeated or mirrored step inherits the measured Jacobian.
+
+A warm-started transition (``start_from``) begins at the stored -- possibly
+mirrored -- solution of an earlier one and only refines it.  Its residual
+Jacobian was measured there too, so the Broyden and trust-region updates
+start from it instead of probing again: the same symmetry that mirrors the
+joint trajectory (method.md, section 3) maps the measured J.
+
+With the source's residual m_src (CoP, then the feet in ``SIDES`` order, as
+in :mod:`behaviours.cost`) and the mirror map q_src = M q_dst (joint names
+swapped, roll/yaw joints negated), the mirrored measurements are
+m_dst(q_dst) = S m_src(M q_dst) with S swapping the feet and negating the
+y, roll and yaw components (and the CoP's y), so
+
+    J_dst[a, i] = s_a * m_i * sqrt(w_dst[a]) / sqrt(w_src[b(a)]) * J_src[b(a), k(i)]
+
+(weighted residuals: r = sqrt(w) (m - target); targets do not enter J).
+Without mirroring the map is the identity on names.  Anything that does not
+map (a term or a joint the source lacks, a source weight of zero) gives no
+transfer, and the step probes as usual.
+"""
+
+from __future__ import annotations
+
+import weakref
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from behaviours.mirror import mirror_joint_name, mirror_side
+from sensing.rig import SIDES
+from tasks.plan import MirrorRule, Objective
+
+__all__ = ["StoredModel", "residual_layout", "transfer_jacobian"]
+
+#: Foot-pose components (x y z roll pitch yaw) a sagittal reflection negates.
+_MIRROR_NEGATED_POSE = (1, 3, 5)
+#: CoP components (x y) a sagittal reflection negates.
+_MIRROR_NEGATED_COP = (1,)
+
+
+@dataclass(frozen=True)
+class StoredModel:
+    """The last Jacobian of a solved (or solving) transition, for warm starts.
+
+    ``store``: a weak reference to the trajectory store of the run that
+    measured it (a model is only inherited within its own run: the stored
+    solution it belongs to is in that store), or None.
+    """
+
+    joints: tuple[str, ...]
+    objective: Objective
+    jacobian: np.ndarray
+    store: weakref.ref[Any] | None = None
+
+    def belongs_to(self, store: object | None) -> bool:
+        """True when this model was measured in the run using ``store``."""
+        if self.store is None or store is None:
+            return self.store is None and store is None
+        return self.store() is store
+
+
+def residual_layout(objective: Objective) -> list[tuple[str, int, float]]:
+    """(term, component, sqrt weight) of each residual entry, in :mod:`behaviours.cost` order.
+
+    ``term`` is "cop" or a foot side; components index [x, y] or
+    [x, y, z, roll, pitch, yaw].
+    """
+    out: list[tuple[str, int, float]] = []
+    if objective.cop_target_m is not None:
+        out += [("cop", c, float(np.sqrt(objective.w_c[c]))) for c in range(2)]
+    for side in SIDES:
+        if side in objective.feet_targets:
+            out += [(side, c, float(np.sqrt(objective.w_p[c]))) for c in range(6)]
+    return out
+
+
+def transfer_jacobian(
+    J: np.ndarray,
+    src_joints: Sequence[str],
+    src_objective: Objective,
+    dst_joints: Sequence[str],
+    dst_objective: Objective,
+    *,
+    mirror: bool,
+    rule: MirrorRule,
+) -> np.ndarray | None:
+    """J of the destination transition from the source's (see the module docstring).
+
+    None when the source does not cover every residual term or joint of
+    the destination.
+    """
+    J = np.asarray(J, dtype=float)
+    src_rows = {(t, c): (i, w) for i, (t, c, w) in enumerate(residual_layout(src_objective))}
+    src_cols = {j: k for k, j in enumerate(src_joints)}
+    if J.shape != (len(src_rows), len(src_cols)):
+        return None
+    dst_layout = residual_layout(dst_objective)
+    out = np.zeros((len(dst_layout), len(dst_joints)))
+    col_map: list[tuple[int, float]] = []
+    for j in dst_joints:
+        name = mirror_joint_name(j, rule) if mirror else j
+        if name not in src_cols:
+            return None
+        suffix = j[len(rule.left_prefix):] if j.startswith(rule.left_prefix) else (
+            j[len(rule.right_prefix):] if j.startswith(rule.right_prefix) else j
+        )
+        col_map.append((src_cols[name], -1.0 if mirror and suffix in rule.negate else 1.0))
+    for a, (term, c, w_dst) in enumerate(dst_layout):
+        src_term = mirror_side(term) if mirror and term != "cop" else term  # type: ignore[arg-type]
+        if (src_term, c) not in src_rows:
+            return None
+        b, w_src = src_rows[(src_term, c)]
+        if w_dst == 0.0:
+            continue
+        if w_src == 0.0:
+            return None
+        negated = _MIRROR_NEGATED_COP if term == "cop" else _MIRROR_NEGATED_POSE
+        s_a = -1.0 if mirror and c in negated else 1.0
+        for i, (k, m_i) in enumerate(col_map):
+            out[a, i] = s_a * m_i * (w_dst / w_src) * J[b, k]
+    return out

@@ -1,0 +1,103 @@
+"""The load-share term: a transition may ask what share of the GRF a shoe carries.
+
+In double support many force splits give the same CoP; the share is what
+"put the weight on the right foot" means, and the shoes measure it directly.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fakes import make_measurement
+
+from behaviours.cost import CostUndefinedError, evaluate
+from drivers.nao_joints import NAO_JOINT_LIMITS
+from sensing.rig import default_rig
+from tasks.loader import TaskError, load_task, resolve
+from tasks.plan import Objective
+
+
+def _objective(**kw: object) -> Objective:
+    args: dict = dict(
+        base_side="right",
+        cop_target_m=None,
+        feet_targets={},
+        w_c=(1e4, 1e4),
+        w_p=(1e4,) * 3 + (1e3,) * 3,
+        load_targets={"left": 0.1},
+        w_load=100.0,
+    )
+    args.update(kw)
+    return Objective(**args)  # type: ignore[arg-type]
+
+
+def test_load_share_error_enters_the_cost_weighted() -> None:
+    m = make_measurement(grf_side_n={"left": 15.0, "right": 35.0})  # left share 0.3
+    b = evaluate(m, _objective())
+    assert b.residual.shape == (1,)
+    assert b.residual[0] == pytest.approx(np.sqrt(100.0) * (0.3 - 0.1))
+    assert b.cost == pytest.approx(0.5 * 100.0 * 0.2**2)
+
+
+def test_no_load_target_means_no_term() -> None:
+    m = make_measurement(grf_side_n={"left": 15.0, "right": 35.0})
+    assert evaluate(m, _objective(load_targets={})).residual.shape == (0,)
+
+
+def test_load_term_without_load_is_undefined_not_zero() -> None:
+    m = make_measurement(grf_side_n={"left": 0.0, "right": 0.0})
+    with pytest.raises(CostUndefinedError, match="no load"):
+        evaluate(m, _objective())
+
+
+TASK = """\
+name: unload
+parameters: {{W: 0.113}}
+joint_groups:
+  roll: [LHipRoll, LAnkleRoll, RHipRoll, RAnkleRoll]
+defaults:
+  weights: {{load: 250.0}}
+sequence:
+  - transition:
+      name: unload_left
+      base: right
+      joints: roll
+      cop: null
+      feet: {{left: [0, W, 0], right: [0, 0, 0]}}
+      load: {{left: {share}}}
+  - mirror: {{of: unload_left, name: unload_right}}
+"""
+
+
+def _plan(tmp_path: Path, share: str) -> object:
+    path = tmp_path / "unload.yaml"
+    path.write_text(TASK.format(share=share))
+    return resolve(load_task(path), joint_names=tuple(NAO_JOINT_LIMITS), rig=default_rig())
+
+
+def test_task_file_load_targets_resolve_and_mirror(tmp_path: Path) -> None:
+    first, mirrored = _plan(tmp_path, "0.05").transitions  # type: ignore[attr-defined]
+    assert first.objective.load_targets == {"left": 0.05}
+    assert first.objective.w_load == 250.0
+    assert mirrored.objective.base_side == "left"
+    assert mirrored.objective.load_targets == {"right": 0.05}
+
+
+@pytest.mark.parametrize("share", ["1.5", "-0.1"])
+def test_a_share_outside_zero_one_is_refused_with_its_path(tmp_path: Path, share: str) -> None:
+    with pytest.raises(TaskError) as err:
+        _plan(tmp_path, share)
+    msg = str(err.value)
+    assert "unload.yaml" in msg and "load.left" in msg and share in msg
+
+
+def test_shoe_friction_is_a_documented_world_option() -> None:
+    from drivers.base import DriverOptionError
+    from drivers.sim.options import options_help, parse_options
+
+    assert parse_options({"shoe_friction": "0.4"}).shoe_friction == 0.4
+    assert "shoe_friction" in options_help()
+    with pytest.raises(DriverOptionError, match="shoe_friction"):
+        parse_options({"shoe_friction": "0"})

@@ -1,0 +1,269 @@
+"""The model-based trust region: model fit, box step, radius, and the tree."""
+
+from __future__ import annotations
+
+import weakref
+from dataclasses import replace
+
+import numpy as np
+import py_trees
+import pytest
+from fakes import (
+    NAO_LEG_LIMITS,
+    ROLL_JOINTS,
+    FakeDriver,
+    FakeSensor,
+    bb,
+    reset_blackboard,
+    roll_model,
+    roll_plan,
+    roll_spec,
+    start_search,
+    tick_statuses,
+)
+from py_trees.common import Status
+
+from behaviours import TrajectoryStore, ascii_tree, build_tree, run_until_done
+from behaviours.blackboard import Probe
+from behaviours.cost import evaluate
+from behaviours.optimizers import state as memory_of
+from behaviours.optimizers.state import ModelPoint
+from behaviours.optimizers.trust_region import (
+    box_step,
+    fit_linear_model,
+    predicted_decrease,
+    step_bounds,
+    update_radius,
+)
+from behaviours.update import Update
+from tasks.plan import OptimizerSpec
+
+
+@pytest.fixture(autouse=True)
+def _clean_blackboard():
+    reset_blackboard()
+    yield
+    reset_blackboard()
+
+
+class RowLog:
+    def __init__(self):
+        self.rows = []
+
+    def write(self, row):
+        self.rows.append(dict(row))
+
+
+def tr_spec(**kw):
+    opt = {k: kw.pop(k) for k in list(kw) if k.startswith("tr_")}
+    spec = roll_spec(**kw)
+    return replace(spec, optimizer=OptimizerSpec(kind="trust_region", **opt))
+
+
+def solve(spec, *, driver=None):
+    d = driver or FakeDriver(polls_per_move=1)
+    s = FakeSensor(d, roll_model())
+    log, store = RowLog(), TrajectoryStore()
+    tree = build_tree(roll_plan(spec))
+    tree.setup(driver=d, sensor=s, store=store, logger=log)
+    status = run_until_done(tree, max_ticks=50_000)
+    return status, store.results()[0], log.rows, d
+
+
+# --- pure functions -----------------------------------------------------------
+
+A = np.array([[1.0, 2.0, 0.0], [0.0, -1.0, 3.0], [4.0, 0.0, 1.0], [0.5, 0.5, 0.5]])
+B = np.array([0.3, -0.2, 0.1, 0.05])
+
+
+def lin(q):
+    return B + A @ q
+
+
+def test_forward_probes_give_the_exact_linear_model():
+    q0 = np.array([0.1, -0.1, 0.0])
+    pts = [ModelPoint(q0 + 0.01 * e, lin(q0 + 0.01 * e)) for e in np.eye(3)]
+    J = fit_linear_model(q0, lin(q0), pts, scale=0.05)
+    np.testing.assert_allclose(J, A, rtol=2e-3)
+
+
+def test_unspanned_directions_keep_the_prior_and_far_points_count_less():
+    q0 = np.zeros(3)
+    prior = np.full_like(A, 7.0)
+    pts = [ModelPoint(np.array([0.01, 0.0, 0.0]), lin(np.array([0.01, 0.0, 0.0])))]
+    J = fit_linear_model(q0, lin(q0), pts, scale=0.05, prior=prior)
+    np.testing.assert_allclose(J[:, 0], A[:, 0], atol=0.01)  # the data decide (mu is tiny)
+    np.testing.assert_allclose(J[:, 1:], prior[:, 1:])
+    # a far point that disagrees pulls the fit less than a near one
+    near = ModelPoint(np.array([0.01, 0, 0]), lin(np.array([0.01, 0, 0])))
+    bad_far = ModelPoint(np.array([0.5, 0, 0]), lin(np.array([0.5, 0, 0])) + 1.0)
+    J_w = fit_linear_model(q0, lin(q0), [near, bad_far], scale=0.01)
+    J_u = fit_linear_model(q0, lin(q0), [near, bad_far], scale=1.0)
+    assert np.abs(J_w[:, 0] - A[:, 0]).max() < np.abs(J_u[:, 0] - A[:, 0]).max()
+
+
+def test_fit_ignores_the_base_point_and_checks_the_prior():
+    q0 = np.zeros(3)
+    J = fit_linear_model(q0, lin(q0), [ModelPoint(q0, lin(q0))], scale=0.05)
+    np.testing.assert_array_equal(J, np.zeros_like(A))
+    with pytest.raises(ValueError, match="prior"):
+        fit_linear_model(q0, lin(q0), [], scale=0.05, prior=np.zeros((2, 2)))
+
+
+def test_box_step_is_gauss_newton_inside_a_loose_box_and_stays_inside_a_tight_one():
+    r = lin(np.zeros(3))
+    gn = -np.linalg.lstsq(A, r, rcond=None)[0]
+    d = box_step(A, r, np.full(3, -10.0), np.full(3, 10.0))
+    np.testing.assert_allclose(d, gn, atol=1e-5)
+    lo, hi = np.full(3, -0.01), np.full(3, 0.01)
+    d = box_step(A, r, lo, hi)
+    assert np.all(d >= lo - 1e-15) and np.all(d <= hi + 1e-15)
+    assert predicted_decrease(A, r, d) > 0.0
+
+
+def test_box_step_keeps_fixed_and_unseen_joints_still():
+    J = np.array([[1.0, 0.0, 2.0], [0.0, 0.0, 1.0]])  # joint 1 unseen
+    d = box_step(J, np.array([0.5, 0.2]), np.array([0.0, -0.1, -0.1]), np.array([0.0, 0.1, 0.1]))
+    assert d[0] == 0.0 and abs(d[1]) < 1e-6 and d[2] != 0.0
+
+
+def test_step_bounds_respect_the_radius_and_the_limits():
+    lo, hi = step_bounds(np.array([0.0, 0.38]), np.array([-1.0, -1.0]), np.array([1.0, 0.39]),
+                         0.05, margin=0.001)
+    np.testing.assert_allclose(lo, [-0.05, -0.05])
+    np.testing.assert_allclose(hi, [0.05, 0.009])
+    lo, hi = step_bounds(np.array([0.3995]), np.array([-1.0]), np.array([0.4]), 0.05, 0.001)
+    assert hi[0] == 0.0 and lo[0] == -0.05  # beyond the margin: may only go back
+
+
+@pytest.mark.parametrize(
+    ("rho", "step", "expected"),
+    [(-1.0, 0.05, 0.025), (0.1, 0.02, 0.01), (0.5, 0.05, 0.05), (0.9, 0.05, 0.06),
+     (0.9, 0.01, 0.05), (float("nan"), 0.05, 0.025)],
+)
+def test_update_radius(rho, step, expected):
+    assert update_radius(0.05, rho, step, r_max=0.06) == pytest.approx(expected)
+
+
+# --- the tree -----------------------------------------------------------------
+
+
+def test_tree_probes_forward_once_then_one_search_per_trial():
+    text = ascii_tree(build_tree(roll_plan(tr_spec())))
+    assert "NeedJacobian?" in text and "Measure f(q_k)" not in text
+    assert text.count("Perturb ") == len(ROLL_JOINTS)
+    status, result, rows, _ = solve(tr_spec(cost_threshold=1e-8))
+    assert status == Status.SUCCESS and result.reason == "cost_threshold"
+    assert [r["kind"] for r in rows[:5]] == ["base"] + ["probe"] * 4
+    assert all(r["kind"] == "trial" for r in rows[5:])
+    assert result.searches == 1 + len(ROLL_JOINTS) + result.updates  # every trial accepted
+
+
+def test_trials_never_leave_the_joint_limits():
+    hi = NAO_LEG_LIMITS["RHipRoll"][1]
+    d = FakeDriver(polls_per_move=1, initial={"RHipRoll": hi})
+    # the target pulls RHipRoll beyond its upper limit
+    status, result, rows, d = solve(tr_spec(cop_target=(0.0, -0.06), max_updates=15), driver=d)
+    assert status == Status.SUCCESS
+    for cmd in d.commands:
+        for j, v in cmd.items():
+            lo_j, hi_j = NAO_LEG_LIMITS[j]
+            assert lo_j <= v <= hi_j
+    # the probe at the limit went to the other side instead of reusing the base
+    probe = next(r for r in rows if r["kind"] == "probe" and r["joint"] == "RHipRoll")
+    assert probe["delta_rad"] < 0.0
+
+
+class KinkedSensor(FakeSensor):
+    """The roll model, plus a CoP jump whenever more than one joint left q = 0:
+    the single-joint probes see a smooth slope, every trial step a higher cost."""
+
+    def measure(self, base_side):
+        m = super().measure(base_side)
+        if sum(abs(v) > 1e-9 for v in self.driver.q.values()) > 1:
+            m = replace(m, cop_base=m.cop_base + np.array([0.0, 0.05]))
+        return m
+
+
+def prepared(spec, driver, upside_down=False, kinked=False):
+    """A search state at q = 0 with a base measurement and forward probes."""
+    sensor = (KinkedSensor if kinked else FakeSensor)(driver, roll_model())
+    state = start_search(driver, spec)
+    m = sensor.measure("right")
+    state.record_base(evaluate(m, spec.objective).cost, m)
+    r0 = evaluate(m, spec.objective).residual
+    probes = []
+    for i, j in enumerate(ROLL_JOINTS):
+        q = dict.fromkeys(ROLL_JOINTS, 0.0)
+        q[j] = 0.02
+        driver.q.update(q)
+        r = evaluate(sensor.measure("right"), spec.objective).residual
+        if upside_down:  # a model whose slopes point the wrong way
+            r = r0 - (r - r0)
+        probes.append(Probe("probe", j, 1, 0.02, q, 0.5 * float(r @ r), r, i + 2))
+        driver.q.update(dict.fromkeys(ROLL_JOINTS, 0.0))
+    state.probes = probes
+    return state, sensor
+
+
+def test_an_accepted_trial_becomes_the_base_point():
+    d = FakeDriver(polls_per_move=0)
+    spec = tr_spec()
+    state, s = prepared(spec, d)
+    f0 = state.history[-1]
+    leaf = Update()
+    leaf.setup(driver=d, sensor=s)
+    assert tick_statuses(leaf, 10)[-1] == Status.SUCCESS
+    state = bb("search")
+    assert state.updates == 1 and state.history[-1] < f0 and len(d.commands) == 1
+    assert state.base_q == pytest.approx(d.commands[0])
+    memory = bb("optimizer")
+    assert memory.jacobian is not None and memory.radius > 0.0
+
+
+def test_a_fresh_model_that_finds_no_decrease_stops_at_the_base_point():
+    d = FakeDriver(polls_per_move=0)
+    spec = tr_spec(tr_max_trials=3)
+    state, s = prepared(spec, d, kinked=True)
+    f0 = state.history[-1]
+    leaf = Update()
+    leaf.setup(driver=d, sensor=s)
+    assert tick_statuses(leaf, 20)[-1] == Status.SUCCESS
+    state = bb("search")
+    # rejected trials, each refitting the model and trying a shorter step
+    assert state.searches == 3 and len(d.commands) == 4
+    assert d.commands[-1] == pytest.approx(dict.fromkeys(ROLL_JOINTS, 0.0))  # back at q
+    assert state.history == [f0, f0] and state.updates == 1  # stops on min_improvement
+
+
+def test_an_old_model_that_finds_no_decrease_asks_for_new_probes():
+    d = FakeDriver(polls_per_move=0)
+    spec = tr_spec(tr_max_trials=2)
+    state, s = prepared(spec, d, kinked=True)
+    # the probes are old news: their model is in memory, this update has none
+    memory = memory_of.OptimizerState(owner=weakref.ref(state))
+    q0, r0 = state.base_vector(), evaluate(state.base_measurement, spec.objective).residual
+    memory.points = [ModelPoint(np.array([p.q[j] for j in ROLL_JOINTS]), p.residual)
+                     for p in state.probes]
+    memory.jacobian = fit_linear_model(q0, r0, memory.points, scale=0.05)
+    memory.radius = 0.05
+    py_trees.blackboard.Blackboard.set("/proprio/optimizer", memory)
+    state.probes = []
+    f0 = state.history[-1]
+    leaf = Update()
+    leaf.setup(driver=d, sensor=s)
+    assert tick_statuses(leaf, 20)[-1] == Status.SUCCESS
+    state = bb("search")
+    assert state.history == [f0] and state.updates == 0  # no update counted
+    assert bb("optimizer").refresh is True
+    assert d.commands[-1] == pytest.approx(dict.fromkeys(ROLL_JOINTS, 0.0))  # back at q
+
+
+def test_trust_region_needs_a_sensor():
+    d = FakeDriver(polls_per_move=0)
+    spec = tr_spec()
+    prepared(spec, d)
+    leaf = Update()
+    leaf.setup(driver=d, sensor=None)
+    assert tick_statuses(leaf, 3) == [Status.FAILURE]
+    assert "sensor" in bb("abort").reason

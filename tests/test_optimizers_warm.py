@@ -1,0 +1,165 @@
+"""Warm starts: a repeated or mirrored step inherits the source's measured Jacobian."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from fakes import (
+    ROLL_JOINTS,
+    FakeDriver,
+    FakeSensor,
+    reset_blackboard,
+    roll_model,
+    roll_plan,
+    roll_spec,
+)
+from py_trees.common import Status
+
+from behaviours import TrajectoryStore, build_tree, run_until_done
+from behaviours.mirror import mirror_posture
+from behaviours.optimizers.warm import residual_layout, transfer_jacobian
+from tasks.mirroring import mirror_objective
+from tasks.plan import MirrorRule, Objective, OptimizerSpec
+
+RULE = MirrorRule()
+
+
+@pytest.fixture(autouse=True)
+def _clean_blackboard():
+    reset_blackboard()
+    yield
+    reset_blackboard()
+
+
+def objective(**kw) -> Objective:
+    base = {
+        "base_side": "right",
+        "cop_target_m": (0.0, 0.0),
+        "feet_targets": {"left": (0.0, 0.1, 0.0, 0.0, 0.0, 0.0), "right": (0.0,) * 6},
+        "w_c": (1e4, 1e4),
+        "w_p": (1e4, 1e4, 1e4, 1e3, 1e3, 1e3),
+    }
+    return Objective(**{**base, **kw})
+
+
+def test_layout_follows_the_cost_order():
+    lay = residual_layout(objective())
+    assert [t for t, _, _ in lay] == ["cop"] * 2 + ["left"] * 6 + ["right"] * 6
+    assert lay[5][2] == pytest.approx(np.sqrt(1e3))
+    assert len(residual_layout(objective(cop_target_m=None, feet_targets={}))) == 0
+
+
+def test_identity_transfer_and_reweighting():
+    rng = np.random.default_rng(0)
+    J = rng.normal(size=(14, 4))
+    src = objective()
+    np.testing.assert_allclose(
+        transfer_jacobian(J, ROLL_JOINTS, src, ROLL_JOINTS, src, mirror=False, rule=RULE), J
+    )
+    # joints in another order, CoP weights x4 -> rows x2
+    order = tuple(reversed(ROLL_JOINTS))
+    dst = objective(w_c=(4e4, 4e4))
+    J2 = transfer_jacobian(J, ROLL_JOINTS, src, order, dst, mirror=False, rule=RULE)
+    np.testing.assert_allclose(J2[:2], 2.0 * J[:2, ::-1])
+    np.testing.assert_allclose(J2[2:], J[2:, ::-1])
+
+
+def test_nothing_transfers_without_a_term_or_a_joint():
+    J = np.ones((14, 4))
+    src = objective()
+    dst = objective(feet_targets={"left": (0.0,) * 6})
+    assert transfer_jacobian(J, ROLL_JOINTS, dst, ROLL_JOINTS, src, mirror=False,
+                             rule=RULE) is None
+    assert transfer_jacobian(J, ROLL_JOINTS, src, ("LHipPitch",), src, mirror=False,
+                             rule=RULE) is None
+    zero = objective(w_c=(0.0, 1e4))
+    assert transfer_jacobian(J, ROLL_JOINTS, zero, ROLL_JOINTS, src, mirror=False,
+                             rule=RULE) is None
+
+
+def symmetric_measure(q: dict[str, float]) -> np.ndarray:
+    """Measurements of a left/right symmetric robot in the right foot's base, as
+    [cop x y, left x y z a b g, right x y z a b g] (right foot = base: zeros)."""
+    s = q["LHipRoll"] + 0.5 * q["RHipRoll"] - 0.3 * q["LAnkleRoll"] + 0.2 * q["RAnkleRoll"]
+    t = q["LHipRoll"] ** 2 - q["RAnkleRoll"]
+    left = np.array([0.1 * t, 0.1 + 0.2 * s, 0.05 * t, 0.3 * s, 0.1 * t, 0.2 * s])
+    return np.concatenate([[0.05 * t, 0.3 * s], left, np.zeros(6)])
+
+
+def mirrored_measure(q_dst: dict[str, float]) -> np.ndarray:
+    """The same robot mirrored: measurements in the left foot's base."""
+    m = symmetric_measure(mirror_posture(q_dst, RULE))
+    cop = m[:2] * [1, -1]
+    right = m[2:8] * [1, -1, 1, -1, 1, -1]  # the moving foot is now the right one
+    return np.concatenate([cop, np.zeros(6), right])
+
+
+def numeric_jacobian(fun, q0, joints, w):
+    h = 1e-6
+    cols = []
+    for j in joints:
+        qp, qm = dict(q0), dict(q0)
+        qp[j] += h
+        qm[j] -= h
+        cols.append(np.sqrt(w) * (fun(qp) - fun(qm)) / (2 * h))
+    return np.column_stack(cols)
+
+
+def test_mirrored_transfer_equals_the_jacobian_measured_on_the_mirrored_side():
+    src = objective()
+    dst = mirror_objective(src)
+    w = np.concatenate([src.w_c, src.w_p, src.w_p])
+    q_src = {"LHipRoll": 0.1, "RHipRoll": 0.05, "LAnkleRoll": -0.1, "RAnkleRoll": -0.05}
+    q_dst = mirror_posture(q_src, RULE)
+    J_src = numeric_jacobian(symmetric_measure, q_src, ROLL_JOINTS, w)
+    dst_joints = tuple(mirror_posture(dict.fromkeys(ROLL_JOINTS, 0.0), RULE))
+    J_true = numeric_jacobian(mirrored_measure, q_dst, dst_joints, w)
+    J = transfer_jacobian(J_src, ROLL_JOINTS, src, dst_joints, dst, mirror=True, rule=RULE)
+    np.testing.assert_allclose(J, J_true, atol=1e-6)
+    back = transfer_jacobian(J, dst_joints, dst, ROLL_JOINTS, src, mirror=True, rule=RULE)
+    np.testing.assert_allclose(back, J_src, atol=1e-12)
+
+
+class RowLog:
+    def __init__(self):
+        self.rows = []
+
+    def write(self, row):
+        self.rows.append(dict(row))
+
+
+@pytest.mark.parametrize(
+    "optimizer",
+    [OptimizerSpec(kind="trust_region"),
+     OptimizerSpec(kind="levenberg_marquardt", jacobian_refresh=5)],
+)
+def test_a_repeated_step_refines_without_probes(optimizer):
+    first = replace(roll_spec("a->b", cop_target=(0.0, -0.01)), optimizer=optimizer)
+    # the repetition aims a little further: it must refine, not stop at once
+    again = replace(roll_spec("a->b@2", cop_target=(0.0, -0.011), start_from="a->b"),
+                    optimizer=optimizer)
+    d = FakeDriver(polls_per_move=1)
+    s = FakeSensor(d, roll_model())
+    log, store = RowLog(), TrajectoryStore()
+    tree = build_tree(roll_plan(first, again))
+    tree.setup(driver=d, sensor=s, store=store, logger=log)
+    assert run_until_done(tree, max_ticks=50_000) == Status.SUCCESS
+    r1, r2 = store.results()
+    assert r2.updates >= 1 and r2.final_cost < r2.initial_cost
+    assert r2.searches <= 4 < r1.searches
+    assert not [r for r in log.rows if r["transition"] == "a->b@2" and r["kind"] == "probe"]
+
+
+def test_a_warm_step_already_below_the_threshold_takes_no_update():
+    opt = OptimizerSpec(kind="trust_region")
+    first = replace(roll_spec("a->b", cost_threshold=1e-6), optimizer=opt)
+    again = replace(roll_spec("a->b@2", start_from="a->b"), optimizer=opt)
+    d = FakeDriver(polls_per_move=1)
+    store = TrajectoryStore()
+    tree = build_tree(roll_plan(first, again))
+    tree.setup(driver=d, sensor=FakeSensor(d, roll_model()), store=store)
+    assert run_until_done(tree, max_ticks=50_000) == Status.SUCCESS
+    r2 = store.results()[1]
+    assert (r2.updates, r2.searches, r2.reason) == (0, 1, "cost_threshold")

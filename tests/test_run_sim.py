@@ -1,0 +1,130 @@
+"""``proprio run`` end to end in the simulator, and its bad inputs.
+
+One real search (tasks/shift_cop.yaml, a->b) runs once per module; the other
+tests reuse its directory or fail before anything moves.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from proprio.cli import main
+from proprio.runner import RunError, run_task
+
+ROOT = Path(__file__).resolve().parents[1]
+SHIFT_COP = str(ROOT / "tasks" / "shift_cop.yaml")
+#: The issue's accuracy goal for a converged transition (mm).
+GOAL_MM = 5.0
+
+
+@pytest.fixture(scope="module")
+def shift_cop_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, Any]]:
+    out = tmp_path_factory.mktemp("shift_cop")
+    summary = run_task(SHIFT_COP, out_dir=out, quiet=True)
+    return out, summary
+
+
+def test_shift_cop_converges_within_the_goals(shift_cop_run: tuple[Path, dict]) -> None:
+    out, summary = shift_cop_run
+    assert summary["completed"], summary.get("abort")
+    assert not summary["fell"]
+    (t,) = summary["transitions"]
+    assert t["name"] == "a_b"
+    assert t["converged"], t
+    assert t["final_cost"] < t["initial_cost"] / 10
+    assert t["cop_error_mm"] <= GOAL_MM
+    assert t["foot_error_mm"] <= GOAL_MM
+    assert summary["total_searches"] == t["searches"] > 0
+
+
+def test_the_run_directory_holds_what_the_readme_says(shift_cop_run: tuple[Path, dict]) -> None:
+    out, summary = shift_cop_run
+    on_disk = json.loads((out / "summary.json").read_text())
+    for key in ("task", "driver", "transitions", "total_searches", "steps_completed", "fell",
+                "distance_m", "wall_s"):
+        assert key in on_disk, key
+    assert on_disk["total_searches"] == summary["total_searches"]
+    rows = (out / "searches.jsonl").read_text().splitlines()
+    assert len(rows) == summary["total_searches"]
+    assert "a_b" in json.loads((out / "trajectory.json").read_text())["solutions"][0]["name"]
+
+
+def test_an_existing_run_is_never_overwritten(shift_cop_run: tuple[Path, dict]) -> None:
+    out, _ = shift_cop_run
+    before = (out / "trajectory.json").read_bytes()
+    with pytest.raises(RunError, match="--resume"):
+        run_task(SHIFT_COP, out_dir=out, quiet=True)
+    assert (out / "trajectory.json").read_bytes() == before
+
+
+def test_resume_of_a_finished_run_searches_nothing(
+    shift_cop_run: tuple[Path, dict], tmp_path: Path
+) -> None:
+    out, first = shift_cop_run
+    summary = run_task(SHIFT_COP, out_dir=tmp_path, resume_dir=out, quiet=True)
+    assert summary["completed"]
+    assert [t["name"] for t in summary["transitions"]] == ["a_b"]
+    assert summary["total_searches"] == first["total_searches"]  # carried over, none new
+    assert not (tmp_path / "searches.jsonl").read_text().strip()
+
+
+class _FallsAfter:
+    """A SimDriver whose IMU reports a fall after ``n`` readings (a scripted fall)."""
+
+    def __init__(self, inner: Any, n: int):
+        self._inner, self._left = inner, n
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._inner, name)
+
+    def read_imu(self) -> Any:
+        sample = self._inner.read_imu()
+        self._left -= 1
+        if self._left > 0:
+            return sample
+        return type(sample)(t=sample.t, roll_rad=1.2, pitch_rad=0.0)
+
+
+def test_a_fall_stops_the_run_and_says_where(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import proprio.commands as commands
+    from drivers.sim.driver import SimDriver
+
+    monkeypatch.setattr(commands, "open_driver", lambda *a, **k: _FallsAfter(SimDriver(), 6))
+    summary = run_task(SHIFT_COP, out_dir=tmp_path, quiet=True)
+    assert not summary["completed"]
+    assert summary["fell"]
+    assert summary["abort"]["kind"] == "fallen"
+    assert summary["current"]["name"] == "a_b"
+    saved = json.loads((tmp_path / "summary.json").read_text())
+    assert saved["abort"]["kind"] == "fallen"
+
+
+@pytest.mark.parametrize(
+    ("argv", "needle"),
+    [
+        (["run", SHIFT_COP, "--driver", "robot", "--out", "{tmp}/o"], "known drivers: nao, sim"),
+        (["run", SHIFT_COP, "--driver-opt", "paylod_kg=1", "--out", "{tmp}/o"], "paylod_kg"),
+        (["run", SHIFT_COP, "--driver-opt", "seed", "--out", "{tmp}/o"], "KEY=VALUE"),
+        (["run", "{tmp}/missing.yaml", "--out", "{tmp}/o"], "missing.yaml"),
+        (["run", SHIFT_COP, "--out", "{tmp}/o", "--resume", "{tmp}/nothing"], "nothing"),
+        (["probe", "--driver-opt", "mass_scale=-1"], "mass_scale"),
+        (["validate", "{tmp}/bad.yaml"], "bad.yaml"),
+    ],
+)
+def test_bad_input_is_one_clear_line(
+    argv: list[str], needle: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    (tmp_path / "bad.yaml").write_text("name: x\nsequence: [\n")
+    (tmp_path / "nothing").mkdir()
+    code = main([a.replace("{tmp}", str(tmp_path)) for a in argv])
+    captured = capsys.readouterr()
+    assert code == 2
+    text = captured.err + captured.out
+    assert needle in text
+    assert "Traceback" not in text
