@@ -34,6 +34,7 @@ __all__ = [
     "Move",
     "RobotConnectionError",
     "SettleReport",
+    "wait_until_settled",
 ]
 
 #: Default bounded joint speed for quasi-static moves (rad/s).
@@ -128,6 +129,13 @@ class Move(Protocol):
     def poll(self) -> SettleReport | None: ...
 
     def cancel(self) -> None: ...
+
+
+def wait_until_settled(move: Move) -> SettleReport:
+    """Poll ``move`` until it reports: the blocking form every driver's ``move_to`` uses."""
+    while (report := move.poll()) is None:
+        pass
+    return report
 
 
 @runtime_checkable

@@ -30,6 +30,7 @@ from drivers.base import (
     JointLimitError,
     LoadCellSample,
     SettleReport,
+    wait_until_settled,
 )
 from sensing.measurement import Measurement
 from sensing.rig import RigLayout, Side, default_rig
@@ -191,10 +192,9 @@ class FakeDriver:
         max_speed_rad_s: float = DEFAULT_MAX_SPEED_RAD_S,
         timeout_s: float = DEFAULT_SETTLE_TIMEOUT_S,
     ) -> SettleReport:
-        move = self.begin_move(targets, max_speed_rad_s=max_speed_rad_s, timeout_s=timeout_s)
-        while (report := move.poll()) is None:
-            pass
-        return report
+        return wait_until_settled(
+            self.begin_move(targets, max_speed_rad_s=max_speed_rad_s, timeout_s=timeout_s)
+        )
 
     def read_load_cells(self) -> LoadCellSample:
         return LoadCellSample(t=self.t, raw_v=np.zeros(8))

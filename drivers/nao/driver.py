@@ -65,6 +65,7 @@ from drivers.base import (
     LoadCellSample,
     RobotConnectionError,
     SettleReport,
+    wait_until_settled,
 )
 from drivers.nao.shoes import DEFAULT_SHOE_SERVICE, SHOE_STALE_S, parse_shoe_reading
 from sensing.rig import N_CELLS, RigError, RigLayout, default_rig, load_rig
@@ -961,10 +962,9 @@ class NaoDriver:
         max_speed_rad_s: float = DEFAULT_MAX_SPEED_RAD_S,
         timeout_s: float = DEFAULT_SETTLE_TIMEOUT_S,
     ) -> SettleReport:
-        move = self.begin_move(targets, max_speed_rad_s=max_speed_rad_s, timeout_s=timeout_s)
-        while (report := move.poll()) is None:
-            pass
-        return report
+        return wait_until_settled(
+            self.begin_move(targets, max_speed_rad_s=max_speed_rad_s, timeout_s=timeout_s)
+        )
 
     def hardware_change(self, description: str) -> None:
         """Ask the operator at the terminal to make the change, and wait for Enter."""

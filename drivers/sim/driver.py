@@ -51,6 +51,7 @@ from drivers.base import (
     JointLimitError,
     LoadCellSample,
     SettleReport,
+    wait_until_settled,
 )
 from drivers.sim.model import (
     CONTROL_PERIOD_S,
@@ -382,10 +383,9 @@ class SimDriver:
         timeout_s: float = DEFAULT_SETTLE_TIMEOUT_S,
     ) -> SettleReport:
         """Blocking ``begin_move``: poll until settled, timed out or fallen."""
-        move = self.begin_move(targets, max_speed_rad_s=max_speed_rad_s, timeout_s=timeout_s)
-        while (report := move.poll()) is None:
-            pass
-        return report
+        return wait_until_settled(
+            self.begin_move(targets, max_speed_rad_s=max_speed_rad_s, timeout_s=timeout_s)
+        )
 
     def read_load_cells(self) -> LoadCellSample:
         """Raw volts S = (f + noise - b_true) / a_true after one sample period."""
