@@ -37,9 +37,9 @@ Optimizers (``TransitionSpec.optimizer``):
   actual to predicted decrease reaches ``tr_accept`` (its measurement is the
   new base point, as for Armijo); a rejected trial refits the model and a
   shorter step is tried, at most ``tr_max_trials`` per update.  When none
-  is accepted: with a model built from older points the update asks for
-  fresh probes (no update is counted, the robot goes back to q); with a
-  freshly probed model, or a radius below ``tr_min_radius``, the robot
+  is accepted (or the radius fell below ``tr_min_radius``): with a model
+  built from older points the update asks for fresh probes (no update is
+  counted, the robot goes back to q); with a freshly probed model the robot
   returns to q and f(q) is recorded again (the search stops on
   ``min_improvement``).
 
@@ -489,16 +489,18 @@ class Update(py_trees.behaviour.Behaviour):
     def _tr_give_up(
         self, state: SearchState, memory: memory_of.OptimizerState, *, moved: bool
     ) -> None:
-        """No acceptable step: new probes next, or (fresh model / radius spent) stop.
+        """No acceptable step (or the radius spent): with a model fitted to older
+        points, new probes next (the radius back to at least a probe's size);
+        with a freshly probed (or inherited) model, stop.
 
         ``moved``: the robot is at a rejected trial and goes back to the base point.
         """
-        opt = state.spec.optimizer
         assert memory.radius is not None
-        stop = self._fresh or memory.radius < opt.tr_min_radius
+        stop = self._fresh
         if not stop:
             memory.refresh = True
-            memory.radius = max(memory.radius, opt.tr_min_radius)
+            memory.radius = max(memory.radius, min(state.spec.perturbation_rad,
+                                                   state.spec.max_step_rad))
         memory_of.store(self.blackboard, memory)
         if stop:
             self._phase = "return"

@@ -81,10 +81,22 @@ CONVERGED = ("cost_threshold", "min_improvement")
 # ----------------------------------------------------------------- task files
 
 
+#: Task texts read once when the benchmark starts (every run sees the same
+#: targets even if the files are edited meanwhile).
+SNAPSHOTS: dict[Path, str] = {}
+
+
+def task_text(src: Path) -> str:
+    """The text of ``src`` as it was when first read by this benchmark."""
+    if src not in SNAPSHOTS:
+        SNAPSHOTS[src] = src.read_text()
+    return SNAPSHOTS[src]
+
+
 def override_optimizer(src: Path, optimizer: Mapping[str, Any], out_dir: Path) -> Path:
     """A copy of task ``src`` in ``out_dir`` with ``optimizer`` merged over every
     optimizer block (the defaults' and each item's); includes made absolute."""
-    doc = yaml.safe_load(src.read_text())
+    doc = yaml.safe_load(task_text(src))
     defaults = doc.get("defaults") or {}
     defaults["optimizer"] = {**(defaults.get("optimizer") or {}), **optimizer}
     doc["defaults"] = defaults
@@ -120,7 +132,7 @@ def run_once(
 ) -> dict[str, Any]:
     """One simulated run of ``task`` with ``optimizer`` (or its cached result)."""
     key = hashlib.sha1(
-        json.dumps([task.read_text(), dict(optimizer), seed, noise_n], sort_keys=True).encode()
+        json.dumps([task_text(task), dict(optimizer), seed, noise_n], sort_keys=True).encode()
     ).hexdigest()[:16]
     cached = None if CACHE_DIR is None else CACHE_DIR / f"{task.stem}-{seed}-{key}.json"
     if cached is not None and cached.is_file():
@@ -268,6 +280,10 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     global CACHE_DIR
     CACHE_DIR = args.cache
     t0 = time.perf_counter()
+    digests = {
+        name: hashlib.sha1(task_text(path).encode()).hexdigest()[:12]
+        for name, path in (("a_b", A_B_TASK), ("walk", WALK_TASK))
+    }
     seeds = list(range(2 if args.quick else args.seeds))
     names = [n.strip() for n in args.optimizers.split(",")] if args.optimizers else list(OPTIMIZERS)
     if BASELINE not in names:
@@ -323,6 +339,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "seeds": seeds,
         "quick": bool(args.quick),
         "tasks": {"a_b": str(A_B_TASK.relative_to(ROOT)), "walk": str(WALK_TASK.relative_to(ROOT))},
+        "task_sha1": digests,
         "optimizers": results,
         "best": best,
         "best_searches_ratio": ratios,

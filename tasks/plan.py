@@ -104,7 +104,9 @@ class OptimizerSpec:
     ``tr_accept``; the radius starts at ``tr_radius`` (at most
     ``max_step_rad``), doubles after a very good step at the boundary and
     halves after a poor or rejected one; at most ``tr_max_trials`` trials per
-    update; below ``tr_min_radius`` the search stops.
+    update.  When no trial is accepted, or the radius falls below
+    ``tr_min_radius``, the model is probed afresh; when a fresh model finds
+    no acceptable step either, the search stops.
 
     SPSA (``spsa``): every joint perturbed at once by +/- c_k Delta (Delta
     random signs, ``spsa_seed``), g = (f+ - f-) / (2 c_k) Delta, step

@@ -354,7 +354,9 @@ class OptimizerSettings(_Strict):
         default=None, description="trust_region: at most this many trial steps per update"
     )
     tr_min_radius: Positive | None = Field(
-        default=None, description="trust_region: stop when the radius falls below this, rad"
+        default=None,
+        description="trust_region: a radius below this, rad, ends the trials of a model "
+        "(new probes; the search stops when a fresh model gets there too)",
     )
     spsa_stability: NonNegative | None = Field(
         default=None, description="SPSA: A of the gain a_k = step / (k + 1 + A)^alpha"

@@ -18,6 +18,7 @@ from fakes import (
 from py_trees.common import Status
 
 from behaviours import TrajectoryStore, build_tree, run_until_done
+from behaviours.builder import MotionOptions
 from behaviours.mirror import mirror_posture
 from behaviours.optimizers.warm import residual_layout, transfer_jacobian
 from tasks.mirroring import mirror_objective
@@ -49,6 +50,29 @@ def test_layout_follows_the_cost_order():
     assert [t for t, _, _ in lay] == ["cop"] * 2 + ["left"] * 6 + ["right"] * 6
     assert lay[5][2] == pytest.approx(np.sqrt(1e3))
     assert len(residual_layout(objective(cop_target_m=None, feet_targets={}))) == 0
+    loaded = objective(load_targets={"right": 1.0, "left": 0.0}, w_load=100.0)
+    assert [t for t, _, _ in residual_layout(loaded)][-2:] == ["load:left", "load:right"]
+    assert residual_layout(loaded)[-1][2] == pytest.approx(10.0)
+
+
+def test_layout_matches_the_cost_residual():
+    from fakes import make_measurement
+
+    from behaviours.cost import evaluate
+
+    obj = objective(load_targets={"left": 0.0}, w_load=100.0)
+    r = evaluate(make_measurement(), obj).residual
+    assert r.shape == (len(residual_layout(obj)),)
+
+
+def test_mirrored_load_shares_swap_sides():
+    src = objective(load_targets={"left": 0.0}, w_load=100.0)
+    dst = mirror_objective(src)
+    J = np.arange(15 * 4, dtype=float).reshape(15, 4)
+    out = transfer_jacobian(J, ROLL_JOINTS, src, ROLL_JOINTS, dst, mirror=True, rule=RULE)
+    # dst's load row (right shoe) is src's (left shoe), columns mirrored (rolls negated)
+    cols = [ROLL_JOINTS.index(n) for n in ("RHipRoll", "LHipRoll", "RAnkleRoll", "LAnkleRoll")]
+    np.testing.assert_allclose(out[-1], -J[-1, cols])
 
 
 def test_identity_transfer_and_reweighting():
@@ -158,7 +182,8 @@ def test_a_warm_step_already_below_the_threshold_takes_no_update():
     again = replace(roll_spec("a->b@2", start_from="a->b"), optimizer=opt)
     d = FakeDriver(polls_per_move=1)
     store = TrajectoryStore()
-    tree = build_tree(roll_plan(first, again))
+    # absolute replay: the repetition starts exactly at the stored solution
+    tree = build_tree(roll_plan(first, again), options=MotionOptions(replay_relative=False))
     tree.setup(driver=d, sensor=FakeSensor(d, roll_model()), store=store)
     assert run_until_done(tree, max_ticks=50_000) == Status.SUCCESS
     r2 = store.results()[1]

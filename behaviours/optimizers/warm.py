@@ -6,11 +6,12 @@ Jacobian was measured there too, so the Broyden and trust-region updates
 start from it instead of probing again: the same symmetry that mirrors the
 joint trajectory (method.md, section 3) maps the measured J.
 
-With the source's residual m_src (CoP, then the feet in ``SIDES`` order, as
-in :mod:`behaviours.cost`) and the mirror map q_src = M q_dst (joint names
+With the source's residual m_src (CoP, then the feet in ``SIDES`` order,
+then the load shares, as in :mod:`behaviours.cost`) and the mirror map q_src = M q_dst (joint names
 swapped, roll/yaw joints negated), the mirrored measurements are
-m_dst(q_dst) = S m_src(M q_dst) with S swapping the feet and negating the
-y, roll and yaw components (and the CoP's y), so
+m_dst(q_dst) = S m_src(M q_dst) with S swapping the feet (and the shoes'
+load shares) and negating the y, roll and yaw components (and the CoP's y),
+so
 
     J_dst[a, i] = s_a * m_i * sqrt(w_dst[a]) / sqrt(w_src[b(a)]) * J_src[b(a), k(i)]
 
@@ -65,8 +66,9 @@ class StoredModel:
 def residual_layout(objective: Objective) -> list[tuple[str, int, float]]:
     """(term, component, sqrt weight) of each residual entry, in :mod:`behaviours.cost` order.
 
-    ``term`` is "cop" or a foot side; components index [x, y] or
-    [x, y, z, roll, pitch, yaw].
+    ``term`` is "cop", a foot side (components index [x, y] or
+    [x, y, z, roll, pitch, yaw]) or "load:<side>" (the share of the GRF that
+    shoe carries, component 0).
     """
     out: list[tuple[str, int, float]] = []
     if objective.cop_target_m is not None:
@@ -74,7 +76,20 @@ def residual_layout(objective: Objective) -> list[tuple[str, int, float]]:
     for side in SIDES:
         if side in objective.feet_targets:
             out += [(side, c, float(np.sqrt(objective.w_p[c]))) for c in range(6)]
+    load_targets = getattr(objective, "load_targets", {}) or {}
+    w_load = float(np.sqrt(max(float(getattr(objective, "w_load", 0.0)), 0.0)))
+    for side in SIDES:
+        if side in load_targets:
+            out.append((f"load:{side}", 0, w_load))
     return out
+
+
+def _mirror_term(term: str) -> str:
+    if term == "cop":
+        return term
+    if term.startswith("load:"):
+        return "load:" + mirror_side(term[len("load:"):])  # type: ignore[arg-type]
+    return mirror_side(term)  # type: ignore[arg-type]
 
 
 def transfer_jacobian(
@@ -109,7 +124,7 @@ def transfer_jacobian(
         )
         col_map.append((src_cols[name], -1.0 if mirror and suffix in rule.negate else 1.0))
     for a, (term, c, w_dst) in enumerate(dst_layout):
-        src_term = mirror_side(term) if mirror and term != "cop" else term  # type: ignore[arg-type]
+        src_term = _mirror_term(term) if mirror else term
         if (src_term, c) not in src_rows:
             return None
         b, w_src = src_rows[(src_term, c)]
@@ -117,7 +132,12 @@ def transfer_jacobian(
             continue
         if w_src == 0.0:
             return None
-        negated = _MIRROR_NEGATED_COP if term == "cop" else _MIRROR_NEGATED_POSE
+        if term == "cop":
+            negated: tuple[int, ...] = _MIRROR_NEGATED_COP
+        elif term.startswith("load:"):
+            negated = ()  # a share is a share on either side
+        else:
+            negated = _MIRROR_NEGATED_POSE
         s_a = -1.0 if mirror and c in negated else 1.0
         for i, (k, m_i) in enumerate(col_map):
             out[a, i] = s_a * m_i * (w_dst / w_src) * J[b, k]
