@@ -65,6 +65,8 @@ __all__ = [
     "attach_client",
     "read_optional",
     "snapshot",
+    "fail_leaf",
+    "record_timeout",
     "write_abort",
 ]
 
@@ -224,6 +226,42 @@ def write_abort(
     info = AbortInfo(kind=kind, reason=reason, leaf=leaf, transition=transition, t=t)
     client.set(KEY_ABORT, info, overwrite=True)
     return info
+
+
+def fail_leaf(
+    leaf: py_trees.behaviour.Behaviour,
+    client: py_trees.blackboard.Client,
+    kind: str,
+    reason: str,
+    now: float | None = None,
+) -> py_trees.common.Status:
+    """The one way a leaf fails: record why on ``/proprio/abort`` (naming the
+    leaf and the transition in progress), say it in the feedback, FAILURE."""
+    state = read_optional(client, KEY_SEARCH, None)
+    write_abort(
+        client,
+        kind=kind,
+        reason=reason,
+        leaf=leaf.name,
+        transition=state.name if state is not None else None,
+        t=now,
+    )
+    leaf.feedback_message = f"{kind}: {reason}"
+    return py_trees.common.Status.FAILURE
+
+
+def record_timeout(client: py_trees.blackboard.Client, label: str, report: Any) -> None:
+    """Note in the current SearchState that a move ended by its settle timeout."""
+    state: SearchState = client.get(KEY_SEARCH)
+    state.timeouts.append(
+        {
+            "update": state.updates,
+            "label": label,
+            "reason": report.reason,
+            "max_joint_error_rad": report.max_joint_error_rad,
+        }
+    )
+    client.set(KEY_SEARCH, state, overwrite=True)
 
 
 def _finite_or_none(x: float | None) -> float | None:

@@ -23,8 +23,8 @@ from behaviours.blackboard import (
     KEY_COMMANDED,
     KEY_SEARCH,
     attach_client,
+    fail_leaf,
     read_optional,
-    write_abort,
 )
 from behaviours.collaborators import require
 from behaviours.safety import clamp_to_limits
@@ -234,17 +234,8 @@ class WaypointMove(py_trees.behaviour.Behaviour):
         self.blackboard.set(KEY_COMMANDED, commanded, overwrite=True)
 
     def _fail(self, kind: str, reason: str) -> Status:
-        state = read_optional(self.blackboard, KEY_SEARCH, None)
-        write_abort(
-            self.blackboard,
-            kind=kind,
-            reason=reason,
-            leaf=self.name,
-            transition=state.name if state is not None else None,
-            t=self.driver.now() if self.driver is not None else None,
-        )
-        self.feedback_message = f"{kind}: {reason}"
-        return Status.FAILURE
+        now = self.driver.now() if self.driver is not None else None
+        return fail_leaf(self, self.blackboard, kind, reason, now)
 
 
 class MoveToPosture(WaypointMove):

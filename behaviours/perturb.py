@@ -28,8 +28,9 @@ from behaviours.blackboard import (
     PendingCommand,
     SearchState,
     attach_client,
+    fail_leaf,
     read_optional,
-    write_abort,
+    record_timeout,
 )
 from behaviours.collaborators import require
 from behaviours.motion import FALLEN_REASON, MoveWatchdogError, PostureCommand
@@ -187,16 +188,7 @@ class Perturb(py_trees.behaviour.Behaviour):
         if report.reason == FALLEN_REASON:
             return self._fail("fallen", f"robot fell during probe {self.name}: {report}")
         if not report.settled:
-            state: SearchState = self.blackboard.get(KEY_SEARCH)
-            state.timeouts.append(
-                {
-                    "update": state.updates,
-                    "label": self.name,
-                    "reason": report.reason,
-                    "max_joint_error_rad": report.max_joint_error_rad,
-                }
-            )
-            self.blackboard.set(KEY_SEARCH, state, overwrite=True)
+            record_timeout(self.blackboard, self.name, report)
             self.feedback_message = f"settle timeout ({report.reason}), measuring anyway"
         return Status.SUCCESS
 
@@ -206,17 +198,8 @@ class Perturb(py_trees.behaviour.Behaviour):
         self._command = None
 
     def _fail(self, kind: str, reason: str) -> Status:
-        state = read_optional(self.blackboard, KEY_SEARCH, None)
-        write_abort(
-            self.blackboard,
-            kind=kind,
-            reason=reason,
-            leaf=self.name,
-            transition=state.name if state is not None else None,
-            t=self.driver.now() if self.driver is not None else None,
-        )
-        self.feedback_message = f"{kind}: {reason}"
-        return Status.FAILURE
+        now = self.driver.now() if self.driver is not None else None
+        return fail_leaf(self, self.blackboard, kind, reason, now)
 
 
 class PerturbAll(py_trees.behaviour.Behaviour):
@@ -322,16 +305,7 @@ class PerturbAll(py_trees.behaviour.Behaviour):
         if report.reason == FALLEN_REASON:
             return self._fail("fallen", f"robot fell during probe {self.name}: {report}")
         if not report.settled:
-            state: SearchState = self.blackboard.get(KEY_SEARCH)
-            state.timeouts.append(
-                {
-                    "update": state.updates,
-                    "label": self.name,
-                    "reason": report.reason,
-                    "max_joint_error_rad": report.max_joint_error_rad,
-                }
-            )
-            self.blackboard.set(KEY_SEARCH, state, overwrite=True)
+            record_timeout(self.blackboard, self.name, report)
         return Status.SUCCESS
 
     def terminate(self, new_status: Status) -> None:
@@ -340,14 +314,5 @@ class PerturbAll(py_trees.behaviour.Behaviour):
         self._command = None
 
     def _fail(self, kind: str, reason: str) -> Status:
-        state = read_optional(self.blackboard, KEY_SEARCH, None)
-        write_abort(
-            self.blackboard,
-            kind=kind,
-            reason=reason,
-            leaf=self.name,
-            transition=state.name if state is not None else None,
-            t=self.driver.now() if self.driver is not None else None,
-        )
-        self.feedback_message = f"{kind}: {reason}"
-        return Status.FAILURE
+        now = self.driver.now() if self.driver is not None else None
+        return fail_leaf(self, self.blackboard, kind, reason, now)
