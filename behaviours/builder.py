@@ -183,10 +183,11 @@ def _optimizer_problems(spec: TransitionSpec) -> list[str]:
         and 0.0 < opt.tr_accept < 1.0
         and opt.tr_max_trials >= 1
         and opt.tr_min_radius > 0.0
+        and opt.tr_forced_steps >= 0
     ):
         problems.append(
-            "trust_region needs tr_radius > 0, 0 < tr_accept < 1, tr_max_trials >= 1 "
-            "and tr_min_radius > 0"
+            "trust_region needs tr_radius > 0, 0 < tr_accept < 1, tr_max_trials >= 1, "
+            "tr_min_radius > 0 and tr_forced_steps >= 0"
         )
     if opt.kind == "spsa" and not (opt.spsa_alpha > 0.0 and opt.spsa_stability >= 0.0):
         problems.append("spsa needs spsa_alpha > 0 and spsa_stability >= 0")

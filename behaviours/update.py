@@ -39,9 +39,11 @@ Optimizers (``TransitionSpec.optimizer``):
   shorter step is tried, at most ``tr_max_trials`` per update.  When none
   is accepted (or the radius fell below ``tr_min_radius``): with a model
   built from older points the update asks for fresh probes (no update is
-  counted, the robot goes back to q); with a freshly probed model the robot
-  returns to q and f(q) is recorded again (the search stops on
-  ``min_improvement``).
+  counted, the robot goes back to q); with a freshly probed model the last
+  trial is taken anyway, at most ``tr_forced_steps`` times in a row (then
+  probed afresh), and after that the robot returns to q and f(q) is
+  recorded again (the search stops on ``min_improvement``).  A warm step's
+  inherited model never forces a step.
 
 - ``spsa``: g from the two all-joint probes (:mod:`behaviours.optimizers.spsa`),
   d = -a_k g.
@@ -540,6 +542,7 @@ class Update(py_trees.behaviour.Behaviour):
         step_inf = float(np.max(np.abs(qt - q0)))
         memory.radius = update_radius(memory.radius, rho, step_inf, r_max=state.spec.max_step_rad)
         if rho >= opt.tr_accept:
+            memory.forced = 0
             self._advance(state, self._target)
             state.record_base(sample.cost, sample.measurement)
             self._remember(state, memory)
@@ -561,6 +564,20 @@ class Update(py_trees.behaviour.Behaviour):
             and self._tr_plan(state, memory)
         ):
             self._begin(self._candidate(state, 1.0))
+        elif self._fresh and not memory.transferred and memory.forced < opt.tr_forced_steps:
+            # a fresh model found no decrease: take its last (shortest) trial anyway,
+            # where the robot is, and probe afresh there (friction and contact make
+            # some objectives reachable only through a worse posture)
+            memory.forced += 1
+            memory.refresh = True
+            memory.radius = max(memory.radius, min(state.spec.perturbation_rad,
+                                                   state.spec.max_step_rad))
+            self._advance(state, self._target)
+            state.record_base(sample.cost, sample.measurement)
+            self._remember(state, memory)
+            self.blackboard.set(KEY_SEARCH, state, overwrite=True)
+            self.feedback_message = f"trust region: forced step {memory.forced} (rho = {rho:.3g})"
+            return Status.SUCCESS
         else:
             self._tr_give_up(state, memory, moved=True)
         self.blackboard.set(KEY_SEARCH, state, overwrite=True)

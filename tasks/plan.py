@@ -106,7 +106,9 @@ class OptimizerSpec:
     halves after a poor or rejected one; at most ``tr_max_trials`` trials per
     update.  When no trial is accepted, or the radius falls below
     ``tr_min_radius``, the model is probed afresh; when a fresh model finds
-    no acceptable step either, the search stops.
+    no acceptable step either, its last trial is taken anyway (at most
+    ``tr_forced_steps`` times in a row: friction can make a target reachable
+    only through a worse posture), and then the search stops.
 
     SPSA (``spsa``): every joint perturbed at once by +/- c_k Delta (Delta
     random signs, ``spsa_seed``), g = (f+ - f-) / (2 c_k) Delta, step
@@ -128,6 +130,7 @@ class OptimizerSpec:
     tr_accept: float = 0.1
     tr_max_trials: int = 3
     tr_min_radius: float = 0.002
+    tr_forced_steps: int = 1
     spsa_stability: float = 2.0
     spsa_alpha: float = 0.602
     spsa_gamma: float = 0.101

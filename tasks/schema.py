@@ -99,6 +99,7 @@ BUILTIN_SETTINGS: dict[str, Any] = {
         "tr_accept": 0.1,
         "tr_max_trials": 3,
         "tr_min_radius": 0.002,
+        "tr_forced_steps": 1,
         "spsa_stability": 2.0,
         "spsa_alpha": 0.602,
         "spsa_gamma": 0.101,
@@ -357,6 +358,12 @@ class OptimizerSettings(_Strict):
         default=None,
         description="trust_region: a radius below this, rad, ends the trials of a model "
         "(new probes; the search stops when a fresh model gets there too)",
+    )
+    tr_forced_steps: Annotated[int, Strict(), Field(ge=0)] | None = Field(
+        default=None,
+        description="trust_region: when a freshly probed model finds no acceptable step, "
+        "take its last trial anyway at most this many times in a row before stopping "
+        "(0: stop at once); default 1",
     )
     spsa_stability: NonNegative | None = Field(
         default=None, description="SPSA: A of the gain a_k = step / (k + 1 + A)^alpha"

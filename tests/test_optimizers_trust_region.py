@@ -223,7 +223,7 @@ def test_an_accepted_trial_becomes_the_base_point():
 
 def test_a_fresh_model_that_finds_no_decrease_stops_at_the_base_point():
     d = FakeDriver(polls_per_move=0)
-    spec = tr_spec(tr_max_trials=3)
+    spec = tr_spec(tr_max_trials=3, tr_forced_steps=0)
     state, s = prepared(spec, d, kinked=True)
     f0 = state.history[-1]
     leaf = Update()
@@ -234,6 +234,45 @@ def test_a_fresh_model_that_finds_no_decrease_stops_at_the_base_point():
     assert state.searches == 3 and len(d.commands) == 4
     assert d.commands[-1] == pytest.approx(dict.fromkeys(ROLL_JOINTS, 0.0))  # back at q
     assert state.history == [f0, f0] and state.updates == 1  # stops on min_improvement
+
+
+def test_a_fresh_model_that_finds_no_decrease_forces_one_step():
+    d = FakeDriver(polls_per_move=0)
+    spec = tr_spec(tr_max_trials=2, tr_forced_steps=1)
+    state, s = prepared(spec, d, kinked=True)
+    f0 = state.history[-1]
+    leaf = Update()
+    leaf.setup(driver=d, sensor=s)
+    assert tick_statuses(leaf, 20)[-1] == Status.SUCCESS
+    state = bb("search")
+    memory = bb("optimizer")
+    assert state.updates == 1 and state.history[-1] > f0  # the last trial, taken anyway
+    assert state.base_q == pytest.approx(d.commands[-1])
+    assert memory.forced == 1 and memory.refresh
+    # fresh probes there find a decrease again, which ends the forced streak
+    state.probes = prepared_probes(spec, d, state)
+    leaf = Update()
+    leaf.setup(driver=d, sensor=s)
+    assert tick_statuses(leaf, 20)[-1] == Status.SUCCESS
+    state = bb("search")
+    assert state.updates == 2 and state.history[-1] < state.history[-2]
+    assert bb("optimizer").forced == 0
+
+
+def prepared_probes(spec, driver, state):
+    """Forward probes around the current base point, measured on the kinked robot."""
+    sensor = KinkedSensor(driver, roll_model())
+    base = dict(state.base_q)
+    out = []
+    for i, j in enumerate(ROLL_JOINTS):
+        q = dict(base)
+        q[j] += 0.02
+        driver.q.update(q)
+        m = sensor.measure("right")
+        b = evaluate(m, spec.objective)
+        out.append(Probe("probe", j, 1, 0.02, q, b.cost, b.residual, 100 + i))
+    driver.q.update(base)
+    return out
 
 
 def test_an_old_model_that_finds_no_decrease_asks_for_new_probes():
