@@ -33,8 +33,9 @@ The update sequence depends on the optimizer kind:
       Measure f(q_k)
 
 - ``trust_region``: the same guard around n forward probes (a probe at a
-  limit goes to the other side), then Update, whose accepted trial is the
-  new base point (no separate base measurement)::
+  limit goes to the other side; ``tr_probes: central``: 2n probes, + and -),
+  then Update, whose accepted trial is the new base point (no separate base
+  measurement)::
 
       Selector "model" (memory=True)
         Inverter "model from the measured points"
@@ -51,7 +52,8 @@ The update sequence depends on the optimizer kind:
 
 In a warm-started transition (``start_from``) NeedJacobian first inherits
 the source's measured Jacobian (mirrored for a mirror step,
-:mod:`behaviours.optimizers.warm`); the step then never probes.
+:mod:`behaviours.optimizers.warm`), so a warm step that only refines never
+probes.
 
 With ``optimizer.noise`` every Measure is an AveragingMeasure (the mean of
 as many measurements of the settled posture as the noise estimate asks for).
@@ -242,12 +244,21 @@ def _update_sequence(
         update_seq.add_children([update, base])
         return update_seq
     if opt.kind == "trust_region":
-        forward: list[py_trees.behaviour.Behaviour] = []
+        model_probes: list[py_trees.behaviour.Behaviour] = []
         for j in spec.joints:
-            forward.append(Perturb(j, 1, flip_at_limit=True, **opts.moves()))
-            forward.append(measure("probe", name=f"Measure {j}", **opts.checks()))
+            if opt.tr_probes == "central":
+                for sign, mark in ((1, "+"), (-1, "-")):
+                    model_probes.append(Perturb(j, sign, **opts.moves()))
+                    model_probes.append(
+                        measure("probe", name=f"Measure {j} {mark}", **opts.checks())
+                    )
+            else:
+                model_probes.append(Perturb(j, 1, flip_at_limit=True, **opts.moves()))
+                model_probes.append(measure("probe", name=f"Measure {j}", **opts.checks()))
         update_seq.add_child(
-            _guarded_probes("model", "probe model", "model from the measured points", forward, rule)
+            _guarded_probes(
+                "model", "probe model", "model from the measured points", model_probes, rule
+            )
         )
         update_seq.add_child(update)  # its accepted trial is the new base point
         return update_seq

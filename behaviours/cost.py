@@ -4,11 +4,13 @@
 
 with weighted norms ``||e||^2_w = sum_i w_i e_i^2``, plus, when the objective
 has ``load_targets``, ``w_load * (F_j / F - l_j)^2`` per targeted shoe j (the
-share of the GRF it carries; measured by the shoes, no model).  The *residual* is the
-vector ``r = sqrt(w) * e`` over every term of the objective, so that
-``f = 1/2 r.r`` (the CoP's x, y first when the objective has a CoP term, then
-x, y, z, alpha, beta, gamma of each targeted foot in ``SIDES`` order).  Angle
-errors are wrapped to [-pi, pi).
+share of the GRF it carries; measured by the shoes, no model), and, when it has a
+``torso_target_rad``, the torso's roll and pitch error from the inertial unit
+(weights ``w_torso``).  The *residual* is the vector ``r = sqrt(w) * e`` over
+every term of the objective, so that ``f = 1/2 r.r`` (the CoP's x, y first
+when the objective has a CoP term, then x, y, z, alpha, beta, gamma of each
+targeted foot in ``SIDES`` order, then the load shares in ``SIDES`` order,
+then torso roll, pitch).  Angle errors are wrapped to [-pi, pi).
 
 Everything is in the floating base of ``objective.base_side``; the
 measurement must be expressed in the same base.
@@ -55,13 +57,15 @@ class CostBreakdown:
     """Eq. 1 evaluated: the cost, the weighted residual and the raw errors.
 
     ``cop_error_m`` is C - C_d (m) or None without a CoP term;
-    ``foot_errors`` maps each targeted side to P - P_d (m, m, m, rad, rad, rad).
+    ``foot_errors`` maps each targeted side to P - P_d (m, m, m, rad, rad, rad);
+    ``torso_error_rad`` is the torso's (roll, pitch) error, or None without that term.
     """
 
     cost: float
     residual: np.ndarray
     cop_error_m: np.ndarray | None
     foot_errors: dict[Side, np.ndarray] = field(default_factory=dict)
+    torso_error_rad: np.ndarray | None = None
 
     @property
     def cop_error_mm(self) -> float | None:
@@ -91,7 +95,8 @@ def evaluate(measurement: Measurement, objective: Objective) -> CostBreakdown:
     """Eq. 1 of ``measurement`` against ``objective``.
 
     Raises :class:`CostUndefinedError` when the objective has a CoP term but
-    the CoP is undefined, a targeted foot has no pose, or the measurement's
+    the CoP is undefined, a targeted foot has no pose, it has a torso term
+    but the measurement no inertial-unit reading, or the measurement's
     floating base is not the objective's.
     """
     if measurement.base_side != objective.base_side:
@@ -133,9 +138,21 @@ def evaluate(measurement: Measurement, objective: Objective) -> CostBreakdown:
             if side in objective.load_targets:
                 share = float(measurement.grf_side_n[side]) / total
                 parts.append(np.array([sqrt_wl * (share - objective.load_targets[side])]))
+    torso_error: np.ndarray | None = None
+    if objective.torso_target_rad is not None:
+        if measurement.torso_tilt_rad is None:
+            raise CostUndefinedError(
+                "the objective has a torso term but the measurement has no inertial-unit reading"
+            )
+        torso_error = wrap_angle(
+            np.asarray(measurement.torso_tilt_rad, dtype=float)
+            - np.asarray(objective.torso_target_rad, dtype=float)
+        )
+        parts.append(_sqrt_weights(objective.w_torso, "w_torso") * torso_error)
     r = np.concatenate(parts) if parts else np.zeros(0)
     return CostBreakdown(
-        cost=float(0.5 * r @ r), residual=r, cop_error_m=cop_error, foot_errors=foot_errors
+        cost=float(0.5 * r @ r), residual=r, cop_error_m=cop_error, foot_errors=foot_errors,
+        torso_error_rad=torso_error,
     )
 
 

@@ -10,6 +10,7 @@ probe the preceding Perturb commanded.
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Any, Literal
 
 import numpy as np
@@ -35,10 +36,10 @@ from behaviours.safety import (
     check_measurement,
 )
 from behaviours.store import measurement_to_dict
-from drivers.base import Driver
+from drivers.base import Driver, ImuSample
 from sensing.measurement import Measurement, SensingError, UndefinedCopError
 
-__all__ = ["Measure", "MeasureError", "SearchSample", "take_measurement"]
+__all__ = ["Measure", "MeasureError", "SearchSample", "take_measurement", "with_imu"]
 
 
 class MeasureError(RuntimeError):
@@ -47,6 +48,13 @@ class MeasureError(RuntimeError):
     def __init__(self, kind: str, reason: str):
         self.kind, self.reason = kind, reason
         super().__init__(f"{kind}: {reason}")
+
+
+def with_imu(m: Measurement, imu: ImuSample) -> Measurement:
+    """``m`` with the torso tilt from ``imu`` (the cost's torso term reads it there)."""
+    if m.torso_tilt_rad is not None:
+        return m
+    return replace(m, torso_tilt_rad=(float(imu.roll_rad), float(imu.pitch_rad)))
 
 
 class SearchSample:
@@ -98,6 +106,7 @@ def take_measurement(
     except SensingError as e:
         raise MeasureError("sensing", str(e)) from e
     imu = driver.read_imu()
+    m = with_imu(m, imu)
     try:
         check_measurement(
             m,

@@ -32,7 +32,8 @@ Optimizers (``TransitionSpec.optimizer``):
 
 - ``trust_region``: a linear model of r fitted to the points measured so
   far (:mod:`behaviours.optimizers.trust_region`); the step minimises the
-  model inside the trust radius and the joint limits; each trial is a
+  model inside the trust radius (Euclidean, ``tr_norm: ball``, or per joint,
+  ``tr_norm: box``), the step bound and the joint limits; each trial is a
   search (moved to, settled, measured) and is accepted when the ratio of
   actual to predicted decrease reaches ``tr_accept`` (its measurement is the
   new base point, as for Armijo); a rejected trial refits the model and a
@@ -42,8 +43,7 @@ Optimizers (``TransitionSpec.optimizer``):
   counted, the robot goes back to q); with a freshly probed model the last
   trial is taken anyway, at most ``tr_forced_steps`` times in a row (then
   probed afresh), and after that the robot returns to q and f(q) is
-  recorded again (the search stops on ``min_improvement``).  A warm step's
-  inherited model never forces a step.
+  recorded again (the search stops on ``min_improvement``).
 
 - ``spsa``: g from the two all-joint probes (:mod:`behaviours.optimizers.spsa`),
   d = -a_k g.
@@ -82,6 +82,7 @@ from behaviours.optimizers.leaves import search_repeats
 from behaviours.optimizers.noise import AveragingSensor, perturbation_for
 from behaviours.optimizers.spsa import spsa_gains, spsa_gradient
 from behaviours.optimizers.trust_region import (
+    ball_step,
     box_step,
     fit_linear_model,
     predicted_decrease,
@@ -448,8 +449,7 @@ class Update(py_trees.behaviour.Behaviour):
             for p in state.probes
             if p.kind == "probe" and p.search_index is not None
         ]
-        # an inherited model (warm start) counts as fresh: a warm step never probes
-        self._fresh = bool(fresh) or memory.transferred
+        self._fresh = bool(fresh)
         if fresh:
             self._adapt_perturbation(state, central=False)
             memory.refresh = False
@@ -476,14 +476,18 @@ class Update(py_trees.behaviour.Behaviour):
         assert self.driver is not None and memory.radius is not None
         limits = self.driver.joint_limits()
         joints = state.spec.joints
+        ball = state.spec.optimizer.tr_norm == "ball"
         lo, hi = step_bounds(
             state.base_vector(),
             np.array([limits[j].lower_rad for j in joints]),
             np.array([limits[j].upper_rad for j in joints]),
-            min(memory.radius, state.spec.max_step_rad),
+            state.spec.max_step_rad if ball else min(memory.radius, state.spec.max_step_rad),
             LIMIT_MARGIN_RAD,
         )
-        self._d0 = box_step(self._J, self._r0, lo, hi)
+        if ball:
+            self._d0 = ball_step(self._J, self._r0, memory.radius, lo, hi)
+        else:
+            self._d0 = box_step(self._J, self._r0, lo, hi)
         self._t = 1.0
         self._predicted = predicted_decrease(self._J, self._r0, self._d0)
         return self._predicted > MIN_PREDICTED_DECREASE and float(np.max(np.abs(self._d0))) > 0
@@ -539,8 +543,13 @@ class Update(py_trees.behaviour.Behaviour):
         rt = np.asarray(sample.breakdown.residual, dtype=float)
         memory.points.append(memory_of.ModelPoint(q=qt, r=rt))
         rho = (state.history[-1] - sample.cost) / self._predicted
-        step_inf = float(np.max(np.abs(qt - q0)))
-        memory.radius = update_radius(memory.radius, rho, step_inf, r_max=state.spec.max_step_rad)
+        spec = state.spec
+        if spec.optimizer.tr_norm == "ball":
+            size = float(np.linalg.norm(qt - q0))
+            r_max = spec.max_step_rad * float(np.sqrt(len(spec.joints)))
+        else:
+            size, r_max = float(np.max(np.abs(qt - q0))), spec.max_step_rad
+        memory.radius = update_radius(memory.radius, rho, size, r_max=r_max)
         if rho >= opt.tr_accept:
             memory.forced = 0
             self._advance(state, self._target)
@@ -564,7 +573,7 @@ class Update(py_trees.behaviour.Behaviour):
             and self._tr_plan(state, memory)
         ):
             self._begin(self._candidate(state, 1.0))
-        elif self._fresh and not memory.transferred and memory.forced < opt.tr_forced_steps:
+        elif self._fresh and memory.forced < opt.tr_forced_steps:
             # a fresh model found no decrease: take its last (shortest) trial anyway,
             # where the robot is, and probe afresh there (friction and contact make
             # some objectives reachable only through a worse posture)

@@ -87,7 +87,7 @@ def record(keep: Path | None) -> tuple[CalibrationRecord, dict[str, Any]]:
     )
     try:
         sensor = RigSensor(driver, driver.rig())
-        measured = measure_start_parameters(sensor, required_measurements(loaded))
+        measured = measure_start_parameters(sensor, required_measurements(loaded), driver)
         plan = resolve(loaded, measured=measured, joint_names=driver.joint_names(),
                        joint_limits=driver.joint_limits(), rig=driver.rig())
         steps = tuple(s for s in plan.steps if not (s.calibration and s.calibration.kind == "fit"))

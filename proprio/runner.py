@@ -69,17 +69,29 @@ def plan_for_display(task: str) -> Plan:
                    rig=default_rig())
 
 
-def measure_start_parameters(sensor: Any, quantities: frozenset[str]) -> dict[str, float]:
+def measure_start_parameters(
+    sensor: Any, quantities: frozenset[str], driver: Any | None = None
+) -> dict[str, float]:
     """Measure, standing still, the quantities a task asks for at start.
 
     ``foot_spacing`` is the lateral distance between the shoe centres in the
-    right foot's floating base; ``half_foot_spacing`` is half of it.
+    right foot's floating base; ``half_foot_spacing`` is half of it;
+    ``torso_roll`` and ``torso_pitch`` are the inertial unit's tilt (rad,
+    needs ``driver``).
     """
     if not quantities:
         return {}
-    m = sensor.measure("right")
-    spacing = float(abs(m.feet_base["left"][1]))
-    return {"foot_spacing": spacing, "half_foot_spacing": spacing / 2.0}
+    out: dict[str, float] = {}
+    if quantities & {"foot_spacing", "half_foot_spacing"}:
+        m = sensor.measure("right")
+        spacing = float(abs(m.feet_base["left"][1]))
+        out.update(foot_spacing=spacing, half_foot_spacing=spacing / 2.0)
+    if quantities & {"torso_roll", "torso_pitch"}:
+        if driver is None:
+            raise ValueError("measuring the torso tilt needs the driver's inertial unit")
+        imu = driver.read_imu()
+        out.update(torso_roll=float(imu.roll_rad), torso_pitch=float(imu.pitch_rad))
+    return out
 
 
 def _feet_midpoint(sensor: Any) -> np.ndarray:
@@ -199,7 +211,7 @@ def run_task(
             driver.record_video(video_path)
         rig = driver.rig()
         sensor = RigSensor(driver, rig, calibration=_calibration_for(rig, calibration_path))
-        measured = measure_start_parameters(sensor, required_measurements(loaded))
+        measured = measure_start_parameters(sensor, required_measurements(loaded), driver)
         limits = driver.joint_limits()
         plan = resolve(loaded, measured=measured, joint_names=driver.joint_names(),
                        joint_limits=limits, rig=rig)

@@ -47,6 +47,8 @@ class Measurement:
       when undefined (``cop_undefined_reason`` then says why).  Never NaN.
     - ``cop_world``: same CoP in the world-tag frame, or None.
     - ``cells_base``: (8, 2) cell positions in the floating base (used by the CoP).
+    - ``torso_tilt_rad``: (roll, pitch) of the torso from the robot's inertial
+      unit, or None when the measurement was taken without it.
     """
 
     t: float
@@ -62,4 +64,5 @@ class Measurement:
     cells_base: np.ndarray
     tags_detected: tuple[int, ...]
     cop_undefined_reason: str | None = None
+    torso_tilt_rad: tuple[float, float] | None = None
     extra: dict[str, float] = field(default_factory=dict)

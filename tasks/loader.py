@@ -624,14 +624,23 @@ class _Resolver:
     def _objective(base: Side, cop: tuple[float, float] | None,
                    feet: dict[Side, tuple[float, float, float, float, float, float]],
                    settings: dict[str, Any],
-                   load: dict[Side, float] | None = None) -> Objective:
+                   load: dict[Side, float] | None = None,
+                   torso: tuple[float, float] | None = None) -> Objective:
         return Objective(
             base_side=base, cop_target_m=cop, feet_targets=feet,
             w_c=tuple(settings["weights"]["cop"]),  # type: ignore[arg-type]
             w_p=tuple(settings["weights"]["foot"]),  # type: ignore[arg-type]
             load_targets=dict(load or {}),
             w_load=float(settings["weights"].get("load", 0.0)),
+            torso_target_rad=torso,
+            w_torso=tuple(settings["weights"]["torso"]),  # type: ignore[arg-type]
         )
+
+    def _torso(self, settings: dict[str, Any], at: _At) -> tuple[float, float] | None:
+        raw = settings.get("torso")
+        if raw is None:
+            return None
+        return (self._eval(raw[0], at.child("torso", 0)), self._eval(raw[1], at.child("torso", 1)))
 
     def _spec(self, *, name: str, joints: tuple[str, ...], objective: Objective,
               settings: dict[str, Any], start_from: str | None, mirror: bool,
@@ -675,7 +684,8 @@ class _Resolver:
                         raise at.child("load", side).error(
                             "a load share is a fraction of the GRF, between 0 and 1", raw_share)
                     load[side] = share
-        objective = self._objective(t.base, cop, feet, settings, load)
+        objective = self._objective(t.base, cop, feet, settings, load,
+                                    self._torso(settings, at))
         self._check_objective(objective, at, at.child("cop"),
                               None if t.cop is None else list(t.cop))
         if t.start_from is not None:
@@ -703,7 +713,8 @@ class _Resolver:
         settings = _deep_merge(original.settings, _overrides(m))
         flipped = mirror_objective(original.spec.objective)
         objective = self._objective(flipped.base_side, flipped.cop_target_m,
-                                    flipped.feet_targets, settings, flipped.load_targets)
+                                    flipped.feet_targets, settings, flipped.load_targets,
+                                    flipped.torso_target_rad)
         self._check_objective(objective, at, at.child("of"), m.of)
         spec = self._spec(
             name=name, joints=tuple(joints), objective=objective, settings=settings,

@@ -94,4 +94,8 @@ def mirror_objective(objective: Objective) -> Objective:
         w_p=objective.w_p,
         load_targets={other_side(s): v for s, v in objective.load_targets.items()},
         w_load=objective.w_load,
+        torso_target_rad=None if objective.torso_target_rad is None else (
+            _neg(objective.torso_target_rad[0]), objective.torso_target_rad[1]
+        ),
+        w_torso=objective.w_torso,
     )

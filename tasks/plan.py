@@ -45,6 +45,12 @@ class Objective:
     the fraction of the GRF its shoe should carry, weighted by ``w_load``.  In
     double support many force splits give the same CoP; "shift the weight
     onto the right foot" is only said by the split itself.
+
+    ``torso_target_rad`` (another extension, None by default) is the torso's
+    [roll, pitch] as the robot's inertial unit reports it, weighted by
+    ``w_torso`` (1/rad^2).  With both feet down the searched joints are
+    redundant (six pitch joints move one foot in x), and nothing else in
+    Eq. 1 sees the torso lean, which then drifts from step to step.
     """
 
     base_side: Side
@@ -54,6 +60,8 @@ class Objective:
     w_p: tuple[float, float, float, float, float, float]
     load_targets: dict[Side, float] = field(default_factory=dict)
     w_load: float = 0.0
+    torso_target_rad: tuple[float, float] | None = None
+    w_torso: tuple[float, float] = (0.0, 0.0)
 
 
 @dataclass(frozen=True)
@@ -98,13 +106,14 @@ class OptimizerSpec:
     the update costs one search (its base measurement).  ``step`` is unused.
 
     Trust region (``trust_region``): a linear model of r built from the
-    points measured so far (first n forward-difference probes, then every
-    trial), the step minimises |r + J d| inside the box |d_j| <= radius and
-    the joint limits; a trial is accepted when actual/predicted decrease >=
-    ``tr_accept``; the radius starts at ``tr_radius`` (at most
-    ``max_step_rad``), doubles after a very good step at the boundary and
-    halves after a poor or rejected one; at most ``tr_max_trials`` trials per
-    update.  When no trial is accepted, or the radius falls below
+    points measured so far (first n forward-difference probes -- 2n, + and -,
+    with ``tr_probes: central`` -- then every trial), the step minimises
+    |r + J d| inside the trust region (``tr_norm: ball``: |d|_2 <= radius;
+    ``box``: |d_j| <= radius), the step bound and the joint limits; a trial
+    is accepted when actual/predicted decrease >= ``tr_accept``; the radius
+    starts at ``tr_radius`` (at most ``max_step_rad``), doubles after a very
+    good step at the boundary and halves after a poor or rejected one; at
+    most ``tr_max_trials`` trials per update.  When no trial is accepted, or the radius falls below
     ``tr_min_radius``, the model is probed afresh; when a fresh model finds
     no acceptable step either, its last trial is taken anyway (at most
     ``tr_forced_steps`` times in a row: friction can make a target reachable
@@ -131,6 +140,8 @@ class OptimizerSpec:
     tr_max_trials: int = 3
     tr_min_radius: float = 0.002
     tr_forced_steps: int = 1
+    tr_probes: Literal["forward", "central"] = "forward"
+    tr_norm: Literal["ball", "box"] = "box"
     spsa_stability: float = 2.0
     spsa_alpha: float = 0.602
     spsa_gamma: float = 0.101

@@ -61,9 +61,12 @@ __all__ = [
     "Weights",
 ]
 
-#: Quantities the runner measures on the robot at start (metres).
-MEASURABLE_QUANTITIES: tuple[str, ...] = ("foot_spacing", "half_foot_spacing")
-MeasurableQuantity = Literal["foot_spacing", "half_foot_spacing"]
+#: Quantities the runner measures on the robot at start: the shoe spacing
+#: (metres, from the camera) and the torso's tilt (radians, from the inertial unit).
+MEASURABLE_QUANTITIES: tuple[str, ...] = (
+    "foot_spacing", "half_foot_spacing", "torso_roll", "torso_pitch"
+)
+MeasurableQuantity = Literal["foot_spacing", "half_foot_spacing", "torso_roll", "torso_pitch"]
 
 #: Keys of a sequence item; each item has exactly one of them.
 ITEM_KINDS: tuple[str, ...] = (
@@ -86,6 +89,7 @@ BUILTIN_SETTINGS: dict[str, Any] = {
         "cop": [1.0e4, 1.0e4],
         "foot": [1.0e4, 1.0e4, 1.0e4, 1.0e3, 1.0e3, 1.0e3],
         "load": 100.0,
+        "torso": [1.0e3, 1.0e3],
     },
     "optimizer": {
         "kind": "gradient_descent",
@@ -100,6 +104,8 @@ BUILTIN_SETTINGS: dict[str, Any] = {
         "tr_max_trials": 3,
         "tr_min_radius": 0.002,
         "tr_forced_steps": 1,
+        "tr_probes": "forward",
+        "tr_norm": "box",
         "spsa_stability": 2.0,
         "spsa_alpha": 0.602,
         "spsa_gamma": 0.101,
@@ -230,10 +236,12 @@ class MeasuredParameter(_Strict):
 
     measure: MeasurableQuantity = Field(
         description="quantity the runner measures at start: 'foot_spacing' (lateral "
-        "distance between the shoe centres, m) or 'half_foot_spacing' (w, half of it)"
+        "distance between the shoe centres, m), 'half_foot_spacing' (w, half of it), "
+        "'torso_roll' or 'torso_pitch' (the inertial unit's standing tilt, rad)"
     )
     nominal: Finite = Field(
-        description="value used when nothing is measured (e.g. `proprio validate`), m"
+        description="value used when nothing is measured (e.g. `proprio validate`), "
+        "in the quantity's unit (m or rad)"
     )
 
 
@@ -261,6 +269,9 @@ class Weights(_Strict):
 
     load: NonNegative | None = Field(
         default=None, description="weight of each load-share term (per unit share squared)"
+    )
+    torso: tuple[NonNegative, NonNegative] | None = Field(
+        default=None, description="[w_roll, w_pitch] of the torso-tilt term, 1/rad^2"
     )
 
     cop: tuple[NonNegative, NonNegative] | None = Field(
@@ -344,8 +355,8 @@ class OptimizerSettings(_Strict):
     )
     tr_radius: Positive | None = Field(
         default=None,
-        description="trust_region: initial trust radius, largest joint change of a step, "
-        "rad (at most max_step_rad)",
+        description="trust_region: initial trust radius, rad: the length of a step "
+        "(tr_norm ball) or its largest joint change (box); at most max_step_rad",
     )
     tr_accept: UnitOpen | None = Field(
         default=None,
@@ -364,6 +375,17 @@ class OptimizerSettings(_Strict):
         description="trust_region: when a freshly probed model finds no acceptable step, "
         "take its last trial anyway at most this many times in a row before stopping "
         "(0: stop at once); default 1",
+    )
+    tr_probes: Literal["forward", "central"] | None = Field(
+        default=None,
+        description="trust_region: how the model is probed: n forward differences "
+        "(default) or 2n central ones (+ and -: less biased where friction makes the "
+        "measurements depend on the way a posture was reached)",
+    )
+    tr_norm: Literal["ball", "box"] | None = Field(
+        default=None,
+        description="trust_region: ball (default): the radius bounds the Euclidean length "
+        "of a step (the whole posture change); box: each joint's change",
     )
     spsa_stability: NonNegative | None = Field(
         default=None, description="SPSA: A of the gain a_k = step / (k + 1 + A)^alpha"
@@ -416,6 +438,12 @@ class Settings(_Strict):
     weights: Weights | None = None
     optimizer: OptimizerSettings | None = None
     convergence: ConvergenceSettings | None = None
+    torso: tuple[ExprValue, ExprValue] | None = Field(
+        default=None,
+        description="torso [roll, pitch] target, rad, as the robot's inertial unit reports it "
+        "(e.g. the standing tilt, {measure: torso_pitch}): keeps redundant joints from "
+        "leaning the robot over; weighted by weights.torso; a mirror negates the roll",
+    )
 
 
 class MirrorRuleSettings(_Strict):

@@ -29,6 +29,7 @@ from behaviours.cost import evaluate
 from behaviours.optimizers import state as memory_of
 from behaviours.optimizers.state import ModelPoint
 from behaviours.optimizers.trust_region import (
+    ball_step,
     box_step,
     fit_linear_model,
     predicted_decrease,
@@ -119,6 +120,41 @@ def test_box_step_is_gauss_newton_inside_a_loose_box_and_stays_inside_a_tight_on
     d = box_step(A, r, lo, hi)
     assert np.all(d >= lo - 1e-15) and np.all(d <= hi + 1e-15)
     assert predicted_decrease(A, r, d) > 0.0
+
+
+def test_ball_step_is_the_box_step_when_short_and_on_the_sphere_when_not():
+    r = lin(np.zeros(3))
+    lo, hi = np.full(3, -10.0), np.full(3, 10.0)
+    gn = box_step(A, r, lo, hi)
+    np.testing.assert_allclose(ball_step(A, r, 2.0 * np.linalg.norm(gn), lo, hi), gn, atol=1e-9)
+    radius = 0.3 * float(np.linalg.norm(gn))
+    d = ball_step(A, r, radius, lo, hi)
+    assert np.linalg.norm(d) == pytest.approx(radius, rel=1e-2)  # bisection to 1 %
+    assert predicted_decrease(A, r, d) > 0.0
+    # a tighter box still holds, the radius too
+    lo, hi = np.full(3, -0.2 * radius), np.full(3, 0.2 * radius)
+    d = ball_step(A, r, radius, lo, hi)
+    assert np.all(d >= lo - 1e-12) and np.all(d <= hi + 1e-12)
+    assert np.linalg.norm(d) <= radius * (1 + 1e-9)
+
+
+def test_central_model_probes_take_two_searches_per_joint():
+    spec = tr_spec(tr_probes="central", cost_threshold=1e-8)
+    assert ascii_tree(build_tree(roll_plan(spec))).count("Perturb ") == 2 * len(ROLL_JOINTS)
+    status, result, rows, _ = solve(spec)
+    assert status == Status.SUCCESS and result.reason == "cost_threshold"
+    probes = rows[1 : 1 + 2 * len(ROLL_JOINTS)]
+    assert [r["kind"] for r in probes] == ["probe"] * 8
+    assert sorted(r["sign"] for r in probes) == [-1] * 4 + [1] * 4
+
+
+def test_ball_norm_converges_and_no_trial_moves_a_joint_beyond_the_step_bound():
+    spec = tr_spec(tr_norm="ball", cost_threshold=1e-8, max_updates=20)
+    status, result, rows, _ = solve(spec)
+    assert status == Status.SUCCESS and result.reason == "cost_threshold"
+    start = rows[0]["q_commanded"]
+    first_trial = next(r for r in rows if r["kind"] == "trial")["q_commanded"]
+    assert max(abs(first_trial[j] - start[j]) for j in start) <= spec.max_step_rad + 1e-12
 
 
 def test_box_step_keeps_fixed_and_unseen_joints_still():

@@ -33,7 +33,7 @@ from behaviours.blackboard import (
 )
 from behaviours.collaborators import Sensor, require
 from behaviours.cost import CostUndefinedError, evaluate
-from behaviours.measure import Measure
+from behaviours.measure import Measure, with_imu
 from behaviours.optimizers import state as memory_of
 from behaviours.optimizers.broyden import needs_jacobian
 from behaviours.optimizers.noise import (
@@ -70,7 +70,9 @@ class NeedJacobian(py_trees.behaviour.Behaviour):
     A warm-started transition (``start_from``) first looks for the model of
     its source in ``/proprio/models`` and, when it maps
     (:func:`~behaviours.optimizers.warm.transfer_jacobian`, mirrored with
-    ``rule`` when the step is a mirror), starts from it and never probes.
+    ``rule`` when the step is a mirror), starts from it instead of probing;
+    the rules above then decide as for any remembered model (a warm step
+    that refines well never probes, one that started far off may).
     """
 
     def __init__(self, name: str = "NeedJacobian?", *, rule: MirrorRule | None = None):
@@ -92,9 +94,6 @@ class NeedJacobian(py_trees.behaviour.Behaviour):
             memory.warm_checked = True
             self._inherit(state, memory)
             memory_of.store(self.blackboard, memory)
-        if memory.transferred:
-            self.feedback_message = "warm start: model inherited from " + str(state.spec.start_from)
-            return Status.FAILURE
         if opt.kind == "levenberg_marquardt":
             rose = len(state.history) >= 2 and state.history[-1] > state.history[-2]
             need = needs_jacobian(
@@ -179,10 +178,11 @@ class EstimateNoise(py_trees.behaviour.Behaviour):
         ms = [state.base_measurement]
         try:
             for _ in range(max(noise.samples, 2) - 1):
-                m = self.sensor.measure(objective.base_side)
+                imu = self.driver.read_imu()
+                m = with_imu(self.sensor.measure(objective.base_side), imu)
                 check_measurement(
                     m,
-                    self.driver.read_imu(),
+                    imu,
                     objective.base_side,
                     max_tilt_rad=self.max_tilt_rad,
                     min_support_load_n=self.min_support_load_n,

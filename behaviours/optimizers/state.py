@@ -48,7 +48,7 @@ class OptimizerState:
     - ``radius``: the trust radius (rad); ``points``: measured points the
       trust-region model is fitted to; ``refresh``: the model asked for new
       probes; ``transferred``: the model was inherited by a warm start
-      (:mod:`behaviours.optimizers.warm`), so this step never probes;
+      (:mod:`behaviours.optimizers.warm`) rather than probed;
       ``forced``: trust-region steps taken in a row without sufficient decrease.
     - ``spsa_delta``: the random signs of the current SPSA update.
     - ``sigma``: estimated residual noise (norm of the per-component std);

@@ -29,6 +29,7 @@ from behaviours.optimizers.state import ModelPoint
 
 __all__ = [
     "MIN_DISPLACEMENT_RAD",
+    "ball_step",
     "box_step",
     "fit_linear_model",
     "predicted_decrease",
@@ -122,6 +123,57 @@ def box_step(J: np.ndarray, r: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np
     sol = lsq_linear(A, b, bounds=(lo[free], hi[free]), method="bvls")
     d[free] = np.clip(sol.x, lo[free], hi[free])
     return d
+
+
+def _damped_box_step(
+    J: np.ndarray, r: np.ndarray, lo: np.ndarray, hi: np.ndarray, mu: float
+) -> np.ndarray:
+    """argmin |r + J d|^2 + mu |d|^2 subject to lo <= d <= hi."""
+    n = J.shape[1]
+    d = np.zeros(n)
+    free = (hi - lo) > 1e-12
+    if not free.any():
+        return d
+    Jf = J[:, free]
+    k = int(free.sum())
+    A = np.vstack([Jf, np.sqrt(mu) * np.eye(k)])
+    b = np.concatenate([-r, np.zeros(k)])
+    sol = lsq_linear(A, b, bounds=(lo[free], hi[free]), method="bvls")
+    d[free] = np.clip(sol.x, lo[free], hi[free])
+    return d
+
+
+def ball_step(
+    J: np.ndarray, r: np.ndarray, radius: float, lo: np.ndarray, hi: np.ndarray
+) -> np.ndarray:
+    """argmin |r + J d|^2 subject to |d|_2 <= radius and lo <= d <= hi.
+
+    The box-constrained least-squares step when it is short enough; else the
+    Levenberg-Marquardt path min |r + J d|^2 + mu |d|^2 (within the box) at
+    the mu where |d|_2 reaches the radius (bisection on log mu; the length
+    of that step falls as mu grows).  The Euclidean radius bounds the whole
+    posture change, not each joint's: a step of many joints at once stays
+    as gentle as a step of one.
+    """
+    J = np.asarray(J, dtype=float)
+    r = np.asarray(r, dtype=float)
+    d = box_step(J, r, lo, hi)
+    if float(np.linalg.norm(d)) <= radius:
+        return d
+    scale = max(float(np.max(np.sum(J**2, axis=0))), 1e-12)
+    lo_mu, hi_mu = 1e-10 * scale, 1e6 * scale
+    best = _damped_box_step(J, r, lo, hi, hi_mu)
+    for _ in range(40):
+        mid = float(np.sqrt(lo_mu * hi_mu))
+        trial = _damped_box_step(J, r, lo, hi, mid)
+        if float(np.linalg.norm(trial)) <= radius:
+            best, hi_mu = trial, mid
+        else:
+            lo_mu = mid
+        if hi_mu / lo_mu < 1.01:
+            break
+    norm = float(np.linalg.norm(best))
+    return best * (radius / norm) if norm > radius > 0.0 else best
 
 
 def predicted_decrease(J: np.ndarray, r: np.ndarray, d: np.ndarray) -> float:

@@ -7,10 +7,11 @@ start from it instead of probing again: the same symmetry that mirrors the
 joint trajectory (method.md, section 3) maps the measured J.
 
 With the source's residual m_src (CoP, then the feet in ``SIDES`` order,
-then the load shares, as in :mod:`behaviours.cost`) and the mirror map q_src = M q_dst (joint names
-swapped, roll/yaw joints negated), the mirrored measurements are
-m_dst(q_dst) = S m_src(M q_dst) with S swapping the feet (and the shoes'
-load shares) and negating the y, roll and yaw components (and the CoP's y),
+then the load shares, then the torso tilt, as in :mod:`behaviours.cost`) and
+the mirror map q_src = M q_dst (joint names swapped, roll/yaw joints
+negated), the mirrored measurements are m_dst(q_dst) = S m_src(M q_dst) with
+S swapping the feet (and the shoes' load shares) and negating the y, roll
+and yaw components (and the CoP's and the torso's y / roll),
 so
 
     J_dst[a, i] = s_a * m_i * sqrt(w_dst[a]) / sqrt(w_src[b(a)]) * J_src[b(a), k(i)]
@@ -40,6 +41,8 @@ __all__ = ["StoredModel", "residual_layout", "transfer_jacobian"]
 _MIRROR_NEGATED_POSE = (1, 3, 5)
 #: CoP components (x y) a sagittal reflection negates.
 _MIRROR_NEGATED_COP = (1,)
+#: Torso-tilt components (roll pitch) a sagittal reflection negates.
+_MIRROR_NEGATED_TORSO = (0,)
 
 
 @dataclass(frozen=True)
@@ -67,8 +70,8 @@ def residual_layout(objective: Objective) -> list[tuple[str, int, float]]:
     """(term, component, sqrt weight) of each residual entry, in :mod:`behaviours.cost` order.
 
     ``term`` is "cop", a foot side (components index [x, y] or
-    [x, y, z, roll, pitch, yaw]) or "load:<side>" (the share of the GRF that
-    shoe carries, component 0).
+    [x, y, z, roll, pitch, yaw]), "load:<side>" (the share of the GRF that
+    shoe carries, component 0) or "torso" ([roll, pitch]).
     """
     out: list[tuple[str, int, float]] = []
     if objective.cop_target_m is not None:
@@ -81,11 +84,13 @@ def residual_layout(objective: Objective) -> list[tuple[str, int, float]]:
     for side in SIDES:
         if side in load_targets:
             out.append((f"load:{side}", 0, w_load))
+    if getattr(objective, "torso_target_rad", None) is not None:
+        out += [("torso", c, float(np.sqrt(objective.w_torso[c]))) for c in range(2)]
     return out
 
 
 def _mirror_term(term: str) -> str:
-    if term == "cop":
+    if term in ("cop", "torso"):
         return term
     if term.startswith("load:"):
         return "load:" + mirror_side(term[len("load:"):])  # type: ignore[arg-type]
@@ -136,6 +141,8 @@ def transfer_jacobian(
             negated: tuple[int, ...] = _MIRROR_NEGATED_COP
         elif term.startswith("load:"):
             negated = ()  # a share is a share on either side
+        elif term == "torso":
+            negated = _MIRROR_NEGATED_TORSO
         else:
             negated = _MIRROR_NEGATED_POSE
         s_a = -1.0 if mirror and c in negated else 1.0
