@@ -99,10 +99,29 @@ def _feet_midpoint(sensor: Any) -> np.ndarray:
     return 0.5 * (m.feet_world["left"][:3, 3] + m.feet_world["right"][:3, 3])
 
 
-def _plan_dict(plan: Plan) -> dict[str, Any]:
+def _start_parameters(
+    sensor: Any, quantities: frozenset[str], driver: Any, resume_dir: Path | None
+) -> dict[str, float]:
+    """The start measurements: a resumed run keeps the ones its first start took.
+
+    A run stops anywhere (a fall, Ctrl-C); measuring the foot spacing or the
+    torso tilt again there would move every target of the rest of the plan.
+    """
+    if resume_dir is not None and (resume_dir / PLAN_FILE).is_file():
+        try:
+            kept = json.loads((resume_dir / PLAN_FILE).read_text()).get("measured") or {}
+        except (OSError, ValueError) as e:
+            raise RunError(f"--resume {resume_dir}: {PLAN_FILE} is unreadable ({e})") from e
+        if quantities <= set(kept):
+            return {k: float(v) for k, v in kept.items()}
+    return measure_start_parameters(sensor, quantities, driver)
+
+
+def _plan_dict(plan: Plan, measured: Mapping[str, float] | None = None) -> dict[str, Any]:
     return {
         "name": plan.name,
         "source": plan.source,
+        "measured": dict(measured or {}),
         "parameters": dict(plan.parameters),
         "planned_distance_m": plan.planned_distance_m,
         "transitions": [asdict(t) for t in plan.transitions],
@@ -211,11 +230,11 @@ def run_task(
             driver.record_video(video_path)
         rig = driver.rig()
         sensor = RigSensor(driver, rig, calibration=_calibration_for(rig, calibration_path))
-        measured = measure_start_parameters(sensor, required_measurements(loaded), driver)
+        measured = _start_parameters(sensor, required_measurements(loaded), driver, resume_dir)
         limits = driver.joint_limits()
         plan = resolve(loaded, measured=measured, joint_names=driver.joint_names(),
                        joint_limits=limits, rig=rig)
-        write_json_atomic(Path(out_dir) / PLAN_FILE, _plan_dict(plan))
+        write_json_atomic(Path(out_dir) / PLAN_FILE, _plan_dict(plan, measured))
         start_mid = _feet_midpoint(sensor)
         if out:
             print(f"proprio run {plan.name} on {driver_name}: {len(plan.transitions)} transitions,"

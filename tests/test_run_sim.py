@@ -72,6 +72,24 @@ def test_resume_of_a_finished_run_searches_nothing(
     assert not (tmp_path / "searches.jsonl").read_text().strip()
 
 
+def test_resume_keeps_the_start_measurements_of_the_first_start(
+    shift_cop_run: tuple[Path, dict], tmp_path: Path
+) -> None:
+    out, _ = shift_cop_run
+    resumed_from = tmp_path / "first"
+    resumed_from.mkdir()
+    plan = json.loads((out / "plan.json").read_text())
+    assert set(plan["measured"]) >= {"half_foot_spacing"}
+    # the first start measured another spacing than a fresh robot would show now
+    plan["measured"] = {"foot_spacing": 0.1, "half_foot_spacing": 0.05}
+    (resumed_from / "plan.json").write_text(json.dumps(plan))
+    (resumed_from / "trajectory.json").write_bytes((out / "trajectory.json").read_bytes())
+    run_task(SHIFT_COP, out_dir=tmp_path / "again", resume_dir=resumed_from, quiet=True)
+    again = json.loads((tmp_path / "again" / "plan.json").read_text())
+    assert again["measured"]["half_foot_spacing"] == 0.05
+    assert again["parameters"]["w"] == pytest.approx(0.05)
+
+
 class _FallsAfter:
     """A SimDriver whose IMU reports a fall after ``n`` readings (a scripted fall)."""
 
