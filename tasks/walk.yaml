@@ -15,8 +15,9 @@
 #
 # `advance_m` is the planned forward advance of the midpoint between the
 # shoes: s/2 for a half step, s for a full step (planned distance 5 s).
-# STATUS: the slide (b->d) works; the whole walk does not finish yet (the torso
-# lean drifts over the steps): see docs/notes/walk-tuning.md.
+# STATUS: in simulation (default world) the walk runs all 18 transitions, 6
+# steps, without a fall; the weight shifts end with up to ~15 mm of foot error
+# (the rear foot drags while it is unloaded): see docs/notes/walk-tuning.md.
 name: walk
 description: >-
   Double-support walk: 6 footsteps of step length s, the right leg's cycle
@@ -32,6 +33,10 @@ parameters:
   # sits on the lift-off kink.  The paper's NAO run also chose a target
   # nearer the centre of the double-support polygon.
   d: 0.015
+  # The torso's standing tilt, as the inertial unit reports it at start: the
+  # searches keep the torso upright (see `torso` below).
+  tilt_roll: {measure: torso_roll, nominal: 0.0}
+  tilt_pitch: {measure: torso_pitch, nominal: 0.1}
 
 joint_groups:
   roll: [LHipRoll, LAnkleRoll, RHipRoll, RAnkleRoll]
@@ -63,6 +68,12 @@ mirror:
   negate: [HipRoll, AnkleRoll, ShoulderRoll, ElbowYaw, ElbowRoll, WristYaw, HeadYaw]
 
 defaults:
+  # Torso-tilt term (IMU): with both feet down the searched joints are
+  # redundant, and without it the lean drifted from step to step until the
+  # robot fell.  Roll everywhere; pitch only where pitch joints are searched
+  # (the slides, which set weights.torso), because roll joints cannot restore
+  # a pitch that a slide has changed.
+  torso: [tilt_roll, tilt_pitch]
   perturbation_rad: 0.01      # +/- probe per joint (rad)
   max_step_rad: 0.03          # no joint moves more than this per update (rad): bigger
                               # asymmetric roll steps push the loaded shoes apart
@@ -73,9 +84,12 @@ defaults:
     # foot (many force splits give the same CoP), and a loaded shoe does not
     # slide.  A share error of 0.1 costs 1.5.
     load: 300.0
-  # Levenberg-Marquardt on the measured residuals: the same 2n probes per
-  # update as the paper's gradient, ~3x fewer updates (see README, optimizers).
-  optimizer: {kind: levenberg_marquardt, lm_damping: 0.01}
+    # [roll, pitch], 1/rad^2: a 1 deg roll error costs 0.15.
+    torso: [1.0e3, 0.0]
+  # Model-based trust region on the measured residuals (issue 6): n probes
+  # build a linear model, then one search per trial step.  Fewer moves also
+  # mean less ratcheting of the feet than LM's 2n probes per update.
+  optimizer: {kind: trust_region, tr_norm: box}
   # cost 0.05 = a combined CoP + foot error of about 3 mm.
   convergence: {cost_threshold: 0.05, min_improvement: 0.005, max_updates: 35}
 
@@ -90,7 +104,9 @@ sequence:
       joints: roll
       cop: [0, d]
       feet: {left: [0, W, 0], right: [0, 0, 0]}
-      load: {left: 0.0}       # all the weight on the right shoe
+      # nearly all the weight on the right shoe: 10% left keeps the left shoe
+      # held by friction until its own slide unloads it
+      load: {left: 0.1}
   - transition:               # b -> d: slide the left foot forward by s
       name: b_d
       base: right
@@ -99,6 +115,7 @@ sequence:
       feet: {left: [s, W, 0], right: [0, 0, 0]}
       load: {left: 0.0}       # the unloaded shoe slides freely
       advance_m: s/2
+      weights: {torso: [1.0e3, 100.0]}   # pitch joints searched: keep the pitch too
   - transition:               # d -> e: CoP to the middle of the feet
       name: d_e
       base: right
@@ -120,7 +137,7 @@ sequence:
             # centre (between the feet) and roll joints cannot move it forward.
             cop: [-s/2, -d]
             feet: {right: [-s, -W, 0], left: [0, 0, 0]}
-            load: {right: 0.0}
+            load: {right: 0.1}
         - transition:
             name: right_forward      # slide the right foot from -s to +s
             base: left
@@ -129,6 +146,7 @@ sequence:
             feet: {right: [s, -W, 0], left: [0, 0, 0]}
             load: {right: 0.0}
             advance_m: s
+            weights: {torso: [1.0e3, 100.0]}
         - transition:
             name: centre_after_right # CoP to the middle of the feet
             base: left
@@ -148,7 +166,7 @@ sequence:
       joints: roll
       cop: [-s/2, -d]
       feet: {right: [-s, -W, 0], left: [0, 0, 0]}
-      load: {right: 0.0}
+      load: {right: 0.1}
       start_from: onto_left      # same targets: replay that solution first
   - transition:
       name: close_right          # slide the right foot from -s to beside the left
@@ -158,6 +176,7 @@ sequence:
       feet: {right: [0, -W, 0], left: [0, 0, 0]}
       load: {right: 0.0}
       advance_m: s/2
+      weights: {torso: [1.0e3, 100.0]}
   - transition:
       name: close_centre         # CoP back between the feet: standing again
       base: left
