@@ -256,9 +256,11 @@ def run_task(
     finally:
         try:
             if not summary:
-                summary = {"task": str(path), "driver": driver_name, "completed": False,
+                # the snapshot first: its own "abort" (None) must not hide the error's
+                summary = {**snapshot(), "task": str(path), "driver": driver_name,
+                           "completed": False,
                            "abort": {"kind": "error", "reason": str(sys.exc_info()[1])},
-                           **snapshot(), "wall_s": time.perf_counter() - wall0}
+                           "wall_s": time.perf_counter() - wall0}
             write_json_atomic(Path(out_dir) / SUMMARY_FILE, summary)
         finally:
             driver.close()

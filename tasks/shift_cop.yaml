@@ -49,9 +49,13 @@ defaults:
   weights:
     cop: [1.0e4, 1.0e4]                                # 1/m^2: 1 cm error costs 0.5
     foot: [1.0e4, 1.0e4, 1.0e4, 1.0e3, 1.0e3, 1.0e3]   # x y z (1/m^2), roll pitch yaw (1/rad^2)
-  # Levenberg-Marquardt on the measured residuals (same 2n probes per update as
-  # the paper's gradient; the paper's fixed step needs ~3x more updates here).
-  optimizer: {kind: levenberg_marquardt, lm_damping: 0.01}
+  # Model-based trust region on the measured residuals: n probes fit a linear
+  # model, then one search per trial step (14 searches here, against 172 for
+  # Levenberg-Marquardt's 2n probes per update, which converged on 3 of 5
+  # seeds while the left shoe ratcheted; the paper's fixed-step gradient
+  # descent needs ~3x more updates than LM).  Set `kind: gradient_descent`
+  # for the paper's method.
+  optimizer: {kind: trust_region}
   # cost 0.1 = a combined CoP + foot error of about 4.5 mm.
   convergence: {cost_threshold: 0.1, min_improvement: 0.005, max_updates: 30}
 

@@ -52,6 +52,13 @@ GRF_REL_TOL = 0.01
 FRAME_MEAN_ABS_TOL = 2.0
 #: Slack on time bounds (s): process scheduling on a loaded CI machine.
 TIME_SLACK_S = 1.0
+#: A shifted roll posture (near the end of a shift_cop search) in which the loaded
+#: support hip holds still ~0.06 rad off its command.
+LOADED_ROLLS = {"LHipRoll": 0.348, "LAnkleRoll": -0.311, "RHipRoll": 0.261, "RAnkleRoll": -0.324}
+#: The search's probe (tasks/shift_cop.yaml perturbation_rad).
+PROBE_RAD = 0.01
+#: How far a reported error may be from one read right after the report (rad).
+STEADY_ERROR_TOL_RAD = 0.005
 
 
 class Emulator:
@@ -267,9 +274,44 @@ def test_small_move_settles(nao: NaoDriver) -> None:
     report = nao.move_to({"RHipYawPitch": q0["LHipYawPitch"] - 0.04}, timeout_s=3.0)
     assert report.settled, report
     q = nao.read_joints()
-    # within the driver's settle tolerance of the -0.04 rad command, clearly moved
+    # clearly moved towards the -0.04 rad command (a loaded servo holds a little off it)
     assert q["LHipYawPitch"] < q0["LHipYawPitch"] - 0.01
     assert abs(q["LHipYawPitch"] - q["RHipYawPitch"]) < 0.01
+
+
+def test_a_loaded_joint_off_its_command_settles_on_steadiness(
+    emulator: Emulator, nao: NaoDriver
+) -> None:
+    """Settled means steady, not "at the target": NAO's servos hold a loaded joint off it.
+
+    The report gives the error.  Asking for a tolerance below it (settle_tol_rad)
+    makes the move wait out its timeout, as 156 of the 271 searches of a shift_cop
+    run did while that tolerance was 0.05 rad by default.
+    """
+    rolls0 = {n: 0.0 for n in LOADED_ROLLS}
+    try:
+        t0 = time.monotonic()
+        report = nao.move_to(LOADED_ROLLS, timeout_s=3.0)
+        elapsed = time.monotonic() - t0
+        q = nao.read_joints()
+        err = {n: q[n] - v for n, v in LOADED_ROLLS.items()}
+        worst = max(err, key=lambda n: abs(err[n]))
+        print(f"{report}; {elapsed:.2f} s; errors {err}")
+        assert report.settled and report.reason == "settled", report
+        assert elapsed < 3.0
+        assert report.max_joint_error_rad > 3 * PROBE_RAD  # far off, and yet steady
+        assert report.max_joint_error_name == worst
+        assert report.max_joint_error_rad == pytest.approx(
+            abs(err[worst]), abs=STEADY_ERROR_TOL_RAD
+        )
+        strict = NaoDriver(url=emulator.url, settle_tol_rad="0.02")
+        try:
+            report = strict.move_to(LOADED_ROLLS, timeout_s=1.0)
+        finally:
+            strict.close()
+        assert not report.settled and report.reason == "timeout", report
+    finally:
+        nao.move_to(rolls0, timeout_s=3.0)
 
 
 def test_limit_error_before_anything_moves(emulator: Emulator, nao: NaoDriver) -> None:

@@ -17,9 +17,22 @@ Quasi-static moves: ``begin_move`` checks every target against the limits the
 robot itself reported (``ALMotion.getLimits``) before anything moves, sends
 one ``setAngles``, then the returned Move polls the measured angles
 (``getAngles(names, True)``) until, after the interpolation's expected end,
-every joint is within ``settle_tol_rad`` of its target and both the joints and
-the load cells have stayed steady for ``settle_window_s``.  ``LHipYawPitch`` and
-``RHipYawPitch`` are one motor: only ``LHipYawPitch`` is commanded.
+the measured leg joints (and any other commanded joint) and the load cells have
+stayed steady for ``settle_window_s``.  ``LHipYawPitch`` and ``RHipYawPitch``
+are one motor: only ``LHipYawPitch`` is commanded.
+
+Why steadiness, and not "within a tolerance of the target": NAO's joints are
+position servos of finite stiffness, so a loaded joint holds still some way
+off its command.  On the emulator the support leg's HipRoll holds 0.06 rad off
+under the body's weight in the shifted posture of ``tasks/shift_cop.yaml``:
+six times the search's 0.01 rad probe.  A tolerance smaller than that error
+never settles (with the old default of 0.05 rad, 156 of the 271 searches of a
+shift_cop run waited out their 3 s settle timeout); one larger than it says
+nothing about a 0.01 rad probe.  What a search needs is a
+posture that has stopped changing, so that what the load cells and the camera
+report is the posture's and not the transient's.  The remaining error is
+reported (``SettleReport.max_joint_error_rad``); ``settle_tol_rad > 0`` adds
+the tolerance test for a robot on which one makes sense.
 
 Temperature guard: long single-support holds overheat NAO's leg motors, which
 then lose stiffness and the search's measurements become meaningless.  Before
@@ -98,7 +111,9 @@ MOTION_LATENCY_S = 3 * MOTION_CYCLE_S
 #: than the robot's sensors update, and the behaviours poll in a loop.
 POLL_INTERVAL_S = 0.05
 #: A joint counts as steady when its measured angle varies by at most this
-#: over the settle window (rad): a few encoder counts of NAO's 12-bit sensors.
+#: over the settle window (rad): about 2.5 counts of NAO's 12-bit magnetic
+#: encoders (2 pi / 4096 = 0.0015 rad a count), so that encoder dither does
+#: not read as motion.
 STEADY_SPREAD_RAD = 0.004
 #: NAOqi rejects fractionMaxSpeed <= 0; below this a move would take minutes.
 MIN_SPEED_FRACTION = 0.01
@@ -211,8 +226,13 @@ OPTION_DOCS: dict[str, tuple[str, str]] = {
         "returns PNG/JPEG bytes); default service:ProprioCamera if present, else none",
     ),
     "max_speed_fraction": ("0.3", "cap on ALMotion's fractionMaxSpeed, (0, 1]"),
-    "settle_tol_rad": ("0.05", "a settled joint is within this of its target (rad)"),
-    "settle_window_s": ("0.3", "joints and load cells must stay steady this long (s)"),
+    "settle_tol_rad": (
+        "0",
+        "if > 0, a settled joint must also be within this of its target (rad); 0 (default) = "
+        "settle on steadiness alone and report the error: a loaded NAO joint holds "
+        "still some hundredths of a rad off its command",
+    ),
+    "settle_window_s": ("0.3", "leg joints and load cells must stay steady this long (s)"),
     "settle_loadcell_tol": (
         "0.05",
         "steady load cell: spread over the window at most this "
@@ -290,7 +310,7 @@ def parse_options(options: Mapping[str, str]) -> NaoOptions:
         loadcells=loadcells,
         camera=camera,
         max_speed_fraction=fraction,
-        settle_tol_rad=_positive("settle_tol_rad", raw["settle_tol_rad"]),
+        settle_tol_rad=_positive("settle_tol_rad", raw["settle_tol_rad"], allow_zero=True),
         settle_window_s=_positive("settle_window_s", raw["settle_window_s"]),
         settle_loadcell_tol=_positive(
             "settle_loadcell_tol", raw["settle_loadcell_tol"], allow_zero=True
@@ -375,6 +395,9 @@ class _NaoMove:
         self._d = driver
         self._names = list(targets)
         self._target = np.array([targets[n] for n in self._names])
+        # Watched for steadiness: the commanded joints first, then the other leg
+        # joints, which carry the body and shift under it even when not commanded.
+        self._watch = list(dict.fromkeys([*self._names, *driver._legs])) if self._names else []
         self._command = command
         self._fraction = fraction
         self._expected_s = expected_s
@@ -403,8 +426,8 @@ class _NaoMove:
         if self._phase == "thermal":
             self._thermal_step(now)
             return None
-        q = d._angles(self._names)
-        err = q - self._target
+        q = d._angles(self._watch)
+        err = q[: len(self._names)] - self._target
         self._last_err = err
         roll, pitch = d._tilt()
         if math.hypot(roll, pitch) > FALL_TILT_RAD:
@@ -417,7 +440,8 @@ class _NaoMove:
         self._window.append((now, q, cells))
         while now - self._window[0][0] > d._opts.settle_window_s:
             self._window.popleft()
-        if self._steady(now) and float(np.max(np.abs(err), initial=0.0)) <= d._opts.settle_tol_rad:
+        tol = d._opts.settle_tol_rad
+        if self._steady(now) and (tol <= 0 or float(np.max(np.abs(err), initial=0.0)) <= tol):
             return self._finish(True, "settled", now)
         if now - self._t_settle >= self._timeout_s:
             return self._finish(False, "timeout", now)

@@ -29,6 +29,16 @@ it can and the robot looks slow, which a quasi-static client must tolerate
 anyway.  That thread is the only one that touches the simulator: libqi calls
 service methods from its own thread pool, and they hand their work to it.
 
+Keep searches at real time (the default factor 1).  A free-running emulator
+(``inf``, 50-60x real time on 2 cores) turns the driver's wall-clock settle of
+about half a second into 25 s or more of simulated standing per search, and
+over that long the simulated robot does not stand still: in a shifted posture
+of ``tasks/shift_cop.yaml``, under one constant command, its roll joints
+drifted by 0.003 rad and the CoP inside the right shoe by 3-5 mm over 170
+simulated seconds.  The probes then measure the creep more than the probe, and
+the search does not converge.  ``inf`` is for tests of the plumbing, not of
+searches.
+
 Emulation limits (documented, deliberate): stiffness is recorded, not
 simulated, except that ``setAngles`` on a joint whose stiffness is zero is
 ignored (as a limp NAO would not move; this catches a client that forgot
@@ -121,7 +131,8 @@ HAND_LIMIT: tuple[float, float, float, float] = (0.0, 1.0, 8.33, 0.28)
 #: Options of the emulator itself; every other option goes to the simulator.
 EMULATOR_OPTIONS: dict[str, str] = {
     "emulator_realtime_factor": (
-        "most simulated seconds per wall-clock second (default 1 = real time; 'inf' = free-running)"
+        "most simulated seconds per wall-clock second (default 1 = real time; 'inf' = "
+        "free-running, for plumbing tests only: searches need real time, see the module docstring)"
     ),
 }
 
