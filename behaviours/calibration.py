@@ -85,7 +85,12 @@ from behaviours.blackboard import (
 )
 from behaviours.builder import PlanBuildError
 from behaviours.collaborators import Sensor, require
-from behaviours.motion import FALLEN_REASON, MoveWatchdogError, PostureCommand
+from behaviours.motion import (
+    FALLEN_REASON,
+    MoveWatchdogError,
+    PostureCommand,
+    start_posture_command,
+)
 from behaviours.safety import FALL_TILT_RAD, SafetyAbort, UnknownJointError, check_tilt
 from behaviours.safety import clamp_to_limits as _clamp
 from behaviours.store import (
@@ -562,7 +567,8 @@ class _PostureWalk(py_trees.behaviour.Behaviour):
         targets = self._plan[self._next][2]
         self._next += 1
         try:
-            self._command = PostureCommand(
+            self._command = start_posture_command(
+                self.blackboard,
                 self._driver(),
                 targets,
                 max_speed_rad_s=self.max_speed_rad_s,
@@ -571,9 +577,6 @@ class _PostureWalk(py_trees.behaviour.Behaviour):
         except JointLimitError as exc:
             self._error = CalibrationStepError("joint_limit", str(exc))
             return
-        commanded = dict(read_optional(self.blackboard, KEY_COMMANDED, {}))
-        commanded.update(targets)
-        self.blackboard.set(KEY_COMMANDED, commanded, overwrite=True)
 
     def _record(self) -> CalibrationRecord | None:
         return read_optional(self.blackboard, KEY_CALIBRATION, None)

@@ -14,6 +14,7 @@ postures (:class:`MoveToPosture` here, ``ReplayStored`` in
 from __future__ import annotations
 
 from collections.abc import Mapping
+from typing import Any
 
 import py_trees
 from py_trees.common import Status
@@ -44,6 +45,7 @@ __all__ = [
     "MoveWatchdogError",
     "PostureCommand",
     "WaypointMove",
+    "start_posture_command",
 ]
 
 #: ``SettleReport.reason`` of a move during which the robot fell.
@@ -110,6 +112,30 @@ class PostureCommand:
         if self._move is not None and self.report is None:
             self._move.cancel()
         self._move = None
+
+
+def start_posture_command(
+    blackboard: Any,
+    driver: Driver,
+    targets: Mapping[str, float],
+    *,
+    max_speed_rad_s: float = DEFAULT_MAX_SPEED_RAD_S,
+    timeout_s: float = DEFAULT_SETTLE_TIMEOUT_S,
+) -> PostureCommand:
+    """Start a :class:`PostureCommand` and record its targets in ``/proprio/commanded``.
+
+    Every leaf that moves the robot goes through here, so the commanded
+    posture on the blackboard (what a safe stop holds, what the next probe
+    starts from) is always the last one sent.  Raises
+    :class:`~drivers.base.JointLimitError` before anything moves, as
+    PostureCommand does; ``blackboard`` is the leaf's client, which must have
+    write access to ``/proprio/commanded``.
+    """
+    command = PostureCommand(driver, targets, max_speed_rad_s=max_speed_rad_s, timeout_s=timeout_s)
+    commanded = dict(read_optional(blackboard, KEY_COMMANDED, {}))
+    commanded.update(targets)
+    blackboard.set(KEY_COMMANDED, commanded, overwrite=True)
+    return command
 
 
 class WaypointMove(py_trees.behaviour.Behaviour):
@@ -220,7 +246,8 @@ class WaypointMove(py_trees.behaviour.Behaviour):
     def _start_next(self) -> None:
         targets = self._queue.pop(0)
         try:
-            self._command = PostureCommand(
+            self._command = start_posture_command(
+                self.blackboard,
                 self._driver(),
                 targets,
                 max_speed_rad_s=self.max_speed_rad_s,
@@ -229,9 +256,6 @@ class WaypointMove(py_trees.behaviour.Behaviour):
         except JointLimitError as e:
             self._error = ("joint_limit", str(e))
             return
-        commanded = dict(read_optional(self.blackboard, KEY_COMMANDED, {}))
-        commanded.update(targets)
-        self.blackboard.set(KEY_COMMANDED, commanded, overwrite=True)
 
     def _fail(self, kind: str, reason: str) -> Status:
         now = self.driver.now() if self.driver is not None else None

@@ -29,11 +29,15 @@ from behaviours.blackboard import (
     SearchState,
     attach_client,
     fail_leaf,
-    read_optional,
     record_timeout,
 )
 from behaviours.collaborators import require
-from behaviours.motion import FALLEN_REASON, MoveWatchdogError, PostureCommand
+from behaviours.motion import (
+    FALLEN_REASON,
+    MoveWatchdogError,
+    PostureCommand,
+    start_posture_command,
+)
 from behaviours.optimizers import state as memory_of
 from behaviours.optimizers.spsa import spsa_directions, spsa_gains
 from behaviours.safety import safe_targets
@@ -148,7 +152,8 @@ class Perturb(py_trees.behaviour.Behaviour):
             self.feedback_message = f"{self.joint} at its limit on the {side} side: one-sided"
             return
         try:
-            self._command = PostureCommand(
+            self._command = start_posture_command(
+                self.blackboard,
                 self.driver,
                 targets,
                 max_speed_rad_s=self.max_speed_rad_s,
@@ -157,9 +162,6 @@ class Perturb(py_trees.behaviour.Behaviour):
         except JointLimitError as e:
             self._error = ("joint_limit", str(e))
             return
-        commanded = dict(read_optional(self.blackboard, KEY_COMMANDED, {}))
-        commanded.update(targets)
-        self.blackboard.set(KEY_COMMANDED, commanded, overwrite=True)
         self.feedback_message = f"{self.joint} {side}{abs(delta):.4f} rad"
 
     def _probe(
@@ -278,7 +280,8 @@ class PerturbAll(py_trees.behaviour.Behaviour):
         )
         self.blackboard.set(KEY_SEARCH, state, overwrite=True)
         try:
-            self._command = PostureCommand(
+            self._command = start_posture_command(
+                self.blackboard,
                 self.driver,
                 targets,
                 max_speed_rad_s=self.max_speed_rad_s,
@@ -287,9 +290,6 @@ class PerturbAll(py_trees.behaviour.Behaviour):
         except JointLimitError as e:
             self._error = ("joint_limit", str(e))
             return
-        commanded = dict(read_optional(self.blackboard, KEY_COMMANDED, {}))
-        commanded.update(targets)
-        self.blackboard.set(KEY_COMMANDED, commanded, overwrite=True)
         self.feedback_message = f"all joints {side}{c_k:.4f} rad x random signs"
 
     def update(self) -> Status:

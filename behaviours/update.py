@@ -74,8 +74,13 @@ from behaviours.blackboard import (
 )
 from behaviours.collaborators import SearchLogger, Sensor, require
 from behaviours.cost import evaluate
-from behaviours.measure import MeasureError, take_measurement
-from behaviours.motion import FALLEN_REASON, MoveWatchdogError, PostureCommand
+from behaviours.measure import MeasureError, SearchSample, take_measurement
+from behaviours.motion import (
+    FALLEN_REASON,
+    MoveWatchdogError,
+    PostureCommand,
+    start_posture_command,
+)
 from behaviours.optimizers import state as memory_of
 from behaviours.optimizers.broyden import broyden_update
 from behaviours.optimizers.leaves import search_repeats
@@ -518,21 +523,26 @@ class Update(py_trees.behaviour.Behaviour):
             self._phase = "done"
         self.blackboard.set(KEY_SEARCH, state, overwrite=True)
 
+    def _measure_trial(self, state: SearchState) -> SearchSample:
+        """Measure the trial posture just reached (one search; MeasureError stops it)."""
+        assert self.driver is not None and self.sensor is not None
+        return take_measurement(
+            state,
+            sensor=self.sensor,
+            driver=self.driver,
+            logger=self.search_log,
+            kind="trial",
+            q_commanded=self._target,
+            sign=0,
+            max_tilt_rad=self.max_tilt_rad,
+            min_support_load_n=self.min_support_load_n,
+        )
+
     def _after_tr_trial(self, state: SearchState) -> Status:
         assert self.driver is not None and self.sensor is not None
         opt = state.spec.optimizer
         try:
-            sample = take_measurement(
-                state,
-                sensor=self.sensor,
-                driver=self.driver,
-                logger=self.search_log,
-                kind="trial",
-                q_commanded=self._target,
-                sign=0,
-                max_tilt_rad=self.max_tilt_rad,
-                min_support_load_n=self.min_support_load_n,
-            )
+            sample = self._measure_trial(state)
         except MeasureError as e:
             return self._fail(e.kind, e.reason)
         memory = memory_of.current(self.blackboard, state)
@@ -676,7 +686,8 @@ class Update(py_trees.behaviour.Behaviour):
         assert self.driver is not None
         self._target = targets
         try:
-            self._command = PostureCommand(
+            self._command = start_posture_command(
+                self.blackboard,
                 self.driver,
                 targets,
                 max_speed_rad_s=self.max_speed_rad_s,
@@ -685,9 +696,6 @@ class Update(py_trees.behaviour.Behaviour):
         except JointLimitError as e:
             self._error = ("joint_limit", str(e))
             return
-        commanded = dict(read_optional(self.blackboard, KEY_COMMANDED, {}))
-        commanded.update(targets)
-        self.blackboard.set(KEY_COMMANDED, commanded, overwrite=True)
 
     def _advance(self, state: SearchState, q_new: dict[str, float]) -> None:
         state.base_q = dict(q_new)
@@ -701,17 +709,7 @@ class Update(py_trees.behaviour.Behaviour):
         assert self.driver is not None and self.sensor is not None
         opt = state.spec.optimizer
         try:
-            sample = take_measurement(
-                state,
-                sensor=self.sensor,
-                driver=self.driver,
-                logger=self.search_log,
-                kind="trial",
-                q_commanded=self._target,
-                sign=0,
-                max_tilt_rad=self.max_tilt_rad,
-                min_support_load_n=self.min_support_load_n,
-            )
+            sample = self._measure_trial(state)
         except MeasureError as e:
             return self._fail(e.kind, e.reason)
         state.armijo_trials += 1
