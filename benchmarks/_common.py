@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
+import io
 import json
 import os
 import sys
-from collections.abc import Callable
+import time
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -15,7 +18,7 @@ import numpy as np
 os.environ.setdefault("MUJOCO_GL", "egl")
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-__all__ = ["bench_main", "stats", "machine"]
+__all__ = ["bench_main", "machine", "run_quietly", "stats"]
 
 
 def stats(values: list[float] | np.ndarray) -> dict[str, float]:
@@ -26,6 +29,19 @@ def stats(values: list[float] | np.ndarray) -> dict[str, float]:
         "p95": float(np.percentile(a, 95)),
         "max": float(np.max(a)),
     }
+
+
+def run_quietly(
+    task: Path, options: Mapping[str, str], out_dir: Path
+) -> tuple[dict[str, Any], dict[str, Any], float]:
+    """``proprio run`` without its progress lines: (summary, plan.json, wall seconds)."""
+    from proprio.runner import run_task
+
+    t0 = time.perf_counter()
+    with contextlib.redirect_stdout(io.StringIO()):
+        summary = run_task(str(task), driver_options=dict(options), out_dir=out_dir, quiet=True)
+    wall = time.perf_counter() - t0
+    return summary, json.loads((out_dir / "plan.json").read_text()), wall
 
 
 def machine() -> dict[str, Any]:

@@ -33,9 +33,7 @@ every seed.
 from __future__ import annotations
 
 import argparse
-import contextlib
 import hashlib
-import io
 import json
 import statistics
 import sys
@@ -46,10 +44,9 @@ from pathlib import Path
 from typing import Any
 
 import yaml
-from _common import bench_main
+from _common import bench_main, run_quietly
 
 from drivers.sim.options import SimOptions
-from proprio.runner import run_task
 
 ROOT = Path(__file__).resolve().parents[1]
 A_B_TASK = ROOT / "tasks" / "shift_cop.yaml"
@@ -152,12 +149,7 @@ def _simulate(
         options["loadcell_noise_n"] = str(noise_n)
     with tempfile.TemporaryDirectory(prefix="proprio-bench-") as tmp:
         path = override_optimizer(task, optimizer, Path(tmp))
-        t0 = time.perf_counter()
-        with contextlib.redirect_stdout(io.StringIO()):
-            summary = run_task(str(path), driver_options=options, out_dir=Path(tmp) / "run",
-                               quiet=True)
-        wall = time.perf_counter() - t0
-        plan = json.loads((Path(tmp) / "run" / "plan.json").read_text())
+        summary, plan, wall = run_quietly(path, options, Path(tmp) / "run")
     warm = {t["name"] for t in plan["transitions"] if t.get("start_from")}
     transitions = [
         {k: r[k] for k in ("name", "updates", "searches", "initial_cost", "final_cost",

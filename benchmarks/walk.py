@@ -18,18 +18,12 @@ runner on the embedded simulator, once per seed, and reports per run:
 from __future__ import annotations
 
 import argparse
-import contextlib
-import io
-import json
 import tempfile
-import time
 from collections import defaultdict
 from pathlib import Path
 from typing import Any
 
-from _common import bench_main, stats
-
-from proprio.runner import run_task
+from _common import bench_main, run_quietly, stats
 
 ROOT = Path(__file__).resolve().parents[1]
 WALK_TASK = ROOT / "tasks" / "walk.yaml"
@@ -42,12 +36,7 @@ def run_once(task: Path, seed: int, options: dict[str, str], keep: Path | None) 
     """One run of ``task``; the run directory is kept under ``keep`` when given."""
     with tempfile.TemporaryDirectory(prefix="proprio-walk-") as tmp:
         out = (keep / f"seed{seed}") if keep is not None else Path(tmp) / "run"
-        t0 = time.perf_counter()
-        with contextlib.redirect_stdout(io.StringIO()):
-            summary = run_task(str(task), driver_options={"seed": str(seed), **options},
-                               out_dir=out, quiet=True)
-        wall = time.perf_counter() - t0
-        plan = json.loads((out / "plan.json").read_text())
+        summary, plan, wall = run_quietly(task, {"seed": str(seed), **options}, out)
     step_of = {t["name"]: t["step_index"] for t in plan["transitions"]}
     per_step: dict[int, int] = defaultdict(int)
     rows = []
@@ -83,6 +72,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     runs = [run_once(Path(args.task), seed, options, keep) for seed in args.seeds]
     searches = [t["searches"] for r in runs for t in r["transitions"]]
     per_step = [s for r in runs for s in r["searches_per_step"]]
+    per_search = [r["wall_s_per_search"] for r in runs if r["wall_s_per_search"]]
     return {
         "task": str(args.task),
         "driver_options": options,
@@ -90,8 +80,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "completed_runs": sum(r["completed"] for r in runs),
         "searches_per_transition": stats(searches) if searches else None,
         "searches_per_step": stats(per_step) if per_step else None,
-        "wall_s_per_search": stats([r["wall_s_per_search"] for r in runs
-                                    if r["wall_s_per_search"]]) if runs else None,
+        "wall_s_per_search": stats(per_search) if per_search else None,
         "total_wall_s": sum(r["wall_s"] for r in runs),
         "runs": runs,
     }
