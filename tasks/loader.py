@@ -712,9 +712,11 @@ class _Resolver:
             joints.append(mirrored)
         settings = _deep_merge(original.settings, _overrides(m))
         flipped = mirror_objective(original.spec.objective)
+        # a torso target the mirror item states itself is taken as written (not negated)
+        torso = (self._torso(_overrides(m), at) if m.torso is not None
+                 else flipped.torso_target_rad)
         objective = self._objective(flipped.base_side, flipped.cop_target_m,
-                                    flipped.feet_targets, settings, flipped.load_targets,
-                                    flipped.torso_target_rad)
+                                    flipped.feet_targets, settings, flipped.load_targets, torso)
         self._check_objective(objective, at, at.child("of"), m.of)
         spec = self._spec(
             name=name, joints=tuple(joints), objective=objective, settings=settings,

@@ -102,6 +102,7 @@ sequence:
       feet: {left: [0, W, 0], right: [0, 0, 0]}
       torso: [0.02, tilt]
   - mirror: {of: lean, name: lean_mirrored}
+  - mirror: {of: lean, name: lean_own, torso: [0.01, 0.0]}
 """
 
 
@@ -121,6 +122,7 @@ def test_task_file_torso_targets_resolve_measure_and_mirror(tmp_path: Path) -> N
     assert objs["sway"].w_torso == (500.0, 50.0)
     assert objs["lean"].torso_target_rad == (0.02, 0.12)
     assert objs["lean_mirrored"].torso_target_rad == (-0.02, 0.12)
+    assert objs["lean_own"].torso_target_rad == (0.01, 0.0)  # stated on the mirror: as written
 
 
 def test_start_tilt_is_measured_by_the_inertial_unit() -> None:
