@@ -89,6 +89,7 @@ from behaviours.optimizers.spsa import spsa_gains, spsa_gradient
 from behaviours.optimizers.trust_region import (
     ball_step,
     box_step,
+    contact_changed,
     fit_linear_model,
     predicted_decrease,
     step_bounds,
@@ -461,6 +462,8 @@ class Update(py_trees.behaviour.Behaviour):
             points = fresh
         else:
             points = memory.points
+        if fresh or memory.probed_shares is None:
+            memory.probed_shares = _load_shares(state.base_measurement)
         if not memory.points or np.max(np.abs(memory.points[-1].q - q)) > 0.0:
             memory.points.append(memory_of.ModelPoint(q=q, r=r))
         memory.points.extend(fresh)
@@ -565,11 +568,20 @@ class Update(py_trees.behaviour.Behaviour):
             self._advance(state, self._target)
             state.record_base(sample.cost, sample.measurement)
             self._remember(state, memory)
-            self.blackboard.set(KEY_SEARCH, state, overwrite=True)
             self.feedback_message = (
                 f"trust region: accepted rho = {rho:.3g}, radius {memory.radius:.4g} "
                 f"({self._trials} trial(s))"
             )
+            shares = _load_shares(sample.measurement)
+            if (memory.probed_shares is not None and shares is not None
+                    and contact_changed(memory.probed_shares, shares, opt.tr_contact_refresh)):
+                # the old points describe another contact state: probe here afresh
+                memory.refresh = True
+                memory.points = [memory_of.ModelPoint(q=qt, r=rt)]
+                memory.radius = max(memory.radius, min(spec.perturbation_rad, spec.max_step_rad))
+                memory_of.store(self.blackboard, memory)
+                self.feedback_message += "; contact changed: new probes next"
+            self.blackboard.set(KEY_SEARCH, state, overwrite=True)
             return Status.SUCCESS
         # rejected: the trial is a new point of the model; refit and try a shorter step
         self._J = fit_linear_model(
@@ -746,3 +758,13 @@ class Update(py_trees.behaviour.Behaviour):
         )
         self.feedback_message = f"{kind}: {reason}"
         return Status.FAILURE
+
+
+def _load_shares(measurement: Any) -> dict[str, float] | None:
+    """Each shoe's share of the measured GRF, or None without a usable total."""
+    if measurement is None:
+        return None
+    total = float(measurement.grf_n)
+    if not np.isfinite(total) or total <= 0.0:
+        return None
+    return {str(side): float(f) / total for side, f in measurement.grf_side_n.items()}

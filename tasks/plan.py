@@ -117,7 +117,10 @@ class OptimizerSpec:
     ``tr_min_radius``, the model is probed afresh; when a fresh model finds
     no acceptable step either, its last trial is taken anyway (at most
     ``tr_forced_steps`` times in a row: friction can make a target reachable
-    only through a worse posture), and then the search stops.
+    only through a worse posture), and then the search stops.  An accepted
+    step that took a foot's load share across ``tr_contact_refresh`` since
+    the last probes (a foot turned free, or friction caught it) drops the
+    old points and probes afresh: they describe another contact state.
 
     SPSA (``spsa``): every joint perturbed at once by +/- c_k Delta (Delta
     random signs, ``spsa_seed``), g = (f+ - f-) / (2 c_k) Delta, step
@@ -142,6 +145,7 @@ class OptimizerSpec:
     tr_forced_steps: int = 1
     tr_probes: Literal["forward", "central"] = "forward"
     tr_norm: Literal["ball", "box"] = "box"
+    tr_contact_refresh: float = 0.03
     spsa_stability: float = 2.0
     spsa_alpha: float = 0.602
     spsa_gamma: float = 0.101
@@ -190,6 +194,9 @@ class TransitionSpec:
     ``start_from``: None (start where the robot is), or the name of a stored
     transition whose final posture is replayed first, mirrored when
     ``mirror`` is True.  The search then refines from there (a warm start).
+    ``warm_start`` says how it gets there: replaying the stored base points
+    ("trajectory"), moving to the final posture ("final"), or not moving at
+    all and refining with the stored model ("model").
     """
 
     name: str
@@ -201,6 +208,7 @@ class TransitionSpec:
     convergence: ConvergenceSpec
     start_from: str | None = None
     mirror: bool = False
+    warm_start: Literal["trajectory", "final", "model"] = "trajectory"
     step_index: int = 0
     planned_advance_m: float = 0.0
 

@@ -85,6 +85,7 @@ ITEM_KINDS: tuple[str, ...] = (
 BUILTIN_SETTINGS: dict[str, Any] = {
     "perturbation_rad": 0.01,
     "max_step_rad": 0.05,
+    "warm_start": "trajectory",
     "weights": {
         "cop": [1.0e4, 1.0e4],
         "foot": [1.0e4, 1.0e4, 1.0e4, 1.0e3, 1.0e3, 1.0e3],
@@ -384,8 +385,15 @@ class OptimizerSettings(_Strict):
     )
     tr_norm: Literal["ball", "box"] | None = Field(
         default=None,
-        description="trust_region: ball (default): the radius bounds the Euclidean length "
-        "of a step (the whole posture change); box: each joint's change",
+        description="trust_region: box (default): the radius bounds each joint's change; "
+        "ball: the Euclidean length of a step (the whole posture change)",
+    )
+    tr_contact_refresh: Fraction | None = Field(
+        default=None,
+        description="trust_region: probe afresh after an accepted step that took a foot's "
+        "load share across this value (either way) since the model was probed: a foot "
+        "that turned free (or was caught by friction) answers the joints differently, so "
+        "the old model describes another contact state.  0: never; default 0.03",
     )
     spsa_stability: NonNegative | None = Field(
         default=None, description="SPSA: A of the gain a_k = step / (k + 1 + A)^alpha"
@@ -443,6 +451,14 @@ class Settings(_Strict):
         description="torso [roll, pitch] target, rad, as the robot's inertial unit reports it "
         "(e.g. the standing tilt, {measure: torso_pitch}): keeps redundant joints from "
         "leaning the robot over; weighted by weights.torso; a mirror negates the roll",
+    )
+    warm_start: Literal["trajectory", "final", "model"] | None = Field(
+        default=None,
+        description="how a warm-started transition (a mirror, a repetition, start_from) "
+        "begins: trajectory (default): replay the stored solution's base points (mirrored "
+        "for a mirror) relative to where the robot is, then refine; final: move straight "
+        "to its final posture, then refine; model: no replay, refine from where the robot "
+        "is with the stored model of the residual (trust region, Levenberg-Marquardt)",
     )
 
 

@@ -9,6 +9,7 @@ import numpy as np
 import py_trees
 import pytest
 from fakes import (
+    HALF_WEIGHT_N,
     NAO_LEG_LIMITS,
     ROLL_JOINTS,
     FakeDriver,
@@ -31,6 +32,7 @@ from behaviours.optimizers.state import ModelPoint
 from behaviours.optimizers.trust_region import (
     ball_step,
     box_step,
+    contact_changed,
     fit_linear_model,
     predicted_decrease,
     step_bounds,
@@ -332,6 +334,41 @@ def test_an_old_model_that_finds_no_decrease_asks_for_new_probes():
     assert state.history == [f0] and state.updates == 0  # no update counted
     assert bb("optimizer").refresh is True
     assert d.commands[-1] == pytest.approx(dict.fromkeys(ROLL_JOINTS, 0.0))  # back at q
+
+
+def test_contact_changed_is_a_crossing_of_the_threshold_either_way():
+    loaded, free = {"left": 0.1, "right": 0.9}, {"left": 0.01, "right": 0.99}
+    assert contact_changed(loaded, free, 0.03) and contact_changed(free, loaded, 0.03)
+    assert not contact_changed(loaded, {"left": 0.05, "right": 0.95}, 0.03)  # still loaded
+    assert not contact_changed(loaded, free, 0.0)  # 0: never
+
+
+class UnloadingSensor(FakeSensor):
+    """The roll model, and the left shoe's load share falls from 20 % to 0 once
+    LHipRoll is 0.01 rad away from 0: the free foot lifts off during the search."""
+
+    def measure(self, base_side):
+        left = 0.2 if abs(self.driver.q.get("LHipRoll", 0.0)) < 0.01 else 0.0
+        total = 2 * HALF_WEIGHT_N
+        self.grf_side_n = {"left": left * total, "right": (1 - left) * total}
+        return super().measure(base_side)
+
+
+@pytest.mark.parametrize("threshold, reprobed", [(0.03, True), (0.0, False)])
+def test_an_accepted_step_that_unloads_a_foot_asks_for_new_probes(threshold, reprobed):
+    d = FakeDriver(polls_per_move=0)
+    spec = tr_spec(tr_contact_refresh=threshold)
+    state, _ = prepared(spec, d)
+    s = UnloadingSensor(d, roll_model())
+    state.base_measurement = s.measure("right")  # the base (q = 0), the left shoe loaded
+    leaf = Update()
+    leaf.setup(driver=d, sensor=s)
+    assert tick_statuses(leaf, 20)[-1] == Status.SUCCESS
+    state, memory = bb("search"), bb("optimizer")
+    assert state.updates == 1 and abs(state.base_q["LHipRoll"]) >= 0.01  # unloaded it
+    assert memory.refresh is reprobed
+    # the points of the loaded state are dropped with the refresh, kept without it
+    assert (len(memory.points) == 1) is reprobed
 
 
 def test_trust_region_needs_a_sensor():

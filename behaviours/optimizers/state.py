@@ -49,7 +49,10 @@ class OptimizerState:
       trust-region model is fitted to; ``refresh``: the model asked for new
       probes; ``transferred``: the model was inherited by a warm start
       (:mod:`behaviours.optimizers.warm`) rather than probed;
-      ``forced``: trust-region steps taken in a row without sufficient decrease.
+      ``forced``: trust-region steps taken in a row without sufficient decrease;
+      ``probed_shares``: each foot's load share where the model was last
+      probed (a step that takes a share across the contact threshold asks
+      for new probes).
     - ``spsa_delta``: the random signs of the current SPSA update.
     - ``sigma``: estimated residual noise (norm of the per-component std);
       ``repeats``: measurements averaged per search; ``perturbation``: joint
@@ -68,6 +71,7 @@ class OptimizerState:
     transferred: bool = False
     warm_checked: bool = False
     forced: int = 0
+    probed_shares: dict[str, float] | None = None
     spsa_delta: np.ndarray | None = None
     sigma: float | None = None
     repeats: int = 1

@@ -13,6 +13,10 @@ pure functions the ``Update`` leaf calls once per trial:
 - the step d minimising |r_k + J d|^2 inside the box |d_j| <= radius
   intersected with the joint limits, so no trial is ever asked for outside
   the bounds;
+- a model made in one contact state is not trusted in another: when an
+  accepted step takes a foot's load share across a threshold (the foot
+  turned free, or friction caught it; :func:`contact_changed`), the points
+  are dropped and the model is probed afresh;
 - acceptance by the ratio rho = (f(q_k) - f(q_k + d)) / (m(0) - m(d)) of
   actual to predicted decrease (m(d) = 1/2 |r_k + J d|^2), and the radius
   adapted by rho.
@@ -20,7 +24,7 @@ pure functions the ``Update`` leaf calls once per trial:
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 from scipy.optimize import lsq_linear
@@ -31,6 +35,7 @@ __all__ = [
     "MIN_DISPLACEMENT_RAD",
     "ball_step",
     "box_step",
+    "contact_changed",
     "fit_linear_model",
     "predicted_decrease",
     "step_bounds",
@@ -174,6 +179,24 @@ def ball_step(
             break
     norm = float(np.linalg.norm(best))
     return best * (radius / norm) if norm > radius > 0.0 else best
+
+
+def contact_changed(
+    before: Mapping[str, float], after: Mapping[str, float], threshold: float
+) -> bool:
+    """True when some foot's load share is on the other side of ``threshold``.
+
+    A lightly loaded foot is held by friction and every probe reads it as
+    fixed; once it carries (almost) nothing it slides or hovers with the
+    joints.  Slopes measured in one state mislead in the other: in the
+    simulated walk a slide whose probes were taken with 11 % of the weight on
+    the free foot kept a model in which no joint moves that foot, and after
+    the foot unloaded the steps drove it 30 mm the wrong way.
+    """
+    if threshold <= 0.0:
+        return False
+    return any((before[side] < threshold) != (after[side] < threshold)
+               for side in before if side in after)
 
 
 def predicted_decrease(J: np.ndarray, r: np.ndarray, d: np.ndarray) -> float:
