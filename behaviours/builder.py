@@ -4,7 +4,8 @@ One transition::
 
     Sequence "<name>" (memory=True)
       SetObjective <name>
-      [ReplayStored|MirrorStoredTrajectory <start_from>]   only when start_from is set
+      [ReplayStored|MirrorStoredTrajectory <start_from>]   when start_from is set
+                                                           (not with warm_start: model)
       Measure f(q0)
       [EstimateNoise]                                            only with optimizer.noise
       Selector "until converged" (memory=False)
@@ -305,13 +306,13 @@ def build_transition(
     # transition; ticks resume at the running child.
     seq = py_trees.composites.Sequence(name=spec.name, memory=True)
     seq.add_child(SetObjective(spec))
-    if spec.start_from is not None:
+    if spec.start_from is not None and spec.warm_start != "model":
         seq.add_child(
             ReplayStored(
                 spec.start_from,
                 mirror=spec.mirror,
                 rule=rule,
-                path=replay_path,
+                path="final" if spec.warm_start == "final" else replay_path,
                 relative=opts.replay_relative,
                 **opts.moves(),
             )
@@ -429,7 +430,8 @@ def build_tree(
     - ``move_to_start``: move to ``plan.start_posture`` first (when not
       resuming and the plan has one).
     - ``replay_path``: "trajectory" (replay every stored base point) or
-      "final" (move straight to the solved posture).
+      "final" (move straight to the solved posture), for transitions whose
+      ``warm_start`` is "trajectory" ("final" and "model" are kept).
 
     Then ``tree.setup(driver=..., sensor=..., store=..., logger=None)`` and
     tick (:func:`behaviours.run.run_until_done`).

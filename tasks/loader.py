@@ -653,7 +653,7 @@ class _Resolver:
             max_step_rad=float(settings["max_step_rad"]),
             optimizer=OptimizerSpec(**settings["optimizer"]),
             convergence=ConvergenceSpec(**settings["convergence"]),
-            start_from=start_from, mirror=mirror,
+            start_from=start_from, mirror=mirror, warm_start=settings["warm_start"],
             step_index=self.counter.take(), planned_advance_m=advance,
         )
 

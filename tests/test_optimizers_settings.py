@@ -59,6 +59,19 @@ def test_optimizers_are_chosen_per_task_and_per_transition(tmp_path):
     build_tree(plan)
 
 
+def test_warm_start_is_a_setting_with_a_default(tmp_path):
+    path = tmp_path / "t.yaml"
+    path.write_text(TASK.replace("- mirror: {of: a_b, name: e_f,", "- mirror: {of: a_b, name: e_f, "
+                                 "warm_start: model,"))
+    plan = resolve(load_task(path), measured=None, joint_names=tuple(NAO_JOINT_LIMITS),
+                   joint_limits=NAO_JOINT_LIMITS, rig=default_rig())
+    assert [t.warm_start for t in plan.transitions] == ["trajectory", "trajectory", "model"]
+    path.write_text(TASK.replace("tr_radius: 0.02,", "tr_radius: 0.02}\n  warm_start: jump\n"
+                                 "  dummy: {"))
+    with pytest.raises(Exception, match="warm_start"):
+        load_task(path)
+
+
 def test_unknown_or_bad_settings_are_rejected_at_load(tmp_path):
     for bad in ("jacobian_refresh: 0", "tr_accept: 1.5", "kind: dfols", "noise: {k: -1}"):
         path = tmp_path / "bad.yaml"

@@ -17,7 +17,7 @@ from fakes import (
 )
 from py_trees.common import Status
 
-from behaviours import TrajectoryStore, build_tree, run_until_done
+from behaviours import TrajectoryStore, ascii_tree, build_tree, run_until_done
 from behaviours.builder import MotionOptions
 from behaviours.mirror import mirror_posture
 from behaviours.optimizers.warm import residual_layout, transfer_jacobian
@@ -188,3 +188,23 @@ def test_a_warm_step_already_below_the_threshold_takes_no_update():
     assert run_until_done(tree, max_ticks=50_000) == Status.SUCCESS
     r2 = store.results()[1]
     assert (r2.updates, r2.searches, r2.reason) == (0, 1, "cost_threshold")
+
+
+@pytest.mark.parametrize(("warm_start", "replays"), [("trajectory", True), ("final", True),
+                                                     ("model", False)])
+def test_warm_start_says_whether_the_stored_solution_is_replayed(warm_start, replays):
+    opt = OptimizerSpec(kind="trust_region")
+    first = replace(roll_spec("a->b", cop_target=(0.0, -0.01)), optimizer=opt)
+    again = replace(roll_spec("a->b@2", cop_target=(0.0, -0.011), start_from="a->b"),
+                    optimizer=opt, warm_start=warm_start)
+    d = FakeDriver(polls_per_move=1)
+    log, store = RowLog(), TrajectoryStore()
+    tree = build_tree(roll_plan(first, again))
+    tree.setup(driver=d, sensor=FakeSensor(d, roll_model()), store=store, logger=log)
+    text = ascii_tree(tree)
+    assert ("ReplayStored a->b" in text) is replays
+    assert run_until_done(tree, max_ticks=50_000) == Status.SUCCESS
+    # with or without the replay, the stored model is inherited: no probes
+    assert not [r for r in log.rows if r["transition"] == "a->b@2" and r["kind"] == "probe"]
+    if not replays:  # it starts where a->b ended, so its first base point is a->b's last
+        assert store.get("a->b@2").trajectory[0] == pytest.approx(store.get("a->b").final)
