@@ -15,7 +15,7 @@ import pytest
 
 from drivers.base import DEFAULT_SETTLE_TIMEOUT_S, Driver, DriverError, JointLimitError
 from drivers.sim.driver import LOADCELL_PERIOD_S, SimDriver, SimGroundTruth
-from drivers.sim.model import LEG_JOINTS, STAND_INIT
+from drivers.sim.model import LEG_JOINTS, SERVO_FORCE_LIMIT_NM, STAND_INIT
 from drivers.sim.options import DRIFT_REFERENCE_LOAD_N
 from drivers.sim.vision_check import detect_tag_poses, foot_poses_from_image, pose_error
 from sensing.rig import N_CELLS
@@ -33,6 +33,9 @@ FORCE_REL = 0.005
 COP_M = 0.0005
 FOOT_POS_M = 0.003
 FOOT_ROT_RAD = np.radians(0.5)
+#: Left/right difference allowed between mirrored joint torques in StandInit (N·m):
+#: the model is mirror-symmetric up to the tag brackets and the settle.
+MIRROR_TORQUE_NM = 0.05
 
 
 def _shift(theta: float) -> dict[str, float]:
@@ -162,6 +165,31 @@ def test_reads_are_independent_and_take_a_sample_period() -> None:
         assert np.all((std_n > 0.03) & (std_n < 0.08))  # ~0.05 N per reading
     finally:
         driver.close()
+
+
+# ---------------------------------------------------------------- joint torques
+
+
+def test_joint_torques_in_stand_init(sim: SimDriver) -> None:
+    """Every leg motor reports a finite torque, under its limit, symmetric L/R."""
+    _stand(sim)
+    sim.wait(0.5)
+    gt = sim.simulator_ground_truth()
+    motors = [j for j in LEG_JOINTS if j != "RHipYawPitch"]  # one motor for both
+    assert "RHipYawPitch" not in gt.joint_torques_nm
+    for j in motors:
+        tau, demand, lim = (gt.joint_torques_nm[j], gt.joint_torque_demands_nm[j],
+                            gt.torque_limits_nm[j])
+        assert np.isfinite(tau) and np.isfinite(demand), j
+        assert lim == pytest.approx(SERVO_FORCE_LIMIT_NM), j
+        assert abs(tau) < lim, j
+        # unsaturated: the servo law before the clip is what is applied
+        assert demand == pytest.approx(tau, abs=1e-9), j
+    for joint in ("KneePitch", "HipPitch", "AnklePitch"):
+        left, right = gt.joint_torques_nm["L" + joint], gt.joint_torques_nm["R" + joint]
+        assert left == pytest.approx(right, abs=MIRROR_TORQUE_NM), joint
+    # the ankles carry the body's weight moment (~0.6 N·m, see drivers/sim/model.py)
+    assert abs(gt.joint_torques_nm["LAnklePitch"]) > 0.2
 
 
 # ---------------------------------------------------------------- commands

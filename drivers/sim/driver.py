@@ -136,6 +136,16 @@ class SimGroundTruth:
     - ``camera_pose``: rig camera in the world-tag frame, OpenCV axes (x right, y down, z view).
     - ``tag_poses``: "world"/"left"/"right" -> tag frame in the world-tag frame.
     - ``fallen``: the driver's fall test (torso tilt or height) says fallen.
+    - ``joint_torques_nm``: motor name -> the torque its position servo applies
+      now (MuJoCo ``actuator_force``, N·m), already clipped to the force range.
+      One entry per motor: RHipYawPitch has no motor of its own (LHipYawPitch's
+      drives both through the joint equality), so it is not a key.
+    - ``joint_torque_demands_nm``: motor name -> what the servo law
+      kp·(command − q) − kv·q̇ asks for before the clip (N·m).  Why both: a
+      saturated motor reads exactly its limit, so only the demand says how far
+      beyond the limit a posture would need it to push.
+    - ``torque_limits_nm``: motor name -> the symmetric force limit the model
+      enforces (MJCF ``forcerange``, NAO's ±5 N·m, :data:`SERVO_FORCE_LIMIT_NM`).
     """
 
     t: float
@@ -151,6 +161,9 @@ class SimGroundTruth:
     tag_poses: dict[str, np.ndarray]
     hardware_changed: bool
     fallen: bool
+    joint_torques_nm: dict[str, float]
+    joint_torque_demands_nm: dict[str, float]
+    torque_limits_nm: dict[str, float]
 
 
 class SimMove:
@@ -531,7 +544,41 @@ class SimDriver:
             tag_poses=tags,
             hardware_changed=self._hardware_changed,
             fallen=self._is_fallen(),
+            joint_torques_nm=dict(zip(self._act_names, map(float, d.actuator_force), strict=True)),
+            joint_torque_demands_nm=dict(
+                zip(self._act_names, map(float, self._servo_demands()), strict=True)
+            ),
+            torque_limits_nm=self._torque_limits(),
         )
+
+    def _servo_demands(self) -> np.ndarray:
+        """(nu,) unclipped servo output gain·ctrl + b0 + b1·length + b2·velocity (N·m).
+
+        MuJoCo's affine actuator law before ``forcerange`` clips it: for a
+        position servo, kp·(ctrl − q) − kv·q̇ (gear 1, so length = q).
+        """
+        m, d = self.model, self.data
+        gain = m.actuator_gainprm[:, 0]
+        bias = m.actuator_biasprm
+        return (
+            gain * d.ctrl
+            + bias[:, 0]
+            + bias[:, 1] * d.actuator_length
+            + bias[:, 2] * d.actuator_velocity
+        )
+
+    def _torque_limits(self) -> dict[str, float]:
+        """Motor name -> the force limit the model enforces (N·m; inf if unlimited).
+
+        Read from the compiled model, not the constant, so a changed MJCF
+        cannot make the ground truth disagree with the physics.
+        """
+        m = self.model
+        out: dict[str, float] = {}
+        for i, name in enumerate(self._act_names):
+            lo, hi = m.actuator_forcerange[i]
+            out[name] = float(min(-lo, hi)) if m.actuator_forcelimited[i] else float("inf")
+        return out
 
     # ------------------------------------------------------------------ extras
 
