@@ -158,6 +158,10 @@ class SearchState:
     - ``one_sided``/``timeouts``/``clamped``: events, each a small dict with
       the update index ``update`` it happened in.
     - ``converged``/``reason``: written by CheckConvergence.
+    - ``recheck``: the last update's small improvement is not to end the
+      search yet: the optimizer measures a fresh model first (trust region:
+      the step came from an old model, or a foot changed contact), and the
+      improvement rule judges the update that follows.
     - ``t_start``: driver time when SetObjective ran.
     """
 
@@ -180,6 +184,7 @@ class SearchState:
     clamped: list[dict[str, Any]] = field(default_factory=list)
     converged: bool = False
     reason: str | None = None
+    recheck: bool = False
 
     @property
     def name(self) -> str:

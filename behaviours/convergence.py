@@ -5,6 +5,11 @@ base costs differ by less than ``min_improvement`` ("min_improvement", the
 rule that ends objectives the joints cannot reach exactly); ``max_updates``
 updates done ("max_updates", the guard that keeps a search from looping
 forever).  The first two count as converged, the last does not.
+
+The improvement rule waits one update when the optimizer asks for it
+(``recheck`` in the search state): a trust-region step from a model measured
+elsewhere (or before a foot changed contact) that gained little says more
+about the model than about the robot, so fresh probes decide.
 """
 
 from __future__ import annotations
@@ -37,12 +42,16 @@ CONVERGED_REASONS: frozenset[str] = frozenset({REASON_COST_THRESHOLD, REASON_MIN
 
 
 def convergence_reason(
-    history: Sequence[float], updates: int, spec: ConvergenceSpec
+    history: Sequence[float], updates: int, spec: ConvergenceSpec, *, recheck: bool = False
 ) -> ConvergenceReason | None:
-    """Which stopping rule holds for base costs ``history`` after ``updates``, or None."""
+    """Which stopping rule holds for base costs ``history`` after ``updates``, or None.
+
+    ``recheck``: skip the improvement rule this time (see the module docstring).
+    """
     if history and history[-1] < spec.cost_threshold:
         return REASON_COST_THRESHOLD
-    if len(history) >= 2 and abs(history[-1] - history[-2]) < spec.min_improvement:
+    if (not recheck and len(history) >= 2
+            and abs(history[-1] - history[-2]) < spec.min_improvement):
         return REASON_MIN_IMPROVEMENT
     if updates >= spec.max_updates:
         return REASON_MAX_UPDATES
@@ -71,7 +80,8 @@ class CheckConvergence(py_trees.behaviour.Behaviour):
 
     def update(self) -> Status:
         state: SearchState = self.blackboard.get(KEY_SEARCH)
-        reason = convergence_reason(state.history, state.updates, state.spec.convergence)
+        reason = convergence_reason(state.history, state.updates, state.spec.convergence,
+                                    recheck=state.recheck)
         if reason is None:
             f = state.history[-1] if state.history else float("nan")
             self.feedback_message = f"not yet: f = {f:.6g} after {state.updates} update(s)"

@@ -128,6 +128,9 @@ MIN_DIFFERENCE_SPAN_RAD = 1e-9
 MIN_PREDICTED_DECREASE = 1e-12
 #: Trust region: the model is fitted to at most this many points per joint.
 MODEL_POINTS_PER_JOINT = 3
+#: Trust region: a small gain from an old model is re-checked with fresh probes
+#: while f is above this multiple of the cost threshold.
+RECHECK_ABOVE = 2.0
 
 
 class GradientError(RuntimeError):
@@ -456,6 +459,7 @@ class Update(py_trees.behaviour.Behaviour):
             if p.kind == "probe" and p.search_index is not None
         ]
         self._fresh = bool(fresh)
+        state.recheck = False  # the improvement rule judges this update again
         if fresh:
             self._adapt_perturbation(state, central=False)
             memory.refresh = False
@@ -578,9 +582,19 @@ class Update(py_trees.behaviour.Behaviour):
                 # the old points describe another contact state: probe here afresh
                 memory.refresh = True
                 memory.points = [memory_of.ModelPoint(q=qt, r=rt)]
-                memory.radius = max(memory.radius, min(spec.perturbation_rad, spec.max_step_rad))
-                memory_of.store(self.blackboard, memory)
                 self.feedback_message += "; contact changed: new probes next"
+            elif (not self._fresh and len(state.history) >= 2
+                  and abs(state.history[-2] - state.history[-1])
+                  < spec.convergence.min_improvement
+                  and state.history[-1] > RECHECK_ABOVE * spec.convergence.cost_threshold):
+                # little gained from an old model, still far from the goal: fresh
+                # probes before the improvement rule stops the search
+                memory.refresh = True
+                self.feedback_message += "; small gain from an old model: new probes next"
+            if memory.refresh:
+                memory.radius = max(memory.radius, min(spec.perturbation_rad, spec.max_step_rad))
+                state.recheck = True
+                memory_of.store(self.blackboard, memory)
             self.blackboard.set(KEY_SEARCH, state, overwrite=True)
             return Status.SUCCESS
         # rejected: the trial is a new point of the model; refit and try a shorter step

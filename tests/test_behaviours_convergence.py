@@ -37,6 +37,13 @@ def test_rules(history, updates, reason):
     assert convergence_reason(history, updates, SPEC) == reason
 
 
+def test_a_recheck_defers_only_the_improvement_rule():
+    stalled = [1.0, 0.5, 0.4995]
+    assert convergence_reason(stalled, 2, SPEC, recheck=True) is None
+    assert convergence_reason([1.0, 0.009], 1, SPEC, recheck=True) == "cost_threshold"
+    assert convergence_reason([0.5, 0.5], 5, SPEC, recheck=True) == "max_updates"
+
+
 def test_zero_update_budget_stops_at_once():
     assert convergence_reason([1.0], 0, ConvergenceSpec(0.0, 0.0, 0)) == "max_updates"
 

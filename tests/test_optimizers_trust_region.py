@@ -371,6 +371,31 @@ def test_an_accepted_step_that_unloads_a_foot_asks_for_new_probes(threshold, rep
     assert (len(memory.points) == 1) is reprobed
 
 
+@pytest.mark.parametrize("old_model", [True, False])
+def test_a_small_gain_from_an_old_model_is_rechecked_with_new_probes(old_model):
+    d = FakeDriver(polls_per_move=0)
+    # every accepted step counts as "small" (min_improvement is huge), far from the goal
+    spec = tr_spec(min_improvement=1e3, cost_threshold=1e-9)
+    state, s = prepared(spec, d)
+    if old_model:
+        memory = memory_of.OptimizerState(owner=weakref.ref(state))
+        q0 = state.base_vector()
+        r0 = evaluate(state.base_measurement, spec.objective).residual
+        memory.points = [ModelPoint(np.array([p.q[j] for j in ROLL_JOINTS]), p.residual)
+                         for p in state.probes]
+        memory.jacobian = fit_linear_model(q0, r0, memory.points, scale=0.05)
+        memory.radius = 0.05
+        py_trees.blackboard.Blackboard.set("/proprio/optimizer", memory)
+        state.probes = []
+    leaf = Update()
+    leaf.setup(driver=d, sensor=s)
+    assert tick_statuses(leaf, 20)[-1] == Status.SUCCESS
+    state = bb("search")
+    assert state.updates == 1 and state.history[-1] < state.history[0]
+    # an old model's small gain: probe afresh, and the improvement rule waits one update
+    assert bb("optimizer").refresh is old_model and state.recheck is old_model
+
+
 def test_trust_region_needs_a_sensor():
     d = FakeDriver(polls_per_move=0)
     spec = tr_spec()
