@@ -217,6 +217,13 @@ def aggregate(runs: list[dict[str, Any]], *, walk: bool) -> dict[str, Any]:
     return out
 
 
+def not_run(why: str) -> dict[str, Any]:
+    """The entry of a scope an optimizer was not run on (the medians are None)."""
+    return {"not_run": why, "seeds": [], "completed": 0, "all_converged": 0, "fell": 0,
+            "searches_median": None, "updates_median": None, "final_cost_median": None,
+            "warm_step_searches_max": None, "transitions": {}}
+
+
 def _log(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
 
@@ -252,10 +259,13 @@ def settings_for(name: str, eta: float) -> dict[str, Any]:
 def pick_best(results: Mapping[str, Any], *, walk: bool) -> str | None:
     """Fewest median searches among optimizers no worse than the baseline in final cost."""
     base = results[BASELINE]
-    scopes = ("a_b", "walk") if walk else ("a_b",)
+    # a scope the baseline was not run on cannot be compared: a -> b decides
+    scopes = ("a_b", "walk") if walk and "not_run" not in base["walk"] else ("a_b",)
     decide = "walk" if walk else "a_b"
     candidates = []
     for name, res in results.items():
+        if walk and "not_run" in res["walk"]:
+            continue
         ok = all(
             res[s]["final_cost_median"] is not None
             and base[s]["final_cost_median"] is not None
@@ -263,7 +273,7 @@ def pick_best(results: Mapping[str, Any], *, walk: bool) -> str | None:
             and res[s]["completed"] == len(res[s]["seeds"])
             for s in scopes
         )
-        if ok:
+        if ok and res[decide]["searches_median"] is not None:
             candidates.append((res[decide]["searches_median"], name))
     return min(candidates)[1] if candidates else None
 
@@ -286,12 +296,17 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         eta, sweep = choose_eta([float(e) for e in args.etas.split(",")], seeds[:2])
     _log(f"baseline eta = {eta:g}")
     walk = not args.quick
+    on_walk = ([n.strip() for n in args.walk_optimizers.split(",")]
+               if args.walk_optimizers else names)
     results: dict[str, Any] = {}
     for name in names:
         opt = settings_for(name, eta)
         entry: dict[str, Any] = {"settings": opt}
         for scope, task in (("a_b", A_B_TASK), ("walk", WALK_TASK)):
             if scope == "walk" and not walk:
+                continue
+            if scope == "walk" and name not in on_walk:
+                entry[scope] = not_run(f"not in --walk-optimizers {args.walk_optimizers!r}")
                 continue
             runs = []
             for s in seeds:
@@ -323,7 +338,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     if best is not None:
         for scope in ("a_b", "walk") if walk else ("a_b",):
             b, o = base[scope]["searches_median"], results[best][scope]["searches_median"]
-            ratios[scope] = None if not b else o / b
+            ratios[scope] = None if not b or o is None else o / b
     return {
         "baseline": BASELINE,
         "baseline_eta": eta,
@@ -360,7 +375,10 @@ def table(result: Mapping[str, Any]) -> str:
             w = res["walk"]
             fc = "—" if w["final_cost_median"] is None else f"{w['final_cost_median']:.3g}"
             sm = "—" if w["searches_median"] is None else f"{w['searches_median']:.0f}"
-            row += f" {sm} | {fc} | {w['warm_step_searches_max']} |"
+            ws = w["warm_step_searches_max"]
+            if "not_run" in w:
+                sm = fc = ws = "not run"
+            row += f" {sm} | {fc} | {ws} |"
         lines.append(row)
     return "\n".join(lines)
 
@@ -370,6 +388,10 @@ def _args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seeds", type=int, default=5, help="number of seeds (0..N-1)")
     p.add_argument("--optimizers", default="",
                    help=f"comma-separated subset of {', '.join(OPTIMIZERS)}")
+    p.add_argument("--walk-optimizers", default="",
+                   help="run only these on the walk (comma-separated; default: all). "
+                   "The baseline's fixed-step walk takes hours per seed; the others "
+                   "are reported as not run")
     p.add_argument("--eta", type=float, default=None, help="baseline eta (skips the sweep)")
     p.add_argument("--etas", default=",".join(f"{e:g}" for e in DEFAULT_ETAS),
                    help="candidate baseline etas for the sweep")
