@@ -2,22 +2,27 @@
 #
 # On the real NAO single support overheats the legs and HipRoll cannot hold
 # the load, so the paper slides the free foot forward while both feet touch
-# the floor (b -> d directly), with the CoP kept on the support foot.  This
-# task makes 6 footsteps: a first half step of the left foot, two full cycles
-# (right, then left: each foot moves from s behind to s ahead of the other),
-# and a closing half step of the right foot that ends with the feet together.
+# the floor, with the CoP kept on the support foot.  This task makes 6
+# footsteps: a first half step of the left foot, two full cycles (right, then
+# left: each foot moves from s behind to s ahead of the other), and a closing
+# half step of the right foot that ends with the feet together.  Each step is
+# Table I's a -> b -> d -> e with b split in two: the roll joints shift the
+# weight until the free shoe carries 10 % (friction still holds it), then all
+# ten leg joints take the rest off where the foot stands (`*_unload`), and
+# only then does the slide move it.  The foot never leaves the floor.
 #
 # Targets are in the floating base: the frame of the support foot (the foot
 # on the CoP's side), roll and pitch removed; x forward, y left, z up, metres.
 # Each transition says which foot is the base.  The right leg's cycle is
-# searched once and the left leg's is its `mirror` (warm-started from the
-# mirrored solution); later repetitions replay the first one as a warm start.
+# searched once and the left leg's is its `mirror`; later repetitions start
+# from the first one.  Unloads and slides replay the stored trajectory first;
+# the roll-only weight shifts refine from where the robot is with the stored
+# model (`warm_start: model`).
 #
 # `advance_m` is the planned forward advance of the midpoint between the
 # shoes: s/2 for a half step, s for a full step (planned distance 5 s).
-# STATUS: in simulation (default world) the walk runs all 18 transitions, 6
-# steps, without a fall; the weight shifts end with up to ~15 mm of foot error
-# (the rear foot drags while it is unloaded): see docs/notes/walk-tuning.md.
+# STATUS (simulator, default world, seeds 0-2, `python benchmarks/walk.py
+# --json --seeds 0 1 2`): see docs/notes/walk-tuning.md, third session.
 name: walk
 description: >-
   Double-support walk: 6 footsteps of step length s, the right leg's cycle
@@ -105,8 +110,20 @@ sequence:
       cop: [0, d]
       feet: {left: [0, W, 0], right: [0, 0, 0]}
       # nearly all the weight on the right shoe: 10% left keeps the left shoe
-      # held by friction until its own slide unloads it
+      # held by friction until it is unloaded where it stands
       load: {left: 0.1}
+  - transition:               # b: unload the left foot where it stands
+      name: b_unload
+      base: right
+      joints: legs
+      cop: [0, d]
+      feet: {left: [0, W, 0], right: [0, 0, 0]}
+      # The last 10% come off with all ten leg joints: the foot slips a little
+      # as it unloads, and here the pitch joints can put it back.  The slide
+      # that follows is then probed with the foot already free (its probes see
+      # what moves it), not while friction holds it (they would see nothing).
+      load: {left: 0.0}
+      weights: {torso: [1.0e3, 100.0]}   # pitch joints searched: keep the pitch too
   - transition:               # b -> d: slide the left foot forward by s
       name: b_d
       base: right
@@ -115,7 +132,7 @@ sequence:
       feet: {left: [s, W, 0], right: [0, 0, 0]}
       load: {left: 0.0}       # the unloaded shoe slides freely
       advance_m: s/2
-      weights: {torso: [1.0e3, 100.0]}   # pitch joints searched: keep the pitch too
+      weights: {torso: [1.0e3, 100.0]}
   - transition:               # d -> e: CoP to the middle of the feet
       name: d_e
       base: right
@@ -138,6 +155,19 @@ sequence:
             cop: [-s/2, -d]
             feet: {right: [-s, -W, 0], left: [0, 0, 0]}
             load: {right: 0.1}
+            # Its mirror and repetition refine from where the robot is with
+            # this transition's model instead of replaying its roll changes:
+            # replayed from another stance they overshot (a foot lifted 15 mm,
+            # 43 mm off in one run).
+            warm_start: model
+        - transition:
+            name: unload_right       # unload the right foot where it stands
+            base: left
+            joints: legs
+            cop: [-s/2, -d]
+            feet: {right: [-s, -W, 0], left: [0, 0, 0]}
+            load: {right: 0.0}
+            weights: {torso: [1.0e3, 100.0]}
         - transition:
             name: right_forward      # slide the right foot from -s to +s
             base: left
@@ -154,8 +184,10 @@ sequence:
             cop: [s/2, -w]
             feet: {right: [s, -W, 0], left: [0, 0, 0]}
             load: {right: 0.5}
+            warm_start: model
         # Left foot: the same cycle mirrored, in the right foot's base.
         - mirror: {of: onto_left, name: onto_right}
+        - mirror: {of: unload_right, name: unload_left}
         - mirror: {of: right_forward, name: left_forward}
         - mirror: {of: centre_after_right, name: centre_after_left}
 
@@ -167,7 +199,17 @@ sequence:
       cop: [-s/2, -d]
       feet: {right: [-s, -W, 0], left: [0, 0, 0]}
       load: {right: 0.1}
-      start_from: onto_left      # same targets: replay that solution first
+      start_from: onto_left      # same targets: refine with that model
+      warm_start: model
+  - transition:
+      name: close_unload_right
+      base: left
+      joints: legs
+      cop: [-s/2, -d]
+      feet: {right: [-s, -W, 0], left: [0, 0, 0]}
+      load: {right: 0.0}
+      weights: {torso: [1.0e3, 100.0]}
+      start_from: unload_right   # same targets: replay that solution first
   - transition:
       name: close_right          # slide the right foot from -s to beside the left
       base: left
