@@ -274,10 +274,14 @@ def default_world_layout() -> WorldLayout:
     The world tag lies left of the walk path, level with its middle, so the
     feet never cover it; the camera stands ahead of the robot, above the
     path, so that nothing of the robot lies between it and the toe tags
-    (everything the robot has is behind its toe brackets).
+    (everything the robot has is behind its toe brackets).  The tag sits
+    far enough out (0.22 m) that a left foot that has walked 0.14 m and
+    drifted 20 mm outwards still leaves it a white margin in the image: at
+    0.18 m that toe bracket touched the tag in the image and the detector
+    lost it (a walk stopped there on "world tag not seen").
     """
     return WorldLayout(
-        world_tag_position=(0.24, 0.18, 0.0),
+        world_tag_position=(0.24, 0.22, 0.0),
         world_tag_yaw=0.0,
         camera_eye=(0.74, 0.06, 0.52),
         camera_target=(0.26, 0.07, 0.0),
