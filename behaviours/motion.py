@@ -28,6 +28,7 @@ from behaviours.blackboard import (
     read_optional,
 )
 from behaviours.collaborators import require
+from behaviours.coupling import Coupling, expand_coupled
 from behaviours.safety import clamp_to_limits
 from drivers.base import (
     DEFAULT_MAX_SPEED_RAD_S,
@@ -119,6 +120,7 @@ def start_posture_command(
     driver: Driver,
     targets: Mapping[str, float],
     *,
+    coupled: tuple[Coupling, ...] = (),
     max_speed_rad_s: float = DEFAULT_MAX_SPEED_RAD_S,
     timeout_s: float = DEFAULT_SETTLE_TIMEOUT_S,
 ) -> PostureCommand:
@@ -129,10 +131,16 @@ def start_posture_command(
     starts from) is always the last one sent.  Raises
     :class:`~drivers.base.JointLimitError` before anything moves, as
     PostureCommand does; ``blackboard`` is the leaf's client, which must have
-    write access to ``/proprio/commanded``.
+    write access to ``/proprio/commanded``.  ``coupled`` (the transition's
+    coupled joints, :mod:`behaviours.coupling`) adds a target for each
+    follower of a joint in ``targets``, from where it was last commanded.
     """
-    command = PostureCommand(driver, targets, max_speed_rad_s=max_speed_rad_s, timeout_s=timeout_s)
     commanded = dict(read_optional(blackboard, KEY_COMMANDED, {}))
+    if coupled:
+        current = dict(driver.read_joints())
+        current.update(commanded)
+        targets = expand_coupled(targets, coupled, current, driver.joint_limits())
+    command = PostureCommand(driver, targets, max_speed_rad_s=max_speed_rad_s, timeout_s=timeout_s)
     commanded.update(targets)
     blackboard.set(KEY_COMMANDED, commanded, overwrite=True)
     return command
@@ -170,6 +178,8 @@ class WaypointMove(py_trees.behaviour.Behaviour):
         self.blackboard = attach_client(self, write=(KEY_COMMANDED, KEY_ABORT, KEY_SEARCH))
         self.driver: Driver | None = None
         self._queue: list[dict[str, float]] = []
+        #: the clamped waypoints of the current move, in order
+        self.planned: list[dict[str, float]] = []
         self._command: PostureCommand | None = None
         self._error: tuple[str, str] | None = None
         self.clamped: tuple[str, ...] = ()
@@ -182,6 +192,10 @@ class WaypointMove(py_trees.behaviour.Behaviour):
 
     def arrived(self) -> None:
         """Called after the last waypoint settled."""
+
+    def coupled(self) -> tuple[Coupling, ...]:
+        """Joints that follow the waypoints' joints (:mod:`behaviours.coupling`); none here."""
+        return ()
 
     # --- lifecycle -------------------------------------------------------
     def setup(self, **kwargs: object) -> None:
@@ -205,6 +219,7 @@ class WaypointMove(py_trees.behaviour.Behaviour):
             clamped.extend(c)
             self._queue.append(safe)
         self.clamped = tuple(dict.fromkeys(clamped))
+        self.planned = [dict(w) for w in self._queue]
         self._start_next()
 
     def update(self) -> Status:
@@ -250,6 +265,7 @@ class WaypointMove(py_trees.behaviour.Behaviour):
                 self.blackboard,
                 self._driver(),
                 targets,
+                coupled=self.coupled(),
                 max_speed_rad_s=self.max_speed_rad_s,
                 timeout_s=self.timeout_s,
             )

@@ -156,6 +156,7 @@ class Perturb(py_trees.behaviour.Behaviour):
                 self.blackboard,
                 self.driver,
                 targets,
+                coupled=state.spec.coupled,
                 max_speed_rad_s=self.max_speed_rad_s,
                 timeout_s=self.timeout_s,
             )
@@ -284,6 +285,7 @@ class PerturbAll(py_trees.behaviour.Behaviour):
                 self.blackboard,
                 self.driver,
                 targets,
+                coupled=state.spec.coupled,
                 max_speed_rad_s=self.max_speed_rad_s,
                 timeout_s=self.timeout_s,
             )

@@ -710,12 +710,14 @@ class Update(py_trees.behaviour.Behaviour):
 
     def _begin(self, targets: dict[str, float]) -> None:
         assert self.driver is not None
+        state: SearchState = self.blackboard.get(KEY_SEARCH)
         self._target = targets
         try:
             self._command = start_posture_command(
                 self.blackboard,
                 self.driver,
                 targets,
+                coupled=state.spec.coupled,
                 max_speed_rad_s=self.max_speed_rad_s,
                 timeout_s=self.timeout_s,
             )

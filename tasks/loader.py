@@ -47,7 +47,7 @@ from pydantic import BaseModel, ValidationError
 from sensing.rig import SIDES, RigLayout, Side
 from tasks.errors import MISSING, TaskError, format_path
 from tasks.expressions import ExpressionError, parse_expression
-from tasks.mirroring import mirror_joint_name, mirror_objective
+from tasks.mirroring import mirror_joint_name, mirror_objective, mirror_posture
 from tasks.plan import (
     CalibrationSpec,
     ConvergenceSpec,
@@ -589,6 +589,29 @@ class _Resolver:
             seen.add(name)
         return tuple(joints)
 
+    def _coupled(self, raw: Mapping[str, Any] | None, joints: tuple[str, ...],
+                 at: _At) -> tuple[tuple[str, str, float], ...]:
+        """``coupled:`` as ``(follower, leader, ratio)``: followers are known joints
+        that are not searched, leaders are searched joints."""
+        if not raw:
+            return ()
+        out = []
+        for follower, c in raw.items():
+            self._joint(follower, at.child(follower))
+            if follower in joints:
+                raise at.child(follower).error(
+                    f"{follower!r} is searched in this transition, so it cannot also follow "
+                    f"{c.joint!r}; leave it out of joints or out of coupled", follower)
+            if c.joint not in joints:
+                raise at.child(follower, "joint").error(
+                    f"{follower!r} must follow one of the searched joints {list(joints)}",
+                    c.joint)
+            if c.ratio == 0.0:
+                raise at.child(follower, "ratio").error(
+                    "a ratio of 0 holds the joint still: leave it out of coupled", c.ratio)
+            out.append((follower, c.joint, float(c.ratio)))
+        return tuple(out)
+
     def _check_objective(self, objective: Objective, at: _At, cop_at: _At,
                          cop_value: object) -> None:
         base = objective.base_side
@@ -644,7 +667,8 @@ class _Resolver:
 
     def _spec(self, *, name: str, joints: tuple[str, ...], objective: Objective,
               settings: dict[str, Any], start_from: str | None, mirror: bool,
-              advance: float, iterations: tuple[int, ...], first_name: str) -> TransitionSpec:
+              advance: float, iterations: tuple[int, ...], first_name: str,
+              coupled: tuple[tuple[str, str, float], ...] = ()) -> TransitionSpec:
         if not all(k == 1 for k in iterations):
             start_from, mirror = first_name, False  # replay the first occurrence
         return TransitionSpec(
@@ -654,7 +678,7 @@ class _Resolver:
             optimizer=OptimizerSpec(**settings["optimizer"]),
             convergence=ConvergenceSpec(**settings["convergence"]),
             start_from=start_from, mirror=mirror, warm_start=settings["warm_start"],
-            step_index=self.counter.take(), planned_advance_m=advance,
+            step_index=self.counter.take(), planned_advance_m=advance, coupled=coupled,
         )
 
     # -- items
@@ -695,6 +719,7 @@ class _Resolver:
             start_from=t.start_from, mirror=False,
             advance=self._eval(t.advance_m, at.child("advance_m")),
             iterations=iterations, first_name=t.name,
+            coupled=self._coupled(t.coupled, joints, at.child("coupled")),
         )
         return _Resolved(spec, settings, at)
 
@@ -718,10 +743,22 @@ class _Resolver:
         objective = self._objective(flipped.base_side, flipped.cop_target_m,
                                     flipped.feet_targets, settings, flipped.load_targets, torso)
         self._check_objective(objective, at, at.child("of"), m.of)
+        coupled = []
+        for follower, leader, ratio in original.spec.coupled:
+            mirrored = mirror_joint_name(follower, self.rule)
+            if mirrored not in self.joints:
+                raise at.child("of").error(
+                    f"the mirror of coupled joint {follower!r} is {mirrored!r}, which the robot "
+                    f"does not have{_hint(mirrored, self.joint_list, 'joints')}", m.of)
+            # a reflection negates roll/yaw joints: the ratio keeps its sign when both
+            # joints (or neither) are negated
+            flip = mirror_posture({follower: 1.0, leader: 1.0}, self.rule)
+            sign = flip[mirrored] * flip[mirror_joint_name(leader, self.rule)]
+            coupled.append((mirrored, mirror_joint_name(leader, self.rule), ratio * sign))
         spec = self._spec(
             name=name, joints=tuple(joints), objective=objective, settings=settings,
             start_from=m.of, mirror=True, advance=original.spec.planned_advance_m,
-            iterations=iterations, first_name=m.name,
+            iterations=iterations, first_name=m.name, coupled=tuple(coupled),
         )
         return _Resolved(spec, settings, at)
 

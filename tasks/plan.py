@@ -196,7 +196,8 @@ class TransitionSpec:
     ``mirror`` is True.  The search then refines from there (a warm start).
     ``warm_start`` says how it gets there: replaying the stored base points
     ("trajectory"), moving to the final posture ("final"), or not moving at
-    all and refining with the stored model ("model").
+    all and refining with the stored model ("model").  ``coupled`` joints
+    are moved with the searched joints they follow, never searched.
     """
 
     name: str
@@ -211,6 +212,9 @@ class TransitionSpec:
     warm_start: Literal["trajectory", "final", "model"] = "trajectory"
     step_index: int = 0
     planned_advance_m: float = 0.0
+    #: ``(follower, leader, ratio)``: joints that follow a searched joint
+    #: (:mod:`behaviours.coupling`); followers are not in ``joints``.
+    coupled: tuple[tuple[str, str, float], ...] = ()
 
 
 @dataclass(frozen=True)

@@ -44,6 +44,7 @@ __all__ = [
     "MEASURABLE_QUANTITIES",
     "CalibrationItem",
     "ConvergenceSettings",
+    "Coupling",
     "ExprValue",
     "FeetTargets",
     "HardwareChangeItem",
@@ -546,6 +547,21 @@ class TransitionItem(Settings):
         description="name of an earlier transition whose final posture is replayed "
         "first (a warm start)",
     )
+    coupled: dict[str, Coupling] | None = Field(
+        default=None,
+        description="joints that are not searched but follow a searched one, e.g. "
+        "{LAnkleRoll: {joint: LHipRoll, ratio: -1}}: with both feet down a closed chain "
+        "moves without strain only along such directions (the lateral sway); a mirror "
+        "mirrors them",
+    )
+
+
+class Coupling(_Strict):
+    """A joint that follows a searched joint: it moves by ``ratio`` times the
+    searched joint's change (see :mod:`behaviours.coupling`)."""
+
+    joint: str = Field(description="the searched joint it follows (one of the transition's joints)")
+    ratio: Finite = Field(description="its change per radian of that joint's change, e.g. -1")
 
 
 class MirrorItem(Settings):

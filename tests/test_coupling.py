@@ -1,0 +1,144 @@
+"""Coupled joints: followers move with their searched joint, in every leaf and in the loader."""
+
+from __future__ import annotations
+
+import dataclasses
+import textwrap
+from pathlib import Path
+
+import pytest
+from fakes import FakeDriver, reset_blackboard, roll_spec, start_search, tick_statuses
+from py_trees.common import Status
+
+from behaviours.coupling import expand_coupled
+from behaviours.perturb import Perturb
+from drivers.base import JointLimit
+from sensing.rig import default_rig
+from tasks import TaskError, load_task, resolve
+
+#: The NAO's lateral sway, searched with LHipRoll alone.
+SWAY = (("LAnkleRoll", "LHipRoll", -1.0), ("RHipRoll", "LHipRoll", 1.0),
+        ("RAnkleRoll", "LHipRoll", -1.0))
+
+
+@pytest.fixture(autouse=True)
+def _clean_blackboard():
+    reset_blackboard()
+    yield
+    reset_blackboard()
+
+
+def limits(**ranges: tuple[float, float]) -> dict[str, JointLimit]:
+    return {n: JointLimit(n, lo, hi, 5.0) for n, (lo, hi) in ranges.items()}
+
+
+# ------------------------------------------------------------------ expand_coupled
+
+def test_followers_move_by_ratio_times_the_leaders_change() -> None:
+    current = {"LHipRoll": 0.1, "LAnkleRoll": -0.05, "RHipRoll": 0.2, "RAnkleRoll": 0.0}
+    out = expand_coupled({"LHipRoll": 0.13}, SWAY, current, {})
+    assert out == pytest.approx(
+        {"LHipRoll": 0.13, "LAnkleRoll": -0.08, "RHipRoll": 0.23, "RAnkleRoll": -0.03})
+
+
+def test_a_follower_is_clipped_at_its_limit() -> None:
+    out = expand_coupled({"LHipRoll": 0.3}, (("LAnkleRoll", "LHipRoll", -1.0),),
+                         {"LHipRoll": 0.0, "LAnkleRoll": -0.2},
+                         limits(LAnkleRoll=(-0.39, 0.77)))
+    assert out["LAnkleRoll"] == pytest.approx(-0.39)
+
+
+def test_without_its_leader_a_follower_is_not_commanded() -> None:
+    out = expand_coupled({"LKneePitch": 0.5}, SWAY, {"LKneePitch": 0.4}, {})
+    assert out == {"LKneePitch": 0.5}
+
+
+def test_a_commanded_follower_is_refused() -> None:
+    with pytest.raises(ValueError, match="LAnkleRoll is both commanded and coupled"):
+        expand_coupled({"LHipRoll": 0.1, "LAnkleRoll": 0.0}, SWAY,
+                       {"LHipRoll": 0.0, "LAnkleRoll": 0.0}, {})
+
+
+# ------------------------------------------------------------------ in a leaf
+
+def test_a_probe_moves_the_followers_and_the_invariant_holds() -> None:
+    d = FakeDriver(polls_per_move=0, initial={"LHipRoll": 0.05, "LAnkleRoll": -0.05})
+    spec = dataclasses.replace(roll_spec(joints=("LHipRoll",), perturbation_rad=0.02),
+                               coupled=SWAY)
+    start_search(d, spec)
+    leaf = Perturb("LHipRoll", +1)
+    leaf.setup(driver=d)
+    assert tick_statuses(leaf, 5) == [Status.SUCCESS]
+    assert d.commands[-1] == pytest.approx(
+        {"LHipRoll": 0.07, "LAnkleRoll": -0.07, "RHipRoll": 0.02, "RAnkleRoll": -0.02})
+    # back to the base point: every follower returns with its leader
+    back = Perturb("LHipRoll", -1)
+    back.setup(driver=d)
+    tick_statuses(back, 5)
+    assert d.commands[-1] == pytest.approx(
+        {"LHipRoll": 0.03, "LAnkleRoll": -0.03, "RHipRoll": -0.02, "RAnkleRoll": 0.02})
+    for cmd in d.commands:
+        assert cmd["LAnkleRoll"] + cmd["LHipRoll"] == pytest.approx(0.0)
+
+
+# ------------------------------------------------------------------ task files
+
+NAO_JOINTS = ("LHipRoll", "LHipPitch", "LKneePitch", "LAnklePitch", "LAnkleRoll",
+              "RHipRoll", "RHipPitch", "RKneePitch", "RAnklePitch", "RAnkleRoll")
+
+TASK = """\
+    name: sway
+    parameters: {{W: 0.112}}
+    sequence:
+      - transition:
+          name: shift
+          base: right
+          joints: {joints}
+          coupled: {coupled}
+          cop: [0, 0.015]
+          feet: {{left: [0, W, 0], right: [0, 0, 0]}}
+      - mirror: {{of: shift, name: shift_back}}
+    """
+
+
+def plan_for(tmp_path: Path, joints: str, coupled: str):
+    path = tmp_path / "sway.yaml"
+    path.write_text(textwrap.dedent(TASK.format(joints=joints, coupled=coupled)))
+    return resolve(load_task(path), joint_names=NAO_JOINTS, rig=default_rig())
+
+
+def test_coupled_joints_resolve_and_mirror(tmp_path: Path) -> None:
+    plan = plan_for(tmp_path, "[LHipRoll, LKneePitch]",
+                    "{LAnkleRoll: {joint: LHipRoll, ratio: -1}, "
+                    "LAnklePitch: {joint: LKneePitch, ratio: -0.5}, "
+                    "RAnklePitch: {joint: LHipRoll, ratio: 0.25}}")
+    shift, back = plan.transitions
+    assert shift.coupled == (("LAnkleRoll", "LHipRoll", -1.0),
+                             ("LAnklePitch", "LKneePitch", -0.5),
+                             ("RAnklePitch", "LHipRoll", 0.25))
+    # both rolls negate (ratio kept), pitch-pitch keeps, pitch following a roll flips
+    assert back.joints == ("RHipRoll", "RKneePitch")
+    assert back.coupled == (("RAnkleRoll", "RHipRoll", -1.0),
+                            ("RAnklePitch", "RKneePitch", -0.5),
+                            ("LAnklePitch", "RHipRoll", -0.25))
+
+
+@pytest.mark.parametrize(("coupled", "path", "problem"), [
+    ("{LHipRoll: {joint: LKneePitch, ratio: 1}}", "coupled.LHipRoll", "is searched"),
+    ("{LAnkleRoll: {joint: RHipRoll, ratio: 1}}", "coupled.LAnkleRoll.joint",
+     "must follow one of the searched joints"),
+    ("{LAnkleRol: {joint: LHipRoll, ratio: 1}}", "coupled.LAnkleRol", "unknown joint"),
+    ("{LAnkleRoll: {joint: LHipRoll, ratio: 0}}", "coupled.LAnkleRoll.ratio", "ratio of 0"),
+])
+def test_bad_couplings_name_the_path(tmp_path: Path, coupled: str, path: str,
+                                     problem: str) -> None:
+    with pytest.raises(TaskError) as err:
+        plan_for(tmp_path, "[LHipRoll]", coupled)
+    text = str(err.value)
+    assert "sway.yaml" in text and f"sequence[0].transition.{path}" in text
+    assert problem in text
+
+
+def test_a_coupling_without_a_ratio_is_a_schema_error(tmp_path: Path) -> None:
+    with pytest.raises(TaskError, match=r"coupled\.LAnkleRoll\.ratio"):
+        plan_for(tmp_path, "[LHipRoll]", "{LAnkleRoll: {joint: LHipRoll}}")
