@@ -163,6 +163,10 @@ class SearchState:
       the step came from an old model, or a foot changed contact), and the
       improvement rule judges the update that follows.
     - ``t_start``: driver time when SetObjective ran.
+    - ``replayed``: the postures a warm-start replay drove before the search
+      began (searched joints; the first is where the replay started).  The
+      stored trajectory begins with them, so a later replay of this
+      transition repeats the whole motion, not only its refinement.
     """
 
     spec: TransitionSpec
@@ -185,6 +189,7 @@ class SearchState:
     converged: bool = False
     reason: str | None = None
     recheck: bool = False
+    replayed: list[dict[str, float]] = field(default_factory=list)
 
     @property
     def name(self) -> str:

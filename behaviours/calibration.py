@@ -17,7 +17,8 @@ Postures.  ``RecordReference`` walks the *base points* of the solved
 transitions named by its ``source`` (comma- or space-separated; empty: every
 transition stored so far, in the order they were solved): base point k of
 transition T is ``T``'s stored full posture with its searched joints set to
-``T.trajectory[k]`` (the other joints do not move during a transition).
+``T.trajectory[k]`` (the other joints do not move during a transition; a
+warm-started T's trajectory begins with the path its replay drove).
 Every base point is one sample, so a few transitions of ~10 updates give
 the ~60 samples a fit wants.  ``Replay`` walks exactly the postures the
 reference recorded, in the same order and starting from where the reference

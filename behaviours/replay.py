@@ -20,6 +20,7 @@ from typing import Any, Literal
 
 from behaviours.blackboard import KEY_COMMANDED, KEY_SEARCH, SearchState, read_optional
 from behaviours.collaborators import require
+from behaviours.coupling import Coupling
 from behaviours.mirror import mirror_posture
 from behaviours.motion import WaypointMove
 from behaviours.store import StoredSolutionMissingError, TrajectoryStore
@@ -42,7 +43,9 @@ class ReplayStored(WaypointMove):
       clips them to the limits, starts the first move.
     - ``update()``: RUNNING while moving, SUCCESS at the end, FAILURE on a
       fall; on arrival the current transition's base point (``base_q`` in
-      ``/proprio/search``) becomes the replayed posture.
+      ``/proprio/search``) becomes the replayed posture, and the path driven
+      (where it started, then each waypoint) is kept in its ``replayed``, so
+      the transition's stored trajectory repeats the whole motion.
     - ``terminate(INVALID)``: cancels a move in progress.
     """
 
@@ -67,6 +70,7 @@ class ReplayStored(WaypointMove):
         self.source, self.mirror, self.path, self.relative = source, mirror, path, relative
         self.rule = rule if rule is not None else MirrorRule()
         self.store: TrajectoryStore | None = None
+        self._path_start: dict[str, float] = {}
 
     def setup(self, **kwargs: Any) -> None:
         super().setup(**kwargs)
@@ -83,12 +87,14 @@ class ReplayStored(WaypointMove):
             points.append(dict(sol.final))
         if self.mirror:
             points = [mirror_posture(p, self.rule) for p in points]
+        self._path_start = self._current(points[0])
         if not self.relative or not sol.trajectory:
             return points  # absolute (nothing to be relative to without a stored q_0)
         start = dict(sol.trajectory[0])
         if self.mirror:
             start = mirror_posture(start, self.rule)
         now = self._current(start)
+        self._path_start = dict(now)
         return [{j: now[j] + q - start[j] if j in start else q for j, q in p.items()}
                 for p in points]
 
@@ -107,6 +113,11 @@ class ReplayStored(WaypointMove):
                 now[j] = float(measured[j])
         return now
 
+    def coupled(self) -> tuple[Coupling, ...]:
+        """The current transition's coupled joints follow the replayed ones."""
+        state: SearchState | None = read_optional(self.blackboard, KEY_SEARCH, None)
+        return () if state is None else state.spec.coupled
+
     def arrived(self) -> None:
         state: SearchState | None = read_optional(self.blackboard, KEY_SEARCH, None)
         if state is None:
@@ -115,6 +126,9 @@ class ReplayStored(WaypointMove):
         for j in state.spec.joints:
             if j in commanded:
                 state.base_q[j] = float(commanded[j])
+        joints = set(state.spec.joints)
+        state.replayed = [{j: float(q) for j, q in p.items() if j in joints}
+                          for p in [self._path_start, *self.planned]]
         self.blackboard.set(KEY_SEARCH, state, overwrite=True)
 
 

@@ -104,7 +104,9 @@ class StoreSolution(py_trees.behaviour.Behaviour):
             joints=tuple(state.spec.joints),
             final=dict(state.base_q),
             posture=posture,
-            trajectory=tuple(dict(p) for p in state.base_points),
+            # a warm start's replayed path first: replaying this solution later
+            # repeats the whole motion (see SearchState.replayed)
+            trajectory=tuple(dict(p) for p in [*state.replayed, *state.base_points]),
             result=result,
         )
         try:

@@ -148,6 +148,60 @@ def test_replay_final_only_and_unmirrored():
     assert d.commands == [{"LHipRoll": -0.2, "RHipRoll": -0.25, "RKneePitch": 2.115}]
 
 
+def test_a_warm_started_solution_stores_its_replayed_path_first():
+    """A repetition of a mirrored step replays the mirror's stored trajectory.
+    If that held only the mirror's refinement, the repetition would replay
+    almost nothing and search the whole step again (in the simulated walk:
+    left_forward@2 began at the cost of a foot 60 mm off)."""
+    d = FakeDriver(polls_per_move=0)
+    store = stored()
+    start_search(d, roll_spec(name="e->f", joints=("RHipRoll", "LHipRoll", "LKneePitch")))
+    py_trees.blackboard.Blackboard.set(
+        "/proprio/commanded", {"RHipRoll": 0.05, "LHipRoll": -0.03, "LKneePitch": 1.0}
+    )
+    replay = MirrorStoredTrajectory("a->b")
+    replay.setup(driver=d, store=store)
+    assert tick_statuses(replay, 10)[-1] == S
+    path = bb("search").replayed
+    assert path[0] == pytest.approx({"RHipRoll": 0.05, "LHipRoll": -0.03, "LKneePitch": 1.0})
+    assert path[-1] == pytest.approx({"RHipRoll": 0.25, "LHipRoll": 0.22, "LKneePitch": 1.115})
+    assert len(path) == 4  # the start, then the three stored base points
+    leaf = StoreSolution("e->f")
+    leaf.setup(driver=d, store=store)
+    assert tick_statuses(leaf, 2) == [S]
+    trajectory = store.get("e->f").trajectory
+    assert trajectory[: len(path)] == tuple(path)
+    # replaying e->f later repeats the whole change, from wherever the robot is
+    py_trees.blackboard.Blackboard.set(
+        "/proprio/commanded", {"RHipRoll": 0.0, "LHipRoll": 0.0, "LKneePitch": 1.0}
+    )
+    start_search(d, roll_spec(name="e->f@2", joints=("RHipRoll", "LHipRoll", "LKneePitch")))
+    py_trees.blackboard.Blackboard.set(
+        "/proprio/commanded", {"RHipRoll": 0.0, "LHipRoll": 0.0, "LKneePitch": 1.0}
+    )
+    again = ReplayStored("e->f")
+    again.setup(driver=d, store=store)
+    assert tick_statuses(again, 20)[-1] == S
+    assert d.commands[-1] == pytest.approx(
+        {"RHipRoll": 0.2, "LHipRoll": 0.25, "LKneePitch": 1.115}, abs=1e-9)
+
+
+def test_a_replay_moves_the_coupled_joints_with_the_replayed_ones():
+    import dataclasses
+
+    d = FakeDriver(polls_per_move=0)
+    spec = dataclasses.replace(roll_spec(name="x", joints=("LHipRoll", "RHipRoll", "RKneePitch")),
+                               coupled=(("LAnkleRoll", "LHipRoll", -1.0),))
+    start_search(d, spec)
+    py_trees.blackboard.Blackboard.set(
+        "/proprio/commanded", {"LHipRoll": 0.0, "RHipRoll": 0.0, "RKneePitch": 2.0,
+                               "LAnkleRoll": 0.1})
+    leaf = ReplayStored("a->b")
+    leaf.setup(driver=d, store=stored())
+    assert tick_statuses(leaf, 10)[-1] == S
+    assert [c["LAnkleRoll"] for c in d.commands] == pytest.approx([0.1, 0.2, 0.3])
+
+
 def test_replay_of_an_unknown_transition_fails():
     d = FakeDriver()
     start_search(d, roll_spec())
