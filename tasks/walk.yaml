@@ -6,18 +6,26 @@
 # footsteps: a first half step of the left foot, two full cycles (right, then
 # left: each foot moves from s behind to s ahead of the other), and a closing
 # half step of the right foot that ends with the feet together.  Each step is
-# Table I's a -> b -> d -> e with b split in two: the roll joints shift the
-# weight until the free shoe carries 10 % (friction still holds it), then all
+# Table I's a -> b -> d -> e with b split in two: the lateral sway (the four
+# roll joints coupled, one searched: `coupled`) moves the CoP onto the support
+# shoe until the free shoe carries 30 % (friction still holds it), then all
 # ten leg joints take the rest off where the foot stands (`*_unload`), and
-# only then does the slide move it.  The foot never leaves the floor.
+# only then does the slide move it.  The foot never leaves the floor.  The
+# step ends with the sway and the free leg's knee (its hip and ankle pitch
+# coupled) loading that foot again.
+#
+# Why coupled joints: with both feet down the legs form a closed chain, and a
+# probe or step of one roll joint alone strains it until the lighter shoe
+# slips (searching the four rolls freely, the weight shifts ended 6-16 mm
+# off).  Along the sway the chain moves without strain.
 #
 # Targets are in the floating base: the frame of the support foot (the foot
 # on the CoP's side), roll and pitch removed; x forward, y left, z up, metres.
 # Each transition says which foot is the base.  The right leg's cycle is
-# searched once and the left leg's is its `mirror`; later repetitions start
-# from the first one.  Unloads and slides replay the stored trajectory first;
-# the roll-only weight shifts refine from where the robot is with the stored
-# model (`warm_start: model`).
+# searched once and the left leg's is its `mirror` (couplings mirrored too);
+# later repetitions start from the first one.  Unloads and slides replay the
+# stored trajectory first; the weight shifts and centre steps refine from
+# where the robot is with the stored model (`warm_start: model`).
 #
 # `advance_m` is the planned forward advance of the midpoint between the
 # shoes: s/2 for a half step, s for a full step (planned distance 5 s).
@@ -106,12 +114,20 @@ sequence:
   - transition:               # a -> b: CoP onto the right shoe
       name: a_b
       base: right
-      joints: roll
+      # The lateral sway: LHipRoll is searched, the other three roll joints
+      # follow it (hip +1, ankle -1 on both legs), so the legs stay parallel,
+      # the shoes flat, and the closed chain moves without strain.
+      joints: [LHipRoll]
+      coupled: &sway
+        LAnkleRoll: {joint: LHipRoll, ratio: -1}
+        RHipRoll: {joint: LHipRoll, ratio: 1}
+        RAnkleRoll: {joint: LHipRoll, ratio: -1}
       cop: [0, d]
       feet: {left: [0, W, 0], right: [0, 0, 0]}
-      # nearly all the weight on the right shoe: 10% left keeps the left shoe
-      # held by friction until it is unloaded where it stands
-      load: {left: 0.1}
+      # With the shoes flat, the left one still carries ~30 % when the CoP
+      # reaches d inside the right shoe: the sway alone takes it no lower, and
+      # friction still holds it.  The unload that follows takes the rest.
+      load: {left: 0.3}
   - transition:               # b: unload the left foot where it stands
       name: b_unload
       base: right
@@ -136,7 +152,15 @@ sequence:
   - transition:               # d -> e: CoP to the middle of the feet
       name: d_e
       base: right
-      joints: roll
+      # The sway, and the left knee with its hip and ankle pitch following at
+      # -1/2 each (the leg lengthens or shortens, the shoe stays parallel to
+      # the torso): the left leg, shortened by the unload and the slide, must
+      # lengthen again to take its share.
+      joints: [LHipRoll, LKneePitch]
+      coupled:
+        <<: *sway
+        LHipPitch: {joint: LKneePitch, ratio: -0.5}
+        LAnklePitch: {joint: LKneePitch, ratio: -0.5}
       cop: [s/2, w]
       feet: {left: [s, W, 0], right: [0, 0, 0]}
       load: {left: 0.5}       # loaded again, so it holds while the CoP moves
@@ -149,12 +173,13 @@ sequence:
         - transition:
             name: onto_left          # CoP onto the left shoe
             base: left
-            joints: roll
+            joints: [LHipRoll]
+            coupled: *sway
             # Table I, e->f: C_d = -[s', 0]. The CoP is s/2 behind the left shoe's
             # centre (between the feet) and roll joints cannot move it forward.
             cop: [-s/2, -d]
             feet: {right: [-s, -W, 0], left: [0, 0, 0]}
-            load: {right: 0.1}
+            load: {right: 0.3}
             # Its mirror and repetition refine from where the robot is with
             # this transition's model instead of replaying its roll changes:
             # replayed from another stance they overshot (a foot lifted 15 mm,
@@ -180,7 +205,11 @@ sequence:
         - transition:
             name: centre_after_right # CoP to the middle of the feet
             base: left
-            joints: roll
+            joints: [LHipRoll, RKneePitch]
+            coupled: &sway_right_knee
+              <<: *sway
+              RHipPitch: {joint: RKneePitch, ratio: -0.5}
+              RAnklePitch: {joint: RKneePitch, ratio: -0.5}
             cop: [s/2, -w]
             feet: {right: [s, -W, 0], left: [0, 0, 0]}
             load: {right: 0.5}
@@ -195,10 +224,11 @@ sequence:
   - transition:
       name: close_onto_left
       base: left
-      joints: roll
+      joints: [LHipRoll]
+      coupled: *sway
       cop: [-s/2, -d]
       feet: {right: [-s, -W, 0], left: [0, 0, 0]}
-      load: {right: 0.1}
+      load: {right: 0.3}
       start_from: onto_left      # same targets: refine with that model
       warm_start: model
   - transition:
@@ -222,7 +252,8 @@ sequence:
   - transition:
       name: close_centre         # CoP back between the feet: standing again
       base: left
-      joints: roll
+      joints: [LHipRoll, RKneePitch]
+      coupled: *sway_right_knee
       cop: [0, -w]
       feet: {right: [0, -W, 0], left: [0, 0, 0]}
       load: {right: 0.5}

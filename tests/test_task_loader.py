@@ -440,9 +440,16 @@ def test_walk_makes_at_least_four_steps_and_ends_with_feet_together(rig: RigLayo
     plan = validate_file("walk", joint_names=NAO_JOINTS, rig=rig)
     t = plan.transitions
     s, w = plan.parameters["s"], plan.parameters["w"]
-    assert [x.name for x in t[:3]] == ["a_b", "b_d", "d_e"]
-    assert t[1].objective.feet_targets["left"][:3] == pytest.approx((s, 2 * w, 0))
-    assert t[2].objective.cop_target_m == pytest.approx((s / 2, w))
+    assert [x.name for x in t[:4]] == ["a_b", "b_unload", "b_d", "d_e"]
+    assert t[1].objective.load_targets == {"left": 0.0}  # unloaded where it stands
+    assert t[1].objective.feet_targets["left"][:3] == pytest.approx((0, 2 * w, 0))
+    assert t[2].objective.feet_targets["left"][:3] == pytest.approx((s, 2 * w, 0))
+    assert t[3].objective.cop_target_m == pytest.approx((s / 2, w))
+    # the weight shifts sway: one roll joint searched, the other three follow
+    assert t[0].joints == ("LHipRoll",)
+    assert {f for f, _, _ in t[0].coupled} == {"LAnkleRoll", "RHipRoll", "RAnkleRoll"}
+    onto_right = next(x for x in t if x.name == "onto_right")
+    assert onto_right.joints == ("RHipRoll",) and onto_right.mirror
     footsteps = [x for x in t if x.planned_advance_m > 0]
     assert len(footsteps) >= 4
     assert plan.planned_distance_m == pytest.approx(sum(x.planned_advance_m for x in t))
