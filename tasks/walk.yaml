@@ -23,9 +23,9 @@
 # on the CoP's side), roll and pitch removed; x forward, y left, z up, metres.
 # Each transition says which foot is the base.  The right leg's cycle is
 # searched once and the left leg's is its `mirror` (couplings mirrored too);
-# later repetitions start from the first one.  Unloads and slides replay the
-# stored trajectory first; the weight shifts and centre steps refine from
-# where the robot is with the stored model (`warm_start: model`).
+# later repetitions start from the first one.  Each warm-started step
+# replays the stored trajectory (relative to where the robot is), then
+# refines: along the sway a replayed weight shift lands within a few mm.
 #
 # `advance_m` is the planned forward advance of the midpoint between the
 # shoes: s/2 for a half step, s for a full step (planned distance 5 s).
@@ -180,11 +180,6 @@ sequence:
             cop: [-s/2, -d]
             feet: {right: [-s, -W, 0], left: [0, 0, 0]}
             load: {right: 0.3}
-            # Its mirror and repetition refine from where the robot is with
-            # this transition's model instead of replaying its roll changes:
-            # replayed from another stance they overshot (a foot lifted 15 mm,
-            # 43 mm off in one run).
-            warm_start: model
         - transition:
             name: unload_right       # unload the right foot where it stands
             base: left
@@ -213,7 +208,6 @@ sequence:
             cop: [s/2, -w]
             feet: {right: [s, -W, 0], left: [0, 0, 0]}
             load: {right: 0.5}
-            warm_start: model
         # Left foot: the same cycle mirrored, in the right foot's base.
         - mirror: {of: onto_left, name: onto_right}
         - mirror: {of: unload_right, name: unload_left}
@@ -229,8 +223,7 @@ sequence:
       cop: [-s/2, -d]
       feet: {right: [-s, -W, 0], left: [0, 0, 0]}
       load: {right: 0.3}
-      start_from: onto_left      # same targets: refine with that model
-      warm_start: model
+      start_from: onto_left      # same targets: replay that solution first
   - transition:
       name: close_unload_right
       base: left
