@@ -10,7 +10,8 @@ share of the GRF it carries; measured by the shoes, no model), and, when it has 
 every term of the objective, so that ``f = 1/2 r.r`` (the CoP's x, y first
 when the objective has a CoP term, then x, y, z, alpha, beta, gamma of each
 targeted foot in ``SIDES`` order, then the load shares in ``SIDES`` order,
-then torso roll, pitch).  Angle errors are wrapped to [-pi, pi).
+then torso roll, pitch, then the posture joints in the objective's order).
+Angle errors are wrapped to [-pi, pi).
 
 Everything is in the floating base of ``objective.base_side``; the
 measurement must be expressed in the same base.
@@ -149,6 +150,18 @@ def evaluate(measurement: Measurement, objective: Objective) -> CostBreakdown:
             - np.asarray(objective.torso_target_rad, dtype=float)
         )
         parts.append(_sqrt_weights(objective.w_torso, "w_torso") * torso_error)
+    if objective.posture_targets:
+        joints = measurement.joints_rad
+        missing = [j for j in objective.posture_targets if joints is None or j not in joints]
+        if missing:
+            raise CostUndefinedError(
+                f"the objective has a posture term but the measurement has no reading of "
+                f"{', '.join(missing)}"
+            )
+        assert joints is not None
+        sqrt_wq = float(np.sqrt(max(objective.w_posture, 0.0)))
+        parts.append(np.array([sqrt_wq * (float(joints[j]) - q)
+                               for j, q in objective.posture_targets.items()]))
     r = np.concatenate(parts) if parts else np.zeros(0)
     return CostBreakdown(
         cost=float(0.5 * r @ r), residual=r, cop_error_m=cop_error, foot_errors=foot_errors,

@@ -107,6 +107,8 @@ def take_measurement(
         raise MeasureError("sensing", str(e)) from e
     imu = driver.read_imu()
     m = with_imu(m, imu)
+    if state.spec.objective.posture_targets and m.joints_rad is None:
+        m = replace(m, joints_rad=dict(driver.read_joints()))
     try:
         check_measurement(
             m,

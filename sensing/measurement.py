@@ -49,6 +49,8 @@ class Measurement:
     - ``cells_base``: (8, 2) cell positions in the floating base (used by the CoP).
     - ``torso_tilt_rad``: (roll, pitch) of the torso from the robot's inertial
       unit, or None when the measurement was taken without it.
+    - ``joints_rad``: the measured joint angles at the measurement, or None
+      when taken without them (the cost's posture term reads them).
     """
 
     t: float
@@ -66,3 +68,4 @@ class Measurement:
     cop_undefined_reason: str | None = None
     torso_tilt_rad: tuple[float, float] | None = None
     extra: dict[str, float] = field(default_factory=dict)
+    joints_rad: dict[str, float] | None = None

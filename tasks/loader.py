@@ -648,7 +648,8 @@ class _Resolver:
                    feet: dict[Side, tuple[float, float, float, float, float, float]],
                    settings: dict[str, Any],
                    load: dict[Side, float] | None = None,
-                   torso: tuple[float, float] | None = None) -> Objective:
+                   torso: tuple[float, float] | None = None,
+                   posture: dict[str, float] | None = None) -> Objective:
         return Objective(
             base_side=base, cop_target_m=cop, feet_targets=feet,
             w_c=tuple(settings["weights"]["cop"]),  # type: ignore[arg-type]
@@ -657,7 +658,17 @@ class _Resolver:
             w_load=float(settings["weights"].get("load", 0.0)),
             torso_target_rad=torso,
             w_torso=tuple(settings["weights"]["torso"]),  # type: ignore[arg-type]
+            posture_targets=dict(posture or {}),
+            w_posture=float(settings["weights"].get("posture", 0.0)),
         )
+
+    def _posture(self, settings: dict[str, Any], at: _At) -> dict[str, float]:
+        raw = settings.get("posture") or {}
+        out: dict[str, float] = {}
+        for joint, value in raw.items():
+            self._joint(joint, at.child("posture", joint))
+            out[joint] = self._eval(value, at.child("posture", joint))
+        return out
 
     def _torso(self, settings: dict[str, Any], at: _At) -> tuple[float, float] | None:
         raw = settings.get("torso")
@@ -709,7 +720,7 @@ class _Resolver:
                             "a load share is a fraction of the GRF, between 0 and 1", raw_share)
                     load[side] = share
         objective = self._objective(t.base, cop, feet, settings, load,
-                                    self._torso(settings, at))
+                                    self._torso(settings, at), self._posture(settings, at))
         self._check_objective(objective, at, at.child("cop"),
                               None if t.cop is None else list(t.cop))
         if t.start_from is not None:
@@ -740,8 +751,12 @@ class _Resolver:
         # a torso target the mirror item states itself is taken as written (not negated)
         torso = (self._torso(_overrides(m), at) if m.torso is not None
                  else flipped.torso_target_rad)
+        # a posture the mirror item states itself is taken as written (not mirrored)
+        posture = (self._posture(_overrides(m), at) if m.posture is not None
+                   else mirror_posture(original.spec.objective.posture_targets, self.rule))
         objective = self._objective(flipped.base_side, flipped.cop_target_m,
-                                    flipped.feet_targets, settings, flipped.load_targets, torso)
+                                    flipped.feet_targets, settings, flipped.load_targets, torso,
+                                    posture)
         self._check_objective(objective, at, at.child("of"), m.of)
         coupled = []
         for follower, leader, ratio in original.spec.coupled:

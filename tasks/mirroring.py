@@ -98,4 +98,7 @@ def mirror_objective(objective: Objective) -> Objective:
             _neg(objective.torso_target_rad[0]), objective.torso_target_rad[1]
         ),
         w_torso=objective.w_torso,
+        # joint names need the mirror rule: the loader mirrors posture targets
+        posture_targets=dict(objective.posture_targets),
+        w_posture=objective.w_posture,
     )

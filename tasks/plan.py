@@ -51,6 +51,12 @@ class Objective:
     ``w_torso`` (1/rad^2).  With both feet down the searched joints are
     redundant (six pitch joints move one foot in x), and nothing else in
     Eq. 1 sees the torso lean, which then drifts from step to step.
+
+    ``posture_targets`` (a third extension, empty by default) maps a joint to
+    an angle (rad) its measured reading should stay near, weighted by
+    ``w_posture`` (1/rad^2): the redundant leg joints of a double-support
+    slide otherwise straighten the legs a little at every step (the knees
+    went from 0.70 rad to ~0 over six steps in the simulated walk).
     """
 
     base_side: Side
@@ -62,6 +68,8 @@ class Objective:
     w_load: float = 0.0
     torso_target_rad: tuple[float, float] | None = None
     w_torso: tuple[float, float] = (0.0, 0.0)
+    posture_targets: dict[str, float] = field(default_factory=dict)
+    w_posture: float = 0.0
 
 
 @dataclass(frozen=True)

@@ -92,6 +92,7 @@ BUILTIN_SETTINGS: dict[str, Any] = {
         "foot": [1.0e4, 1.0e4, 1.0e4, 1.0e3, 1.0e3, 1.0e3],
         "load": 100.0,
         "torso": [1.0e3, 1.0e3],
+        "posture": 0.0,
     },
     "optimizer": {
         "kind": "gradient_descent",
@@ -275,6 +276,9 @@ class Weights(_Strict):
     torso: tuple[NonNegative, NonNegative] | None = Field(
         default=None, description="[w_roll, w_pitch] of the torso-tilt term, 1/rad^2"
     )
+    posture: NonNegative | None = Field(
+        default=None, description="weight of each joint of the posture term, 1/rad^2"
+    )
 
     cop: tuple[NonNegative, NonNegative] | None = Field(
         default=None, description="[w_x, w_y] of the CoP term, 1/m^2"
@@ -452,6 +456,12 @@ class Settings(_Strict):
         description="torso [roll, pitch] target, rad, as the robot's inertial unit reports it "
         "(e.g. the standing tilt, {measure: torso_pitch}): keeps redundant joints from "
         "leaning the robot over; weighted by weights.torso; a mirror negates the roll",
+    )
+    posture: dict[str, ExprValue] | None = Field(
+        default=None,
+        description="joint -> angle (rad) its measured reading should stay near, weighted by "
+        "weights.posture: e.g. {LKneePitch: 0.7, RKneePitch: 0.7} keeps redundant leg joints "
+        "from straightening the legs step by step; a mirror mirrors it",
     )
     warm_start: Literal["trajectory", "final", "model"] | None = Field(
         default=None,

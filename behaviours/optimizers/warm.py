@@ -86,12 +86,17 @@ def residual_layout(objective: Objective) -> list[tuple[str, int, float]]:
             out.append((f"load:{side}", 0, w_load))
     if getattr(objective, "torso_target_rad", None) is not None:
         out += [("torso", c, float(np.sqrt(objective.w_torso[c]))) for c in range(2)]
+    w_posture = float(np.sqrt(max(float(getattr(objective, "w_posture", 0.0)), 0.0)))
+    for joint in getattr(objective, "posture_targets", {}) or {}:
+        out.append((f"posture:{joint}", 0, w_posture))
     return out
 
 
-def _mirror_term(term: str) -> str:
+def _mirror_term(term: str, rule: MirrorRule) -> str:
     if term in ("cop", "torso"):
         return term
+    if term.startswith("posture:"):
+        return "posture:" + mirror_joint_name(term[len("posture:"):], rule)
     if term.startswith("load:"):
         return "load:" + mirror_side(term[len("load:"):])  # type: ignore[arg-type]
     return mirror_side(term)  # type: ignore[arg-type]
@@ -129,7 +134,7 @@ def transfer_jacobian(
         )
         col_map.append((src_cols[name], -1.0 if mirror and suffix in rule.negate else 1.0))
     for a, (term, c, w_dst) in enumerate(dst_layout):
-        src_term = _mirror_term(term) if mirror else term
+        src_term = _mirror_term(term, rule) if mirror else term
         if (src_term, c) not in src_rows:
             return None
         b, w_src = src_rows[(src_term, c)]
@@ -143,6 +148,13 @@ def transfer_jacobian(
             negated = ()  # a share is a share on either side
         elif term == "torso":
             negated = _MIRROR_NEGATED_TORSO
+        elif term.startswith("posture:"):
+            # a mirrored roll/yaw joint reads the negated angle
+            joint = term[len("posture:"):]
+            suffix = joint[len(rule.left_prefix):] if joint.startswith(rule.left_prefix) else (
+                joint[len(rule.right_prefix):] if joint.startswith(rule.right_prefix) else joint
+            )
+            negated = (0,) if suffix in rule.negate else ()
         else:
             negated = _MIRROR_NEGATED_POSE
         s_a = -1.0 if mirror and c in negated else 1.0
