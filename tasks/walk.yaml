@@ -148,7 +148,13 @@ sequence:
       feet: {left: [s, W, 0], right: [0, 0, 0]}
       load: {left: 0.0}       # the unloaded shoe slides freely
       advance_m: s/2
-      weights: {torso: [1.0e3, 100.0]}
+      # Keep the support knee near its StandInit bend (0.70 rad): ten joints
+      # for a few goals leave the leg height free, and without this term the
+      # slides straightened both legs a little at every step (seed 1: knees
+      # at ~0 after six steps), until a straight leg could no longer lengthen
+      # to take its share in the centre steps.  0.1 rad off costs 0.05.
+      weights: {torso: [1.0e3, 100.0], posture: 10.0}
+      posture: {RKneePitch: 0.7}
   - transition:               # d -> e: CoP to the middle of the feet
       name: d_e
       base: right
@@ -196,7 +202,8 @@ sequence:
             feet: {right: [s, -W, 0], left: [0, 0, 0]}
             load: {right: 0.0}
             advance_m: s
-            weights: {torso: [1.0e3, 100.0]}
+            weights: {torso: [1.0e3, 100.0], posture: 10.0}
+            posture: {LKneePitch: 0.7}   # the support knee, as in b_d
         - transition:
             name: centre_after_right # CoP to the middle of the feet
             base: left
@@ -241,7 +248,8 @@ sequence:
       feet: {right: [0, -W, 0], left: [0, 0, 0]}
       load: {right: 0.0}
       advance_m: s/2
-      weights: {torso: [1.0e3, 100.0]}
+      weights: {torso: [1.0e3, 100.0], posture: 10.0}
+      posture: {LKneePitch: 0.7}
   - transition:
       name: close_centre         # CoP back between the feet: standing again
       base: left
