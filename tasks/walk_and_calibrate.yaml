@@ -13,10 +13,14 @@
 # the head from the start and the load cells drift at the hardware change,
 # after the walk.
 #
-# Why the single-support walk: with the calibration's 0.3 kg on the head the
-# double-support walk (walk.yaml) falls in simulation (docs/notes/
-# walk-tuning.md); the lifted walk carries it.  Include walk.yaml here instead
-# to compose the double-support walk (and --driver-opt payload_kg=0 for it).
+# Why the single-support walk: it ends with the feet where it planned them,
+# so the calibration's CoP path starts from a clean stance.  Composed with the
+# double-support walk (walk.yaml, seed 0) the calibration did not finish: with
+# earlier versions of that walk the closing centre step ended 18-25 mm off and
+# the CoP path then unloaded the support foot in cal_middle (the safety check
+# stopped it); with the shipped version the path ran, but from its stance one
+# load cell (left shoe, rear left) carried an almost constant force (std
+# 0.011 N) and the fit refused the data as degenerate.
 name: walk_and_calibrate
 description: >-
   The single-support walk, then MFSC of the shoes (CoP path, reference,
