@@ -151,6 +151,13 @@ class MotionOptions:
         return {"max_tilt_rad": self.max_tilt_rad, "min_support_load_n": self.min_support_load_n}
 
 
+def _perturb_name(spec: TransitionSpec, joint: str, mark: str) -> str:
+    """``Perturb LHipRoll +``, naming the joints that follow it (``proprio show``)."""
+    followers = [f for f, leader, _ in spec.coupled if leader == joint]
+    extra = f" (with {', '.join(followers)})" if followers else ""
+    return f"Perturb {joint} {mark}{extra}"
+
+
 def _validate(spec: TransitionSpec) -> None:
     problems = []
     if not spec.joints:
@@ -249,12 +256,15 @@ def _update_sequence(
         for j in spec.joints:
             if opt.tr_probes == "central":
                 for sign, mark in ((1, "+"), (-1, "-")):
-                    model_probes.append(Perturb(j, sign, **opts.moves()))
+                    model_probes.append(
+                        Perturb(j, sign, name=_perturb_name(spec, j, mark), **opts.moves())
+                    )
                     model_probes.append(
                         measure("probe", name=f"Measure {j} {mark}", **opts.checks())
                     )
             else:
-                model_probes.append(Perturb(j, 1, flip_at_limit=True, **opts.moves()))
+                model_probes.append(Perturb(j, 1, flip_at_limit=True,
+                                            name=_perturb_name(spec, j, "+"), **opts.moves()))
                 model_probes.append(measure("probe", name=f"Measure {j}", **opts.checks()))
         update_seq.add_child(
             _guarded_probes(
@@ -266,7 +276,7 @@ def _update_sequence(
     central: list[py_trees.behaviour.Behaviour] = []
     for j in spec.joints:
         for sign, mark in ((1, "+"), (-1, "-")):
-            central.append(Perturb(j, sign, **opts.moves()))
+            central.append(Perturb(j, sign, name=_perturb_name(spec, j, mark), **opts.moves()))
             central.append(measure("probe", name=f"Measure {j} {mark}", **opts.checks()))
     if opt.kind == "levenberg_marquardt" and opt.jacobian_refresh > 1:
         update_seq.add_child(

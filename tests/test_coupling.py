@@ -142,3 +142,12 @@ def test_bad_couplings_name_the_path(tmp_path: Path, coupled: str, path: str,
 def test_a_coupling_without_a_ratio_is_a_schema_error(tmp_path: Path) -> None:
     with pytest.raises(TaskError, match=r"coupled\.LAnkleRoll\.ratio"):
         plan_for(tmp_path, "[LHipRoll]", "{LAnkleRoll: {joint: LHipRoll}}")
+
+
+def test_the_tree_names_the_joints_that_follow_a_probe(tmp_path: Path) -> None:
+    from behaviours.builder import build_tree
+
+    plan = plan_for(tmp_path, "[LHipRoll]", "{LAnkleRoll: {joint: LHipRoll, ratio: -1}}")
+    names = [b.name for b in build_tree(plan).root.iterate()]
+    assert "Perturb LHipRoll + (with LAnkleRoll)" in names
+    assert "Perturb RHipRoll + (with RAnkleRoll)" in names  # the mirror
