@@ -3,8 +3,9 @@
 # 1. Follow a planned CoP path across the double-support polygon with the
 #    model-free method (feet side by side, flat): from the middle (cal_start
 #    gets it there) right of the centre, back to it, left of it and back,
-#    with the four roll joints; then forward, back and to the centre with
-#    the two ankle pitch joints.  The path is a cross:
+#    along the lateral sway (LHipRoll searched, the other three roll joints
+#    coupled to it: `coupled`, see walk.yaml); then forward, back and to the
+#    centre with the two ankle pitch joints.  The path is a cross:
 #    the lateral arm moves load between the shoes (and their inner and outer
 #    cells), the sagittal arm between the front and rear cells of both, so
 #    every cell's load changes while the robot stays in double support.
@@ -12,7 +13,7 @@
 #    of those searches again (first back to the start of the path without
 #    measuring, then forwards) and record GRF, CoP, per-cell forces, raw
 #    voltages and the cell positions the camera sees: the reference, with
-#    the joint trajectory.  ~67 postures, 20 load-cell readings each.
+#    the joint trajectory.  ~66 postures, 20 load-cell readings each.
 # 3. hardware_change: the shoes drift (a repair, re-tightened screws).
 # 4. replay: walk the same postures the same way, record the raw voltages.
 # 5. fit: all 8 cells (f = a S + b) by Eq. 12 on 70 % of the postures, judged
@@ -36,7 +37,7 @@
 #   every gain off by up to +/-15 % and every offset by up to +/-1 N
 #   (0.15 * 6.5 N), drawn from the seed.  It puts the shared initial guess
 #   (Eq. 13) at the paper's CoP error (4-6 mm MAE, the paper 4.5 mm).  Its
-#   GRF error stays at 0.5-1.5 N (the paper 3.5 N) at any drift: standing
+#   GRF error stays at 0.1-1.5 N (the paper 3.5 N) at any drift: standing
 #   still, the GRF is the constant weight, which the shared gain and offset
 #   absorb almost entirely; a larger drift only grows the CoP error;
 # - load-cell noise: the simulator's default, 0.05 N (std) per reading and
@@ -48,7 +49,10 @@
 # and perturbation_rad 0.005 (not 0.01 / 0.05 / 0.01): near-Gauss-Newton steps
 # and larger single-joint probes build up internal forces between the feet
 # in double support until a shoe slips, and a slipped stance replays badly;
-# starting damped, lambda still falls 3x per successful update.  The
+# starting damped, lambda still falls 3x per successful update.  Along the
+# sway the lateral arm strains nothing: with the four rolls searched freely
+# the shoes slid up to 29 mm during the path (seed 0), and the held-out GRF
+# error was 2.1x the training one; along the sway they stay within 0.6 mm.  The
 # searches stop on max_updates: the path only has to sweep the CoP, not hit
 # the targets to the millimetre.  Settings are per transition, not
 # `defaults`, so including this file (walk_and_calibrate.yaml) leaves other
@@ -105,7 +109,12 @@ sequence:
   - transition:
       name: cal_start
       base: right
-      joints: roll
+      joints: [LHipRoll]
+      # the lateral sway: the other three rolls follow LHipRoll (+1 / -1)
+      coupled: &sway
+        LAnkleRoll: {joint: LHipRoll, ratio: -1}
+        RHipRoll: {joint: LHipRoll, ratio: 1}
+        RAnkleRoll: {joint: LHipRoll, ratio: -1}
       cop: [0, w]
       feet: {left: [0, W, 0], right: [0, 0, 0]}
       perturbation_rad: 0.005
@@ -115,7 +124,8 @@ sequence:
   - transition:
       name: cal_right
       base: right
-      joints: roll
+      joints: [LHipRoll]
+      coupled: *sway
       cop: [0, w - cal_dy]
       feet: {left: [0, W, 0], right: [0, 0, 0]}
       perturbation_rad: 0.005
@@ -125,7 +135,8 @@ sequence:
   - transition:
       name: cal_back_from_right
       base: right
-      joints: roll
+      joints: [LHipRoll]
+      coupled: *sway
       cop: [0, w]
       feet: {left: [0, W, 0], right: [0, 0, 0]}
       perturbation_rad: 0.005
@@ -135,7 +146,8 @@ sequence:
   - transition:
       name: cal_left
       base: right
-      joints: roll
+      joints: [LHipRoll]
+      coupled: *sway
       cop: [0, w + cal_dy]
       feet: {left: [0, W, 0], right: [0, 0, 0]}
       perturbation_rad: 0.005
@@ -145,7 +157,8 @@ sequence:
   - transition:
       name: cal_middle
       base: right
-      joints: roll
+      joints: [LHipRoll]
+      coupled: *sway
       cop: [0, w]
       feet: {left: [0, W, 0], right: [0, 0, 0]}
       perturbation_rad: 0.005
