@@ -153,10 +153,7 @@ sequence:
       # slides straightened both legs a little at every step (seed 1: knees
       # at ~0 after six steps), until a straight leg could no longer lengthen
       # to take its share in the centre steps.  0.1 rad off costs 0.05.
-      # The load weight is raised from 300 to 1000 in the slides: a slide
-      # whose trial step loads the free shoe again (share 0.1-0.25) stalls,
-      # friction holding the foot 40-47 mm short (seeds 2 and 4 at 300).
-      weights: {torso: [1.0e3, 100.0], posture: 10.0, load: 1000.0}
+      weights: {torso: [1.0e3, 100.0], posture: 10.0}
       posture: {RKneePitch: 0.7}
   - transition:               # d -> e: CoP to the middle of the feet
       name: d_e
@@ -205,7 +202,7 @@ sequence:
             feet: {right: [s, -W, 0], left: [0, 0, 0]}
             load: {right: 0.0}
             advance_m: s
-            weights: {torso: [1.0e3, 100.0], posture: 10.0, load: 1000.0}
+            weights: {torso: [1.0e3, 100.0], posture: 10.0}
             posture: {LKneePitch: 0.7}   # the support knee, as in b_d
         - transition:
             name: centre_after_right # CoP to the middle of the feet
@@ -251,7 +248,7 @@ sequence:
       feet: {right: [0, -W, 0], left: [0, 0, 0]}
       load: {right: 0.0}
       advance_m: s/2
-      weights: {torso: [1.0e3, 100.0], posture: 10.0, load: 1000.0}
+      weights: {torso: [1.0e3, 100.0], posture: 10.0}
       posture: {LKneePitch: 0.7}
   - transition:
       name: close_centre         # CoP back between the feet: standing again
