@@ -14,7 +14,7 @@ from collections.abc import Mapping, Sequence
 from sensing.rig import Side
 from tasks.plan import MirrorRule
 
-__all__ = ["mirror_joint_name", "mirror_joints", "mirror_posture", "mirror_side"]
+__all__ = ["mirror_joint_name", "mirror_joints", "mirror_posture", "mirror_side", "mirror_sign"]
 
 
 def _split(name: str, rule: MirrorRule) -> tuple[str | None, str]:
@@ -40,6 +40,11 @@ def mirror_joints(names: Sequence[str], rule: MirrorRule) -> tuple[str, ...]:
     return tuple(mirror_joint_name(n, rule) for n in names)
 
 
+def mirror_sign(name: str, rule: MirrorRule) -> float:
+    """-1.0 when mirroring negates joint ``name``'s angle (roll, yaw), else 1.0."""
+    return -1.0 if _split(name, rule)[1] in rule.negate else 1.0
+
+
 def mirror_posture(posture: Mapping[str, float], rule: MirrorRule) -> dict[str, float]:
     """The posture of the other side: names swapped, roll/yaw values negated.
 
@@ -48,11 +53,10 @@ def mirror_posture(posture: Mapping[str, float], rule: MirrorRule) -> dict[str, 
     """
     out: dict[str, float] = {}
     for name, q in posture.items():
-        _, suffix = _split(name, rule)
         target = mirror_joint_name(name, rule)
         if target in out:
             raise ValueError(f"mirror rule maps two joints onto {target!r}")
-        out[target] = -float(q) if suffix in rule.negate else float(q)
+        out[target] = mirror_sign(name, rule) * float(q)
     return out
 
 

@@ -137,8 +137,12 @@ def start_posture_command(
     """
     commanded = dict(read_optional(blackboard, KEY_COMMANDED, {}))
     if coupled:
-        current = dict(driver.read_joints())
-        current.update(commanded)
+        # every search moves a robot: read the joint sensors only when the
+        # commanded posture (normally the whole legs, from the start posture)
+        # lacks a joint the coupling needs
+        needed = {j for f, leader, _ in coupled if leader in targets for j in (f, leader)}
+        current = (commanded if needed.issubset(commanded)
+                   else {**driver.read_joints(), **commanded})
         targets = expand_coupled(targets, coupled, current, driver.joint_limits())
     command = PostureCommand(driver, targets, max_speed_rad_s=max_speed_rad_s, timeout_s=timeout_s)
     commanded.update(targets)

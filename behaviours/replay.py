@@ -87,14 +87,14 @@ class ReplayStored(WaypointMove):
             points.append(dict(sol.final))
         if self.mirror:
             points = [mirror_posture(p, self.rule) for p in points]
-        self._path_start = self._current(points[0])
         if not self.relative or not sol.trajectory:
+            self._path_start = self._current(points[0])
             return points  # absolute (nothing to be relative to without a stored q_0)
         start = dict(sol.trajectory[0])
         if self.mirror:
             start = mirror_posture(start, self.rule)
         now = self._current(start)
-        self._path_start = dict(now)
+        self._path_start = now
         return [{j: now[j] + q - start[j] if j in start else q for j, q in p.items()}
                 for p in points]
 

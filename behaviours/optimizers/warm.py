@@ -31,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from behaviours.mirror import mirror_joint_name, mirror_side
+from behaviours.mirror import mirror_joint_name, mirror_side, mirror_sign
 from sensing.rig import SIDES
 from tasks.plan import MirrorRule, Objective
 
@@ -129,10 +129,7 @@ def transfer_jacobian(
         name = mirror_joint_name(j, rule) if mirror else j
         if name not in src_cols:
             return None
-        suffix = j[len(rule.left_prefix):] if j.startswith(rule.left_prefix) else (
-            j[len(rule.right_prefix):] if j.startswith(rule.right_prefix) else j
-        )
-        col_map.append((src_cols[name], -1.0 if mirror and suffix in rule.negate else 1.0))
+        col_map.append((src_cols[name], mirror_sign(j, rule) if mirror else 1.0))
     for a, (term, c, w_dst) in enumerate(dst_layout):
         src_term = _mirror_term(term, rule) if mirror else term
         if (src_term, c) not in src_rows:
@@ -150,11 +147,7 @@ def transfer_jacobian(
             negated = _MIRROR_NEGATED_TORSO
         elif term.startswith("posture:"):
             # a mirrored roll/yaw joint reads the negated angle
-            joint = term[len("posture:"):]
-            suffix = joint[len(rule.left_prefix):] if joint.startswith(rule.left_prefix) else (
-                joint[len(rule.right_prefix):] if joint.startswith(rule.right_prefix) else joint
-            )
-            negated = (0,) if suffix in rule.negate else ()
+            negated = (0,) if mirror_sign(term[len("posture:"):], rule) < 0 else ()
         else:
             negated = _MIRROR_NEGATED_POSE
         s_a = -1.0 if mirror and c in negated else 1.0
