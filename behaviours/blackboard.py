@@ -289,6 +289,9 @@ class TransitionResult:
     stopping rule other than ``max_updates`` ended the search;
     ``reached_threshold`` when the cost went below the threshold.
     ``searches`` counts every measurement (probes, trials, base points).
+    ``shoe_gap_mm`` is the gap between the two shoe plates at the last base
+    point (:mod:`sensing.clearance`; 0 when they touch), None when the
+    measurement did not report it.
     """
 
     name: str
@@ -305,10 +308,11 @@ class TransitionResult:
     one_sided: int = 0
     timeouts: int = 0
     duration_s: float = 0.0
+    shoe_gap_mm: float | None = None
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
-        for k in ("cop_error_mm", "foot_error_mm"):
+        for k in ("cop_error_mm", "foot_error_mm", "shoe_gap_mm"):
             d[k] = _finite_or_none(d[k])
         return d
 

@@ -33,10 +33,12 @@ TransitionCallback = Callable[[TransitionResult], None]
 
 def summarise(state: SearchState, t_end: float) -> TransitionResult:
     """The :class:`TransitionResult` of a transition's search state."""
-    cop_mm = foot_mm = None
+    cop_mm = foot_mm = gap_mm = None
     if state.base_measurement is not None:
         b = evaluate(state.base_measurement, state.spec.objective)
         cop_mm, foot_mm = b.cop_error_mm, b.foot_error_mm
+        gap_m = state.base_measurement.extra.get("shoe_gap_m")
+        gap_mm = None if gap_m is None else 1000.0 * float(gap_m)
     nan = float("nan")
     return TransitionResult(
         name=state.name,
@@ -53,6 +55,7 @@ def summarise(state: SearchState, t_end: float) -> TransitionResult:
         one_sided=len(state.one_sided),
         timeouts=len(state.timeouts),
         duration_s=float(t_end - state.t_start),
+        shoe_gap_mm=gap_mm,
     )
 
 

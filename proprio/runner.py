@@ -43,16 +43,37 @@ from behaviours import (
 )
 from behaviours.blackboard import KEY_SEARCH, absolute_key
 from behaviours.store import SearchLog, TrajectoryStore, write_json_atomic
+from sensing.clearance import SHOES_TOUCH_M
 from tasks.loader import load_task, required_measurements, resolve
 from tasks.plan import Plan
 from tasks.registry import find_task
 
-__all__ = ["RunError", "measure_start_parameters", "plan_for_display", "run_task"]
+__all__ = [
+    "TOUCH_WARNING",
+    "RunError",
+    "measure_start_parameters",
+    "plan_for_display",
+    "run_task",
+    "shoes_touch",
+]
 
 SUMMARY_FILE = "summary.json"
 PLAN_FILE = "plan.json"
 SEARCH_LOG_FILE = "searches.jsonl"
 TRAJECTORY_FILE = "trajectory.json"
+
+
+#: What a touching pair of shoes means for the next slide (see sensing.clearance).
+TOUCH_WARNING = (
+    "the shoe plates touch (gap 0 mm): a foot pressed against the other shoe hangs on it, "
+    "and a slide's probes cannot move it (docs/notes/walk-tuning.md, fifth session)"
+)
+
+
+def shoes_touch(result: Any) -> bool:
+    """True when a transition ended with the shoe plates touching."""
+    gap = getattr(result, "shoe_gap_mm", None)
+    return gap is not None and gap <= 1000.0 * SHOES_TOUCH_M
 
 
 class RunError(RuntimeError):
@@ -149,6 +170,8 @@ class _Progress:
                 file=self.stream,
                 flush=True,
             )
+            if shoes_touch(result):
+                print(f"  warning: {TOUCH_WARNING}", file=self.stream, flush=True)
 
     def tick(self, tree: py_trees.trees.BehaviourTree) -> None:
         if not self.stream:
@@ -320,4 +343,10 @@ def _print_summary(summary: Mapping[str, Any], out: TextIO) -> None:
         where = (summary.get("current") or {}).get("name") or abort.get("transition") or "?"
         print(f"stopped in {where}: {abort.get('kind')}: {abort.get('reason')}. What was solved "
               f"is kept; continue with --resume.", file=out)
+    touched = [t["name"] for t in summary.get("transitions", [])
+               if t.get("shoe_gap_mm") is not None
+               and t["shoe_gap_mm"] <= 1000.0 * SHOES_TOUCH_M]
+    if touched:
+        print(f"warning: the shoes touched at the end of {', '.join(touched)}: "
+              f"{TOUCH_WARNING}", file=out)
     json.dumps(summary)  # the summary must stay JSON-able

@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from sensing.clearance import shoe_gap_m
 from sensing.loadcells import (
     average_raw,
     cop_both_shoes,
@@ -103,6 +104,8 @@ def measure(
         extra["raw_std_max_v"] = float(raw_arr.std(axis=0, ddof=1).max())
     for name, err in obs.reprojection_px.items():
         extra[f"reprojection_px_{name}"] = err
+    # how far apart the shoe plates are: pressed together, a foot cannot slide
+    extra["shoe_gap_m"] = shoe_gap_m(rig, obs.feet_world)
 
     return Measurement(
         t=float(t),
