@@ -10,7 +10,8 @@ share of the GRF it carries; measured by the shoes, no model), and, when it has 
 every term of the objective, so that ``f = 1/2 r.r`` (the CoP's x, y first
 when the objective has a CoP term, then x, y, z, alpha, beta, gamma of each
 targeted foot in ``SIDES`` order, then the load shares in ``SIDES`` order,
-then torso roll, pitch, then the posture joints in the objective's order).
+then torso roll, pitch, then the posture joints in the objective's order, then the
+shoe-clearance term).
 Angle errors are wrapped to [-pi, pi).
 
 Everything is in the floating base of ``objective.base_side``; the
@@ -162,6 +163,14 @@ def evaluate(measurement: Measurement, objective: Objective) -> CostBreakdown:
         sqrt_wq = float(np.sqrt(max(objective.w_posture, 0.0)))
         parts.append(np.array([sqrt_wq * (float(joints[j]) - q)
                                for j, q in objective.posture_targets.items()]))
+    if objective.min_shoe_gap_m is not None:
+        gap = measurement.extra.get("shoe_gap_m")
+        if gap is None:
+            raise CostUndefinedError(
+                "the objective has a clearance term but the measurement has no shoe gap"
+            )
+        sqrt_wg = float(np.sqrt(max(objective.w_clearance, 0.0)))
+        parts.append(np.array([sqrt_wg * max(0.0, objective.min_shoe_gap_m - float(gap))]))
     r = np.concatenate(parts) if parts else np.zeros(0)
     return CostBreakdown(
         cost=float(0.5 * r @ r), residual=r, cop_error_m=cop_error, foot_errors=foot_errors,

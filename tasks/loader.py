@@ -89,6 +89,8 @@ CONTACT_Z_TOLERANCE_M = 1e-3
 #: The base foot's target must be this close to the origin (m, rad).
 _BASE_TOLERANCE = 1e-9
 _SETTINGS_FIELDS = frozenset(Settings.model_fields)
+#: A min_shoe_gap above this (m) is surely a unit mistake (mm for m).
+MAX_SHOE_GAP_M = 0.1
 
 
 # =============================================================================== loading
@@ -649,7 +651,8 @@ class _Resolver:
                    settings: dict[str, Any],
                    load: dict[Side, float] | None = None,
                    torso: tuple[float, float] | None = None,
-                   posture: dict[str, float] | None = None) -> Objective:
+                   posture: dict[str, float] | None = None,
+                   min_gap: float | None = None) -> Objective:
         return Objective(
             base_side=base, cop_target_m=cop, feet_targets=feet,
             w_c=tuple(settings["weights"]["cop"]),  # type: ignore[arg-type]
@@ -660,7 +663,22 @@ class _Resolver:
             w_torso=tuple(settings["weights"]["torso"]),  # type: ignore[arg-type]
             posture_targets=dict(posture or {}),
             w_posture=float(settings["weights"].get("posture", 0.0)),
+            min_shoe_gap_m=min_gap,
+            w_clearance=float(settings["weights"].get("clearance", 0.0)),
         )
+
+    def _min_gap(self, settings: dict[str, Any], at: _At) -> float | None:
+        raw = settings.get("min_shoe_gap")
+        if raw is None:
+            return None
+        gap = self._eval(raw, at.child("min_shoe_gap"))
+        if not 0.0 <= gap < MAX_SHOE_GAP_M:
+            raise at.child("min_shoe_gap").error(
+                f"a shoe gap is metres between the plates, 0 <= gap < {MAX_SHOE_GAP_M} m", raw)
+        if float(settings["weights"].get("clearance", 0.0)) <= 0.0:
+            raise at.child("min_shoe_gap").error(
+                "min_shoe_gap needs weights.clearance > 0 (the weight of the term)", raw)
+        return gap
 
     def _posture(self, settings: dict[str, Any], at: _At) -> dict[str, float]:
         raw = settings.get("posture") or {}
@@ -720,7 +738,8 @@ class _Resolver:
                             "a load share is a fraction of the GRF, between 0 and 1", raw_share)
                     load[side] = share
         objective = self._objective(t.base, cop, feet, settings, load,
-                                    self._torso(settings, at), self._posture(settings, at))
+                                    self._torso(settings, at), self._posture(settings, at),
+                                    self._min_gap(settings, at))
         self._check_objective(objective, at, at.child("cop"),
                               None if t.cop is None else list(t.cop))
         if t.start_from is not None:
@@ -754,9 +773,10 @@ class _Resolver:
         # a posture the mirror item states itself is taken as written (not mirrored)
         posture = (self._posture(_overrides(m), at) if m.posture is not None
                    else mirror_posture(original.spec.objective.posture_targets, self.rule))
+        # the gap is symmetric: the mirror keeps it (or the one it states itself)
         objective = self._objective(flipped.base_side, flipped.cop_target_m,
                                     flipped.feet_targets, settings, flipped.load_targets, torso,
-                                    posture)
+                                    posture, self._min_gap(settings, at))
         self._check_objective(objective, at, at.child("of"), m.of)
         coupled = []
         for follower, leader, ratio in original.spec.coupled:

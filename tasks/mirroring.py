@@ -101,4 +101,6 @@ def mirror_objective(objective: Objective) -> Objective:
         # joint names need the mirror rule: the loader mirrors posture targets
         posture_targets=dict(objective.posture_targets),
         w_posture=objective.w_posture,
+        min_shoe_gap_m=objective.min_shoe_gap_m,
+        w_clearance=objective.w_clearance,
     )

@@ -57,6 +57,11 @@ class Objective:
     ``w_posture`` (1/rad^2): the redundant leg joints of a double-support
     slide otherwise straighten the legs a little at every step (the knees
     went from 0.70 rad to ~0 over six steps in the simulated walk).
+
+    ``min_shoe_gap_m`` (a fourth extension, None by default) is the gap the
+    two shoe plates should keep, with the one-sided residual
+    sqrt(w_clearance) * max(0, min_shoe_gap_m - gap) (1/m^2): a foot dragged
+    against the other shoe hangs on it, and no probe of its leg moves it.
     """
 
     base_side: Side
@@ -70,6 +75,8 @@ class Objective:
     w_torso: tuple[float, float] = (0.0, 0.0)
     posture_targets: dict[str, float] = field(default_factory=dict)
     w_posture: float = 0.0
+    min_shoe_gap_m: float | None = None
+    w_clearance: float = 0.0
 
 
 @dataclass(frozen=True)

@@ -279,6 +279,10 @@ class Weights(_Strict):
     posture: NonNegative | None = Field(
         default=None, description="weight of each joint of the posture term, 1/rad^2"
     )
+    clearance: NonNegative | None = Field(
+        default=None,
+        description="weight of the shoe-clearance term, 1/m^2 (see min_shoe_gap)",
+    )
 
     cop: tuple[NonNegative, NonNegative] | None = Field(
         default=None, description="[w_x, w_y] of the CoP term, 1/m^2"
@@ -462,6 +466,12 @@ class Settings(_Strict):
         description="joint -> angle (rad) its measured reading should stay near, weighted by "
         "weights.posture: e.g. {LKneePitch: 0.7, RKneePitch: 0.7} keeps redundant leg joints "
         "from straightening the legs step by step; a mirror mirrors it",
+    )
+    min_shoe_gap: ExprValue | None = Field(
+        default=None,
+        description="metres the two shoe plates should keep between them, as vision measures "
+        "them (sensing.clearance), weighted by weights.clearance: a foot pressed against the "
+        "other shoe hangs on it and cannot slide; the term is zero while the gap is wider",
     )
     warm_start: Literal["trajectory", "final", "model"] | None = Field(
         default=None,

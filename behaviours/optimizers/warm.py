@@ -89,11 +89,14 @@ def residual_layout(objective: Objective) -> list[tuple[str, int, float]]:
     w_posture = float(np.sqrt(max(float(getattr(objective, "w_posture", 0.0)), 0.0)))
     for joint in getattr(objective, "posture_targets", {}) or {}:
         out.append((f"posture:{joint}", 0, w_posture))
+    if getattr(objective, "min_shoe_gap_m", None) is not None:
+        w_gap = float(np.sqrt(max(float(getattr(objective, "w_clearance", 0.0)), 0.0)))
+        out.append(("clearance", 0, w_gap))
     return out
 
 
 def _mirror_term(term: str, rule: MirrorRule) -> str:
-    if term in ("cop", "torso"):
+    if term in ("cop", "torso", "clearance"):
         return term
     if term.startswith("posture:"):
         return "posture:" + mirror_joint_name(term[len("posture:"):], rule)
@@ -141,8 +144,8 @@ def transfer_jacobian(
             return None
         if term == "cop":
             negated: tuple[int, ...] = _MIRROR_NEGATED_COP
-        elif term.startswith("load:"):
-            negated = ()  # a share is a share on either side
+        elif term.startswith("load:") or term == "clearance":
+            negated = ()  # a share is a share on either side; a gap is a gap
         elif term == "torso":
             negated = _MIRROR_NEGATED_TORSO
         elif term.startswith("posture:"):
