@@ -1,10 +1,18 @@
 """CheckConvergence: the stopping rules of a transition.
 
-In order: f(q_k) < ``cost_threshold`` ("cost_threshold"); two consecutive
-base costs differ by less than ``min_improvement`` ("min_improvement", the
-rule that ends objectives the joints cannot reach exactly); ``max_updates``
-updates done ("max_updates", the guard that keeps a search from looping
-forever).  The first two count as converged, the last does not.
+In order: f(q_k) < ``cost_threshold`` ("cost_threshold"); the last base
+point meets every ``tolerance`` of the spec ("within_tolerance": the CoP,
+foot and load-share errors in their own units); two consecutive base costs
+differ by less than ``min_improvement`` ("min_improvement", the rule that
+ends objectives the joints cannot reach exactly); ``max_updates`` updates
+done ("max_updates", the guard that keeps a search from looping forever).
+All but the last count as converged.
+
+Why tolerances beside the cost threshold: the cost also carries terms that
+only steer (the torso tilt, the posture of redundant joints), so a posture
+that meets every goal can still cost more than the threshold.  In the
+simulated walk a replayed slide began 1.6 mm off in the CoP and 1.8 mm in
+the foot, and then spent 110 searches lowering the torso and posture terms.
 
 The improvement rule waits one update when the optimizer asks for it
 (``recheck`` in the search state): a trust-region step from a model measured
@@ -21,35 +29,69 @@ import py_trees
 from py_trees.common import Status
 
 from behaviours.blackboard import KEY_SEARCH, SearchState, attach_client
-from tasks.plan import ConvergenceSpec
+from behaviours.cost import CostBreakdown, CostUndefinedError, evaluate
+from tasks.plan import ConvergenceSpec, ToleranceSpec
 
 __all__ = [
     "CONVERGED_REASONS",
     "REASON_COST_THRESHOLD",
     "REASON_MAX_UPDATES",
     "REASON_MIN_IMPROVEMENT",
+    "REASON_WITHIN_TOLERANCE",
     "CheckConvergence",
     "ConvergenceReason",
     "convergence_reason",
+    "within_tolerance",
 ]
 
-ConvergenceReason = Literal["cost_threshold", "min_improvement", "max_updates"]
+ConvergenceReason = Literal[
+    "cost_threshold", "within_tolerance", "min_improvement", "max_updates"
+]
 REASON_COST_THRESHOLD: ConvergenceReason = "cost_threshold"
+REASON_WITHIN_TOLERANCE: ConvergenceReason = "within_tolerance"
 REASON_MIN_IMPROVEMENT: ConvergenceReason = "min_improvement"
 REASON_MAX_UPDATES: ConvergenceReason = "max_updates"
 #: Reasons that mean the method stopped normally (not on the update budget).
-CONVERGED_REASONS: frozenset[str] = frozenset({REASON_COST_THRESHOLD, REASON_MIN_IMPROVEMENT})
+CONVERGED_REASONS: frozenset[str] = frozenset(
+    {REASON_COST_THRESHOLD, REASON_WITHIN_TOLERANCE, REASON_MIN_IMPROVEMENT}
+)
+
+
+def within_tolerance(breakdown: CostBreakdown, tolerance: ToleranceSpec | None) -> bool:
+    """True when every tolerance that applies holds (and at least one applies).
+
+    A tolerance applies when it is given and the objective has that term.
+    """
+    checks: list[bool] = []
+    if tolerance is None:
+        return False
+    cop, foot = breakdown.cop_error_mm, breakdown.foot_error_mm
+    if tolerance.cop_mm is not None and cop is not None:
+        checks.append(cop <= tolerance.cop_mm)
+    if tolerance.foot_mm is not None and foot is not None:
+        checks.append(foot <= tolerance.foot_mm)
+    if tolerance.load is not None and breakdown.load_errors:
+        checks.append(all(abs(e) <= tolerance.load for e in breakdown.load_errors.values()))
+    return bool(checks) and all(checks)
 
 
 def convergence_reason(
-    history: Sequence[float], updates: int, spec: ConvergenceSpec, *, recheck: bool = False
+    history: Sequence[float],
+    updates: int,
+    spec: ConvergenceSpec,
+    *,
+    recheck: bool = False,
+    goals_met: bool = False,
 ) -> ConvergenceReason | None:
     """Which stopping rule holds for base costs ``history`` after ``updates``, or None.
 
     ``recheck``: skip the improvement rule this time (see the module docstring).
+    ``goals_met``: the last base point is :func:`within_tolerance`.
     """
     if history and history[-1] < spec.cost_threshold:
         return REASON_COST_THRESHOLD
+    if goals_met:
+        return REASON_WITHIN_TOLERANCE
     if (not recheck and len(history) >= 2
             and abs(history[-1] - history[-2]) < spec.min_improvement):
         return REASON_MIN_IMPROVEMENT
@@ -81,7 +123,7 @@ class CheckConvergence(py_trees.behaviour.Behaviour):
     def update(self) -> Status:
         state: SearchState = self.blackboard.get(KEY_SEARCH)
         reason = convergence_reason(state.history, state.updates, state.spec.convergence,
-                                    recheck=state.recheck)
+                                    recheck=state.recheck, goals_met=self._goals_met(state))
         if reason is None:
             f = state.history[-1] if state.history else float("nan")
             self.feedback_message = f"not yet: f = {f:.6g} after {state.updates} update(s)"
@@ -91,3 +133,14 @@ class CheckConvergence(py_trees.behaviour.Behaviour):
         self.blackboard.set(KEY_SEARCH, state, overwrite=True)
         self.feedback_message = f"{reason} after {state.updates} update(s)"
         return Status.SUCCESS
+
+    @staticmethod
+    def _goals_met(state: SearchState) -> bool:
+        tolerance = state.spec.convergence.tolerance
+        if tolerance is None or state.base_measurement is None:
+            return False
+        try:
+            return within_tolerance(evaluate(state.base_measurement, state.spec.objective),
+                                    tolerance)
+        except CostUndefinedError:
+            return False

@@ -60,7 +60,8 @@ class CostBreakdown:
 
     ``cop_error_m`` is C - C_d (m) or None without a CoP term;
     ``foot_errors`` maps each targeted side to P - P_d (m, m, m, rad, rad, rad);
-    ``torso_error_rad`` is the torso's (roll, pitch) error, or None without that term.
+    ``torso_error_rad`` is the torso's (roll, pitch) error, or None without that term;
+    ``load_errors`` maps each side with a load target to its share minus the target.
     """
 
     cost: float
@@ -68,6 +69,7 @@ class CostBreakdown:
     cop_error_m: np.ndarray | None
     foot_errors: dict[Side, np.ndarray] = field(default_factory=dict)
     torso_error_rad: np.ndarray | None = None
+    load_errors: dict[Side, float] = field(default_factory=dict)
 
     @property
     def cop_error_mm(self) -> float | None:
@@ -131,6 +133,7 @@ def evaluate(measurement: Measurement, objective: Objective) -> CostBreakdown:
         err[_POSITION_DIM:] = wrap_angle(err[_POSITION_DIM:])
         foot_errors[side] = err
         parts.append(sqrt_wp * err)
+    load_errors: dict[Side, float] = {}
     if objective.load_targets:
         total = float(measurement.grf_n)
         if total <= 0.0:
@@ -139,7 +142,8 @@ def evaluate(measurement: Measurement, objective: Objective) -> CostBreakdown:
         for side in SIDES:
             if side in objective.load_targets:
                 share = float(measurement.grf_side_n[side]) / total
-                parts.append(np.array([sqrt_wl * (share - objective.load_targets[side])]))
+                load_errors[side] = share - objective.load_targets[side]
+                parts.append(np.array([sqrt_wl * load_errors[side]]))
     torso_error: np.ndarray | None = None
     if objective.torso_target_rad is not None:
         if measurement.torso_tilt_rad is None:
@@ -174,7 +178,7 @@ def evaluate(measurement: Measurement, objective: Objective) -> CostBreakdown:
     r = np.concatenate(parts) if parts else np.zeros(0)
     return CostBreakdown(
         cost=float(0.5 * r @ r), residual=r, cop_error_m=cop_error, foot_errors=foot_errors,
-        torso_error_rad=torso_error,
+        torso_error_rad=torso_error, load_errors=load_errors,
     )
 
 

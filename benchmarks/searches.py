@@ -72,7 +72,7 @@ OPTIMIZERS: dict[str, dict[str, Any]] = {
 #: and backtracks).
 ETA_SCALE = {"gradient_descent": 1.0, "spsa": 1.0, "armijo": 4.0}
 NOISE_FACTOR = 3.0
-CONVERGED = ("cost_threshold", "min_improvement")
+CONVERGED = ("cost_threshold", "within_tolerance", "min_improvement")
 
 
 # ----------------------------------------------------------------- task files

@@ -57,6 +57,7 @@ from tasks.plan import (
     OptimizerSpec,
     Plan,
     PlanStep,
+    ToleranceSpec,
     TransitionSpec,
 )
 from tasks.registry import find_task
@@ -310,6 +311,13 @@ def _deep_merge(base: Mapping[str, Any], over: Mapping[str, Any]) -> dict[str, A
         else:
             out[key] = value
     return out
+
+
+def _convergence(raw: dict[str, Any]) -> ConvergenceSpec:
+    """The merged ``convergence`` settings as a spec (the tolerances nested)."""
+    rest = {k: v for k, v in raw.items() if k != "tolerance"}
+    tol = raw.get("tolerance")
+    return ConvergenceSpec(**rest, tolerance=None if not tol else ToleranceSpec(**tol))
 
 
 def _overrides(item: Settings) -> dict[str, Any]:
@@ -705,7 +713,7 @@ class _Resolver:
             perturbation_rad=float(settings["perturbation_rad"]),
             max_step_rad=float(settings["max_step_rad"]),
             optimizer=OptimizerSpec(**settings["optimizer"]),
-            convergence=ConvergenceSpec(**settings["convergence"]),
+            convergence=_convergence(settings["convergence"]),
             start_from=start_from, mirror=mirror, warm_start=settings["warm_start"],
             step_index=self.counter.take(), planned_advance_m=advance, coupled=coupled,
         )

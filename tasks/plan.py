@@ -24,6 +24,7 @@ __all__ = [
     "OptimizerSpec",
     "Plan",
     "PlanStep",
+    "ToleranceSpec",
     "TransitionSpec",
 ]
 
@@ -179,13 +180,29 @@ class OptimizerSpec:
 
 
 @dataclass(frozen=True)
+class ToleranceSpec:
+    """The goals in their own units: the search may stop once all of them hold.
+
+    ``cop_mm``: |C - C_d|; ``foot_mm``: the largest foot position error;
+    ``load``: every targeted shoe's |share - target|.  None: not checked.  A
+    term the objective lacks is not checked either.
+    """
+
+    cop_mm: float | None = None
+    foot_mm: float | None = None
+    load: float | None = None
+
+
+@dataclass(frozen=True)
 class ConvergenceSpec:
-    """Stop when f < ``cost_threshold``, or when two consecutive costs differ by
-    less than ``min_improvement``, or after ``max_updates`` updates."""
+    """Stop when f < ``cost_threshold``, or when the last base point meets every
+    ``tolerance``, or when two consecutive costs differ by less than
+    ``min_improvement``, or after ``max_updates`` updates."""
 
     cost_threshold: float
     min_improvement: float
     max_updates: int
+    tolerance: ToleranceSpec | None = None
 
 
 @dataclass(frozen=True)

@@ -425,8 +425,29 @@ class OptimizerSettings(_Strict):
     )
 
 
+class ToleranceSettings(_Strict):
+    """The goals in their own units (any subset); the search stops once all hold."""
+
+    cop_mm: Positive | None = Field(
+        default=None, description="CoP error |C - C_d| at most this, mm"
+    )
+    foot_mm: Positive | None = Field(
+        default=None, description="largest foot position error at most this, mm"
+    )
+    load: UnitOpen | None = Field(
+        default=None, description="every targeted shoe's |share - target| at most this"
+    )
+
+
 class ConvergenceSettings(_Strict):
     """When a transition's search stops (whichever comes first)."""
+
+    tolerance: ToleranceSettings | None = Field(
+        default=None,
+        description="stop as soon as the last base point meets every tolerance given: the "
+        "goals in mm and load share, where the cost also carries the torso and posture "
+        "terms (a warm-started step that lands within them needs no search at all)",
+    )
 
     cost_threshold: NonNegative | None = Field(
         default=None, description="stop when the cost f is below this"

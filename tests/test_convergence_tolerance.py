@@ -1,0 +1,148 @@
+"""The tolerance rule: stop once the goals hold in their own units (mm, load share).
+
+The cost also carries steering terms (torso tilt, posture), so a posture
+that meets every goal can cost more than ``cost_threshold``; a replayed
+step that lands within the goals should not search on.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fakes import FakeDriver, bb, make_measurement, reset_blackboard, roll_spec, start_search
+from py_trees.common import Status
+
+from behaviours.convergence import CheckConvergence, convergence_reason, within_tolerance
+from behaviours.cost import evaluate
+from drivers.nao_joints import NAO_JOINT_LIMITS
+from sensing.rig import default_rig
+from tasks.loader import load_task, resolve
+from tasks.plan import ConvergenceSpec, Objective, ToleranceSpec
+
+TOL = ToleranceSpec(cop_mm=3.0, foot_mm=3.0, load=0.01)
+
+
+@pytest.fixture(autouse=True)
+def _clean_blackboard():
+    reset_blackboard()
+    yield
+    reset_blackboard()
+
+
+def _objective(**kw: object) -> Objective:
+    args: dict = dict(
+        base_side="right", cop_target_m=(0.0, 0.0),
+        feet_targets={"left": (0.0, 0.1, 0.0, 0.0, 0.0, 0.0), "right": (0.0,) * 6},
+        w_c=(1e4, 1e4), w_p=(1e4,) * 3 + (1e3,) * 3,
+        load_targets={"left": 0.3}, w_load=300.0,
+    )
+    args.update(kw)
+    return Objective(**args)  # type: ignore[arg-type]
+
+
+def _measurement(cop_mm: float, foot_mm: float, share_left: float):  # noqa: ANN202
+    left = np.array([0.0, 0.1 + foot_mm / 1000.0, 0.0, 0.0, 0.0, 0.0])
+    shares = {"left": 50.0 * share_left, "right": 50.0 * (1 - share_left)}
+    return make_measurement(cop=(cop_mm / 1000.0, 0.0), feet={"left": left, "right": np.zeros(6)},
+                            grf_side_n=shares)
+
+
+@pytest.mark.parametrize(
+    ("cop_mm", "foot_mm", "share", "met"),
+    [
+        (2.9, 2.9, 0.305, True),
+        (3.1, 1.0, 0.30, False),   # the CoP misses
+        (1.0, 3.1, 0.30, False),   # a foot misses
+        (1.0, 1.0, 0.32, False),   # the load split misses
+    ],
+)
+def test_every_applicable_tolerance_must_hold(
+    cop_mm: float, foot_mm: float, share: float, met: bool
+) -> None:
+    b = evaluate(_measurement(cop_mm, foot_mm, share), _objective())
+    assert within_tolerance(b, TOL) is met
+
+
+def test_a_tolerance_for_a_term_the_objective_lacks_is_not_checked() -> None:
+    b = evaluate(_measurement(1.0, 50.0, 0.9), _objective(feet_targets={}, load_targets={}))
+    assert within_tolerance(b, TOL)  # only the CoP applies
+    assert not within_tolerance(b, None)
+    # nothing applies: the rule never fires on its own
+    b = evaluate(_measurement(1.0, 1.0, 0.3), _objective(cop_target_m=None, feet_targets={},
+                                                         load_targets={}))
+    assert not within_tolerance(b, TOL)
+
+
+def test_the_rule_sits_after_the_threshold_and_before_the_improvement_rule() -> None:
+    spec = ConvergenceSpec(cost_threshold=0.01, min_improvement=1e-3, max_updates=5,
+                           tolerance=TOL)
+    assert convergence_reason([1.0, 0.5], 1, spec, goals_met=True) == "within_tolerance"
+    assert convergence_reason([1.0, 0.005], 1, spec, goals_met=True) == "cost_threshold"
+    assert convergence_reason([0.5, 0.5], 5, spec, goals_met=True) == "within_tolerance"
+    assert convergence_reason([0.5, 0.5], 5, spec, goals_met=False) == "min_improvement"
+    # a recheck does not defer goals that hold
+    assert convergence_reason([0.5], 0, spec, recheck=True, goals_met=True) == "within_tolerance"
+
+
+def test_the_leaf_stops_a_search_whose_base_point_meets_the_goals() -> None:
+    spec = roll_spec(cost_threshold=1e-6, min_improvement=1e-9, max_updates=10)
+    spec = replace(spec, objective=_objective(),
+                   convergence=replace(spec.convergence, tolerance=TOL))
+    state = start_search(FakeDriver(), spec)
+    state.history, state.updates = [5.0], 0
+    state.base_measurement = _measurement(2.0, 2.0, 0.3)
+    leaf = CheckConvergence()
+    leaf.tick_once()
+    assert leaf.status == Status.SUCCESS
+    assert (bb("search").reason, bb("search").converged) == ("within_tolerance", True)
+    reset_blackboard()
+    state = start_search(FakeDriver(), spec)
+    state.history, state.updates = [5.0], 0
+    state.base_measurement = _measurement(4.0, 2.0, 0.3)
+    leaf = CheckConvergence()
+    leaf.tick_once()
+    assert leaf.status == Status.FAILURE
+
+
+TASK = """\
+name: tolerant
+parameters: {W: 0.113}
+defaults:
+  convergence: {tolerance: {cop_mm: 3.0, foot_mm: 2.5}}
+sequence:
+  - transition:
+      name: shift
+      base: right
+      joints: [LHipRoll]
+      cop: [0, 0.01]
+      feet: {left: [0, W, 0], right: [0, 0, 0]}
+  - transition:
+      name: own
+      base: right
+      joints: [LHipRoll]
+      cop: [0, 0.01]
+      feet: {left: [0, W, 0], right: [0, 0, 0]}
+      convergence: {tolerance: {load: 0.02}}
+"""
+
+
+def _resolve(tmp_path: Path, text: str):  # noqa: ANN202
+    path = tmp_path / "tolerant.yaml"
+    path.write_text(text)
+    return resolve(load_task(path), joint_names=tuple(NAO_JOINT_LIMITS), rig=default_rig())
+
+
+def test_task_file_tolerances_resolve_and_merge_per_field(tmp_path: Path) -> None:
+    specs = {t.name: t.convergence for t in _resolve(tmp_path, TASK).transitions}
+    assert specs["shift"].tolerance == ToleranceSpec(cop_mm=3.0, foot_mm=2.5)
+    assert specs["own"].tolerance == ToleranceSpec(cop_mm=3.0, foot_mm=2.5, load=0.02)
+    assert specs["shift"].cost_threshold > 0  # the other rules keep their values
+
+
+@pytest.mark.parametrize("bad", ["cop_mm: 0", "load: 1.5", "foot_mm: '3'", "cop_m: 3.0"])
+def test_a_bad_tolerance_names_the_path(tmp_path: Path, bad: str) -> None:
+    with pytest.raises(Exception, match=r"defaults\.convergence\.tolerance"):
+        _resolve(tmp_path, TASK.replace("cop_mm: 3.0", bad, 1))
