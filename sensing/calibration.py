@@ -853,27 +853,34 @@ def commit_calibration(
 
     Refuses with :class:`CalibrationRejectedError`, leaving any existing file
     untouched, when the optimiser did not succeed or when the calibrated
-    parameters do worse on the held-out test set than the shared initial guess
-    in GRF or CoP MAE: a fit that cannot beat one shared ``(a0, b0)`` on data
-    it never saw has learnt noise or bad data.  ``meta`` is merged with the
-    report summary into the file's ``meta``.
+    parameters do worse than the shared initial guess in GRF or CoP MAE, on
+    the held-out test set or on the training set.  A fit that cannot beat one
+    shared ``(a0, b0)`` on data it never saw has learnt noise or bad data.  One
+    that is worse on its own training data in one MAE has traded it for the
+    other, which consistent data never ask for: in a composed walk +
+    calibration run (seed 1) the replay met other contacts than the
+    reference, and the fit raised the training GRF MAE from 0.24 to 0.64 N
+    to lower the CoP's.  ``meta`` is merged with the report summary into the
+    file's ``meta``.
     """
     path = Path(path)
     if not report.fit.success:
         raise CalibrationRejectedError(
             f"{path} left unchanged: the fit did not succeed ({report.fit.message})"
         )
-    initial, calibrated = report.test["initial"], report.test["calibrated"]
-    worse = [
-        f"{key} {calibrated[key]:.4g} > {initial[key]:.4g}"
-        for key in ("grf_mae_n", "cop_mae_mm")
-        if not calibrated[key] <= initial[key]
-    ]
-    if worse:
-        raise CalibrationRejectedError(
-            f"{path} left unchanged: on the held-out test set the calibration is worse than the "
-            f"initial guess ({'; '.join(worse)})"
-        )
+    for split, where in (("test", "on the held-out test set"), ("train", "on its training set")):
+        maes = getattr(report, split)
+        initial, calibrated = maes["initial"], maes["calibrated"]
+        worse = [
+            f"{key} {calibrated[key]:.4g} > {initial[key]:.4g}"
+            for key in ("grf_mae_n", "cop_mae_mm")
+            if not calibrated[key] <= initial[key]
+        ]
+        if worse:
+            raise CalibrationRejectedError(
+                f"{path} left unchanged: {where} the calibration is worse than the "
+                f"initial guess ({'; '.join(worse)})"
+            )
     summary = report.to_dict()
     full_meta = {**dict(meta or {}), "report": {k: v for k, v in summary.items() if k != "params"}}
     return save_calibration(path, report.params, meta=full_meta)

@@ -485,6 +485,11 @@ def test_commit_refuses_a_failed_fit_and_keeps_the_old_file(
     worse = replace(
         report, test={**report.test, "calibrated": {"grf_mae_n": 9.0, "cop_mae_mm": 0.1}}
     )
-    with pytest.raises(CalibrationRejectedError, match="worse than the initial guess.*grf_mae_n"):
+    with pytest.raises(CalibrationRejectedError, match="test set.*worse.*grf_mae_n"):
         commit_calibration(path, worse)
+    traded = replace(
+        report, train={**report.train, "calibrated": {"grf_mae_n": 9.0, "cop_mae_mm": 0.1}}
+    )
+    with pytest.raises(CalibrationRejectedError, match="training set.*worse.*grf_mae_n 9 >"):
+        commit_calibration(path, traded)
     assert path.read_bytes() == before
