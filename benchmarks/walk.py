@@ -9,7 +9,9 @@ runner on the embedded simulator, once per seed, and reports per run:
 - ``wall_s_per_search`` (total wall time over searches: physics, rendering,
   detection and the tree together), ``wall_s``, ``total_searches``;
 - ``completed``, ``fell``, ``steps_completed``, ``distance_m`` against
-  ``planned_distance_m``, and the transitions that ended over the 5 mm goals.
+  ``planned_distance_m``, and the transitions that ended over the 5 mm goals;
+- ``shoes_touched``: the transitions that ended with the shoe plates
+  touching (``shoe_gap_mm`` at most 1 mm), where a slide cannot move the foot.
 
     python benchmarks/walk.py --json                        # walk.yaml, seed 0
     python benchmarks/walk.py --json --seeds 0 1 2 --driver-opt payload_kg=0.3
@@ -25,11 +27,15 @@ from typing import Any
 
 from _common import bench_main, run_quietly, stats
 
+from sensing.clearance import SHOES_TOUCH_M
+
 ROOT = Path(__file__).resolve().parents[1]
 WALK_TASK = ROOT / "tasks" / "walk.yaml"
 #: The issue's per-transition goals (mm).
 GOAL_COP_MM = 5.0
 GOAL_FOOT_MM = 5.0
+#: A plate gap at or below this (mm) counts as touching.
+TOUCH_MM = 1000.0 * SHOES_TOUCH_M
 
 
 def run_once(task: Path, seed: int, options: dict[str, str], keep: Path | None) -> dict[str, Any]:
@@ -43,10 +49,13 @@ def run_once(task: Path, seed: int, options: dict[str, str], keep: Path | None) 
     for t in summary["transitions"]:
         per_step[step_of.get(t["name"], -1)] += int(t["searches"])
         rows.append({k: t.get(k) for k in ("name", "searches", "updates", "reason",
-                                           "cop_error_mm", "foot_error_mm", "final_cost")})
+                                           "cop_error_mm", "foot_error_mm", "final_cost",
+                                           "shoe_gap_mm")})
     over = [r["name"] for r in rows
             if (r["cop_error_mm"] or 0.0) > GOAL_COP_MM
             or (r["foot_error_mm"] or 0.0) > GOAL_FOOT_MM]
+    touched = [r["name"] for r in rows
+               if r["shoe_gap_mm"] is not None and r["shoe_gap_mm"] <= TOUCH_MM]
     total = int(summary["total_searches"])
     return {
         "seed": seed,
@@ -60,6 +69,7 @@ def run_once(task: Path, seed: int, options: dict[str, str], keep: Path | None) 
         "transitions": rows,
         "searches_per_step": [per_step[k] for k in sorted(per_step)],
         "over_goal": over,
+        "shoes_touched": touched,
         "total_searches": total,
         "wall_s": wall,
         "wall_s_per_search": wall / total if total else None,
