@@ -278,3 +278,19 @@ def test_cli_prints_the_files_it_wrote(tmp_path: Path, capsys: pytest.CaptureFix
     out = capsys.readouterr().out
     for name in (walk.COST_FILE, walk.COP_FILE, walk.FEET_FILE):
         assert f"wrote {run_dir / name}" in out
+
+
+def test_a_log_with_the_plate_gap_also_draws_the_gap(tmp_path: Path) -> None:
+    """Logs that carry ``shoe_gap_m`` get walk_gap.png; the touching line is drawn."""
+    run_dir = write_run(tmp_path / "run")
+    path = run_dir / "searches.jsonl"
+    rows = [json.loads(line) for line in path.read_text().splitlines()]
+    for i, row in enumerate(rows):
+        row["measurement"]["extra"]["shoe_gap_m"] = max(0.0, 0.012 - 0.0005 * i)
+    path.write_text("".join(json.dumps(r) + "\n" for r in rows))
+    written = {p.name: p for p in walk.plot(run_dir)}
+    assert set(written) == {walk.COST_FILE, walk.COP_FILE, walk.FEET_FILE, walk.GAP_FILE}
+    img = imread(written[walk.GAP_FILE])
+    assert img.shape[0] > 300 and float(np.ptp(img)) > 0.5
+    # without the gap in the log (older runs) there is no gap figure
+    assert walk.plot_gap(walk.load_run(write_run(tmp_path / "old")), tmp_path / "g.png") is None

@@ -2,7 +2,7 @@
 
 ``plot(run_dir)`` reads ``searches.jsonl`` (and, when present, ``plan.json``
 for the targets and ``summary.json`` for how each transition ended) and
-writes three PNGs into the run directory:
+writes these PNGs into the run directory:
 
 - ``walk_cost.png`` (Fig. 3a): Eq. 1 cost at each base point, per update, one
   line per transition, on a log axis, the last point marked converged /
@@ -11,7 +11,11 @@ writes three PNGs into the run directory:
   outlines at their measured poses (start and end of each transition), the
   CoP measured at the base points and the CoP targets;
 - ``walk_feet.png`` (Fig. 3c): x and y of both shoes (world-tag frame) over
-  every search of the run, with their targets.
+  every search of the run, with their targets;
+- ``walk_gap.png`` (not in the paper): the gap between the two shoe plates
+  over the searches, with the touching line (``sensing.clearance``).  A foot
+  pressed against the other shoe hangs on it and cannot slide; this is where
+  a stalled slide shows why.  Only for runs whose log has the gap.
 
 Everything is drawn from measurements, never from a model: a shoe outline is
 the rig's ``outline_m`` moved by the shoe pose vision measured, and a target
@@ -48,6 +52,7 @@ from proprio.plots.style import (
     styled,
     transition_colors,
 )
+from sensing.clearance import SHOES_TOUCH_M
 from sensing.rig import SIDES, RigLayout, Side, default_rig
 from sensing.transforms import pose_matrix, transform_points, yaw_only
 
@@ -55,6 +60,7 @@ __all__ = [
     "COP_FILE",
     "COST_FILE",
     "FEET_FILE",
+    "GAP_FILE",
     "RunData",
     "Segment",
     "load_run",
@@ -62,12 +68,14 @@ __all__ = [
     "plot_cop",
     "plot_cost",
     "plot_feet",
+    "plot_gap",
 ]
 
 #: File names written into the run directory.
 COST_FILE = "walk_cost.png"
 COP_FILE = "walk_cop.png"
 FEET_FILE = "walk_feet.png"
+GAP_FILE = "walk_gap.png"
 #: Input files (the runner's names; duplicated here so plotting needs no runner import).
 SEARCHES_FILE = "searches.jsonl"
 PLAN_FILE = "plan.json"
@@ -84,6 +92,7 @@ SAME_POSE_RAD = np.radians(1.0)
 COST_FIGSIZE = (8.0, 4.8)
 COP_FIGSIZE = (8.5, 6.5)
 FEET_FIGSIZE = (10.0, 6.2)
+GAP_FIGSIZE = (10.0, 4.2)
 #: Beyond this many transitions the transition names are not written on the feet plot.
 MAX_NAMED_SPANS = 24
 #: Smallest span of a feet-plot y axis (mm): vision noise of a standing shoe
@@ -564,6 +573,44 @@ def plot_feet(run: RunData, path: Path) -> Path | None:
         return save_figure(fig, path)
 
 
+def _gap_mm(row: Mapping[str, Any]) -> float | None:
+    """The logged plate gap of one search (mm), or None (older logs, no measurement)."""
+    gap = ((row.get("measurement") or {}).get("extra") or {}).get("shoe_gap_m")
+    return None if not isinstance(gap, int | float) else MM_PER_M * float(gap)
+
+
+def plot_gap(run: RunData, path: Path) -> Path | None:
+    """The gap between the shoe plates over the searches (mm), with the touching line."""
+    points = [(seg.first_index + j, _gap_mm(r)) for seg in run.segments
+              for j, r in enumerate(seg.rows)]
+    points = [(i, g) for i, g in points if g is not None]
+    if not points:
+        return None
+    named = 1 < len(run.segments) <= MAX_NAMED_SPANS
+    with styled():
+        fig = new_figure(GAP_FIGSIZE)
+        grid = fig.subplots(2 if named else 1, 1, sharex=True, squeeze=False,
+                            height_ratios=[NAME_STRIP_RATIO, 1] if named else [1])
+        ax = grid[-1][0]
+        for n_seg, seg in enumerate(run.segments):
+            if n_seg % 2 and len(run.segments) > 1:
+                ax.axvspan(seg.first_index - 0.5, seg.first_index + len(seg.rows) - 0.5,
+                           color="0.5", alpha=SPAN_SHADE_ALPHA, linewidth=0)
+        xs, ys = zip(*points, strict=True)
+        ax.plot(xs, ys, color="0.25", linewidth=1.0, label="gap between the shoe plates")
+        ax.axhline(MM_PER_M * SHOES_TOUCH_M, color=TARGET_COLOR, linestyle="--",
+                   linewidth=1.0, label="touching: a foot pressed here cannot slide")
+        ax.set_ylim(bottom=0.0)
+        ax.set_ylabel("gap [mm]")
+        ax.set_xlabel("search number in the run (base points, probes, trials)")
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+        if named:
+            _name_strip(grid[0][0], run)
+        fig.legend(loc="outside lower center", ncols=2)
+        fig.suptitle(_title(run, "gap between the shoe plates", targets=False))
+        return save_figure(fig, path)
+
+
 def _name_strip(ax: Axes, run: RunData) -> None:
     """The transition names, written upwards from where each transition starts."""
     ax.set_ylim(0.0, 1.0)
@@ -590,7 +637,7 @@ def _ensure_span(ax: Axes, span: float) -> None:
 
 
 def plot(run_dir: Path, rig: RigLayout | None = None) -> list[Path]:
-    """Write the three figures of a run directory; the paths written (none for an empty log).
+    """Write the figures of a run directory; the paths written (none for an empty log).
 
     ``rig`` gives the shoe outlines (default: the simulated rig, which the
     run directory does not record).
@@ -603,5 +650,6 @@ def plot(run_dir: Path, rig: RigLayout | None = None) -> list[Path]:
         plot_cost(run, run_dir / COST_FILE),
         plot_cop(run, run_dir / COP_FILE, rig),
         plot_feet(run, run_dir / FEET_FILE),
+        plot_gap(run, run_dir / GAP_FILE),
     ]
     return [p for p in written if p is not None]
