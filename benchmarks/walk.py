@@ -11,7 +11,7 @@ runner on the embedded simulator, once per seed, and reports per run:
 - ``completed``, ``fell``, ``steps_completed``, ``distance_m`` against
   ``planned_distance_m``, and the transitions that ended over the 5 mm goals;
 - ``shoes_touched``: the transitions that ended with the shoe plates
-  touching (``shoe_gap_mm`` at most 1 mm), where a slide cannot move the foot.
+  touching (``sensing.clearance.plates_touch``), where a slide cannot move the foot.
 
     python benchmarks/walk.py --json                        # walk.yaml, seed 0
     python benchmarks/walk.py --json --seeds 0 1 2 --driver-opt payload_kg=0.3
@@ -27,15 +27,13 @@ from typing import Any
 
 from _common import bench_main, run_quietly, stats
 
-from sensing.clearance import SHOES_TOUCH_M
+from sensing.clearance import plates_touch
 
 ROOT = Path(__file__).resolve().parents[1]
 WALK_TASK = ROOT / "tasks" / "walk.yaml"
 #: The issue's per-transition goals (mm).
 GOAL_COP_MM = 5.0
 GOAL_FOOT_MM = 5.0
-#: A plate gap at or below this (mm) counts as touching.
-TOUCH_MM = 1000.0 * SHOES_TOUCH_M
 
 
 def run_once(task: Path, seed: int, options: dict[str, str], keep: Path | None) -> dict[str, Any]:
@@ -54,8 +52,7 @@ def run_once(task: Path, seed: int, options: dict[str, str], keep: Path | None) 
     over = [r["name"] for r in rows
             if (r["cop_error_mm"] or 0.0) > GOAL_COP_MM
             or (r["foot_error_mm"] or 0.0) > GOAL_FOOT_MM]
-    touched = [r["name"] for r in rows
-               if r["shoe_gap_mm"] is not None and r["shoe_gap_mm"] <= TOUCH_MM]
+    touched = [r["name"] for r in rows if plates_touch(r["shoe_gap_mm"])]
     total = int(summary["total_searches"])
     return {
         "seed": seed,

@@ -43,7 +43,7 @@ from behaviours import (
 )
 from behaviours.blackboard import KEY_SEARCH, absolute_key
 from behaviours.store import SearchLog, TrajectoryStore, write_json_atomic
-from sensing.clearance import SHOES_TOUCH_M
+from sensing.clearance import plates_touch
 from tasks.loader import load_task, required_measurements, resolve
 from tasks.plan import Plan
 from tasks.registry import find_task
@@ -72,8 +72,7 @@ TOUCH_WARNING = (
 
 def shoes_touch(result: Any) -> bool:
     """True when a transition ended with the shoe plates touching."""
-    gap = getattr(result, "shoe_gap_mm", None)
-    return gap is not None and gap <= 1000.0 * SHOES_TOUCH_M
+    return plates_touch(getattr(result, "shoe_gap_mm", None))
 
 
 class RunError(RuntimeError):
@@ -344,8 +343,7 @@ def _print_summary(summary: Mapping[str, Any], out: TextIO) -> None:
         print(f"stopped in {where}: {abort.get('kind')}: {abort.get('reason')}. What was solved "
               f"is kept; continue with --resume.", file=out)
     touched = [t["name"] for t in summary.get("transitions", [])
-               if t.get("shoe_gap_mm") is not None
-               and t["shoe_gap_mm"] <= 1000.0 * SHOES_TOUCH_M]
+               if plates_touch(t.get("shoe_gap_mm"))]
     if touched:
         print(f"warning: the shoes touched at the end of {', '.join(touched)}: "
               f"{TOUCH_WARNING}", file=out)

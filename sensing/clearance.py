@@ -23,11 +23,22 @@ import numpy as np
 from sensing.rig import SIDES, RigLayout, Side
 from sensing.transforms import transform_points
 
-__all__ = ["SHOES_TOUCH_M", "polygon_gap_m", "shoe_gap_m", "shoe_outline_world"]
+__all__ = [
+    "SHOES_TOUCH_M",
+    "plates_touch",
+    "polygon_gap_m",
+    "shoe_gap_m",
+    "shoe_outline_world",
+]
 
 #: A gap at or below this (m) counts as the shoes touching: it is about the
 #: spread of the vision's shoe positions, so below it contact cannot be ruled out.
 SHOES_TOUCH_M = 0.001
+
+
+def plates_touch(gap_mm: float | None) -> bool:
+    """True when a reported gap (mm, as in ``summary.json``) counts as touching; None: unknown."""
+    return gap_mm is not None and gap_mm <= 1000.0 * SHOES_TOUCH_M
 
 
 def shoe_outline_world(rig: RigLayout, side: Side, T_world_shoe: np.ndarray) -> np.ndarray:
