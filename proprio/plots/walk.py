@@ -511,10 +511,8 @@ def _label_shoes(ax: Axes, run: RunData, rig: RigLayout) -> None:
 
 def _feet_panel(ax: Axes, run: RunData, side: Side, axis: int) -> None:
     """One coordinate of one shoe over the searches: every search thin, base points bold."""
-    for n_seg, seg in enumerate(run.segments):
-        if n_seg % 2 and len(run.segments) > 1:
-            ax.axvspan(seg.first_index - 0.5, seg.first_index + len(seg.rows) - 0.5,
-                       color="0.5", alpha=SPAN_SHADE_ALPHA, linewidth=0)
+    _shade_spans(ax, run)
+    for seg in run.segments:
         every: list[tuple[int, float]] = []
         base: list[tuple[int, float]] = []
         target: list[tuple[int, float]] = []
@@ -592,10 +590,7 @@ def plot_gap(run: RunData, path: Path) -> Path | None:
         grid = fig.subplots(2 if named else 1, 1, sharex=True, squeeze=False,
                             height_ratios=[NAME_STRIP_RATIO, 1] if named else [1])
         ax = grid[-1][0]
-        for n_seg, seg in enumerate(run.segments):
-            if n_seg % 2 and len(run.segments) > 1:
-                ax.axvspan(seg.first_index - 0.5, seg.first_index + len(seg.rows) - 0.5,
-                           color="0.5", alpha=SPAN_SHADE_ALPHA, linewidth=0)
+        _shade_spans(ax, run)
         xs, ys = zip(*points, strict=True)
         ax.plot(xs, ys, color="0.25", linewidth=1.0, label="gap between the shoe plates")
         ax.axhline(MM_PER_M * SHOES_TOUCH_M, color=TARGET_COLOR, linestyle="--",
@@ -619,13 +614,20 @@ def _name_strip(ax: Axes, run: RunData) -> None:
     ax.tick_params(axis="x", length=0)
     for spine in ax.spines.values():
         spine.set_visible(False)
-    for n_seg, seg in enumerate(run.segments):
+    _shade_spans(ax, run)
+    for seg in run.segments:
         end = seg.first_index + len(seg.rows) - 0.5
-        if n_seg % 2:
-            ax.axvspan(seg.first_index - 0.5, end, color="0.5", alpha=SPAN_SHADE_ALPHA,
-                       linewidth=0)
         ax.text(0.5 * (seg.first_index - 0.5 + end), 0.02, seg.label, rotation=90,
                 ha="center", va="bottom", fontsize=6.5, color="0.3")
+
+
+def _shade_spans(ax: Axes, run: RunData) -> None:
+    """Shade every other transition's searches, so neighbouring transitions read apart."""
+    if len(run.segments) < 2:
+        return
+    for seg in run.segments[1::2]:
+        ax.axvspan(seg.first_index - 0.5, seg.first_index + len(seg.rows) - 0.5,
+                   color="0.5", alpha=SPAN_SHADE_ALPHA, linewidth=0)
 
 
 def _ensure_span(ax: Axes, span: float) -> None:
