@@ -104,8 +104,10 @@ class CheckConvergence(py_trees.behaviour.Behaviour):
     """SUCCESS when a stopping rule holds (and records which), else FAILURE.
 
     It sits first in a ``Selector(memory=False)`` and is re-ticked every
-    tick; its inputs (history, updates) only change when an update ends, so
-    it fails throughout an update and decides right after one.
+    tick; its inputs (history, updates, the base measurement) only change
+    when an update ends, so it fails throughout an update and decides right
+    after one.  The tolerance check evaluates the base measurement once, not
+    on every tick of the update that follows it.
 
     Lifecycle:
 
@@ -119,6 +121,8 @@ class CheckConvergence(py_trees.behaviour.Behaviour):
     def __init__(self, name: str = "Converged?"):
         super().__init__(name=name)
         self.blackboard = attach_client(self, write=(KEY_SEARCH,))
+        #: (base measurement, its tolerance verdict) of the last check
+        self._checked: tuple[object, bool] | None = None
 
     def update(self) -> Status:
         state: SearchState = self.blackboard.get(KEY_SEARCH)
@@ -134,13 +138,16 @@ class CheckConvergence(py_trees.behaviour.Behaviour):
         self.feedback_message = f"{reason} after {state.updates} update(s)"
         return Status.SUCCESS
 
-    @staticmethod
-    def _goals_met(state: SearchState) -> bool:
+    def _goals_met(self, state: SearchState) -> bool:
         tolerance = state.spec.convergence.tolerance
-        if tolerance is None or state.base_measurement is None:
+        measurement = state.base_measurement
+        if tolerance is None or measurement is None:
             return False
+        if self._checked is not None and self._checked[0] is measurement:
+            return self._checked[1]
         try:
-            return within_tolerance(evaluate(state.base_measurement, state.spec.objective),
-                                    tolerance)
+            met = within_tolerance(evaluate(measurement, state.spec.objective), tolerance)
         except CostUndefinedError:
-            return False
+            met = False
+        self._checked = (measurement, met)
+        return met
