@@ -16,6 +16,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -52,6 +53,7 @@ __all__ = [
     "LinearModel",
     "make_measurement",
     "reset_blackboard",
+    "resolve_text",
     "roll_model",
     "roll_plan",
     "roll_spec",
@@ -59,6 +61,16 @@ __all__ = [
     "start_search",
     "tick_statuses",
 ]
+
+def resolve_text(tmp_path: Path, text: str, name: str = "task.yaml") -> Plan:
+    """Write ``text`` as a task file under ``tmp_path`` and resolve it for NAO on the sim rig."""
+    from drivers.nao_joints import NAO_JOINT_LIMITS
+    from tasks.loader import load_task, resolve
+
+    path = tmp_path / name
+    path.write_text(text)
+    return resolve(load_task(path), joint_names=tuple(NAO_JOINT_LIMITS), rig=default_rig())
+
 
 #: NAO V6 leg joint limits (rad), as the robot reports them.
 NAO_LEG_LIMITS: dict[str, tuple[float, float]] = {

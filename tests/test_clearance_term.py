@@ -12,13 +12,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from fakes import make_measurement
+from fakes import make_measurement, resolve_text
 
 from behaviours.cost import CostUndefinedError, evaluate
 from behaviours.optimizers.warm import residual_layout, transfer_jacobian
-from drivers.nao_joints import NAO_JOINT_LIMITS
-from sensing.rig import default_rig
-from tasks.loader import load_task, resolve
 from tasks.plan import MirrorRule, Objective
 
 
@@ -84,14 +81,8 @@ sequence:
 """
 
 
-def _resolve(tmp_path: Path, text: str):  # noqa: ANN202
-    path = tmp_path / "apart.yaml"
-    path.write_text(text)
-    return resolve(load_task(path), joint_names=tuple(NAO_JOINT_LIMITS), rig=default_rig())
-
-
 def test_task_file_gap_resolves_and_mirrors(tmp_path: Path) -> None:
-    objs = {t.name: t.objective for t in _resolve(tmp_path, TASK).transitions}
+    objs = {t.name: t.objective for t in resolve_text(tmp_path, TASK).transitions}
     for name in ("slide", "slide_mirrored"):
         assert objs[name].min_shoe_gap_m == 0.006 and objs[name].w_clearance == 1.0e6
 
@@ -106,5 +97,5 @@ def test_task_file_gap_resolves_and_mirrors(tmp_path: Path) -> None:
 )
 def test_a_bad_gap_names_the_path(tmp_path: Path, edit: tuple[str, str], message: str) -> None:
     with pytest.raises(Exception, match=r"min_shoe_gap") as e:
-        _resolve(tmp_path, TASK.replace(*edit))
+        resolve_text(tmp_path, TASK.replace(*edit))
     assert message in str(e.value)

@@ -12,14 +12,19 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from fakes import FakeDriver, bb, make_measurement, reset_blackboard, roll_spec, start_search
+from fakes import (
+    FakeDriver,
+    bb,
+    make_measurement,
+    reset_blackboard,
+    resolve_text,
+    roll_spec,
+    start_search,
+)
 from py_trees.common import Status
 
 from behaviours.convergence import CheckConvergence, convergence_reason, within_tolerance
 from behaviours.cost import evaluate
-from drivers.nao_joints import NAO_JOINT_LIMITS
-from sensing.rig import default_rig
-from tasks.loader import load_task, resolve
 from tasks.plan import ConvergenceSpec, Objective, ToleranceSpec
 
 TOL = ToleranceSpec(cop_mm=3.0, foot_mm=3.0, load=0.01)
@@ -87,24 +92,24 @@ def test_the_rule_sits_after_the_threshold_and_before_the_improvement_rule() -> 
     assert convergence_reason([0.5], 0, spec, recheck=True, goals_met=True) == "within_tolerance"
 
 
-def test_the_leaf_stops_a_search_whose_base_point_meets_the_goals() -> None:
+def _check_base_point(cop_mm: float) -> Status:
+    """Tick a fresh CheckConvergence once on a base point ``cop_mm`` off (feet 2 mm off)."""
+    reset_blackboard()
     spec = roll_spec(cost_threshold=1e-6, min_improvement=1e-9, max_updates=10)
     spec = replace(spec, objective=_objective(),
                    convergence=replace(spec.convergence, tolerance=TOL))
     state = start_search(FakeDriver(), spec)
     state.history, state.updates = [5.0], 0
-    state.base_measurement = _measurement(2.0, 2.0, 0.3)
+    state.base_measurement = _measurement(cop_mm, 2.0, 0.3)
     leaf = CheckConvergence()
     leaf.tick_once()
-    assert leaf.status == Status.SUCCESS
+    return leaf.status
+
+
+def test_the_leaf_stops_a_search_whose_base_point_meets_the_goals() -> None:
+    assert _check_base_point(2.0) == Status.SUCCESS
     assert (bb("search").reason, bb("search").converged) == ("within_tolerance", True)
-    reset_blackboard()
-    state = start_search(FakeDriver(), spec)
-    state.history, state.updates = [5.0], 0
-    state.base_measurement = _measurement(4.0, 2.0, 0.3)
-    leaf = CheckConvergence()
-    leaf.tick_once()
-    assert leaf.status == Status.FAILURE
+    assert _check_base_point(4.0) == Status.FAILURE
 
 
 TASK = """\
@@ -129,14 +134,8 @@ sequence:
 """
 
 
-def _resolve(tmp_path: Path, text: str):  # noqa: ANN202
-    path = tmp_path / "tolerant.yaml"
-    path.write_text(text)
-    return resolve(load_task(path), joint_names=tuple(NAO_JOINT_LIMITS), rig=default_rig())
-
-
 def test_task_file_tolerances_resolve_and_merge_per_field(tmp_path: Path) -> None:
-    specs = {t.name: t.convergence for t in _resolve(tmp_path, TASK).transitions}
+    specs = {t.name: t.convergence for t in resolve_text(tmp_path, TASK).transitions}
     assert specs["shift"].tolerance == ToleranceSpec(cop_mm=3.0, foot_mm=2.5)
     assert specs["own"].tolerance == ToleranceSpec(cop_mm=3.0, foot_mm=2.5, load=0.02)
     assert specs["shift"].cost_threshold > 0  # the other rules keep their values
@@ -145,4 +144,23 @@ def test_task_file_tolerances_resolve_and_merge_per_field(tmp_path: Path) -> Non
 @pytest.mark.parametrize("bad", ["cop_mm: 0", "load: 1.5", "foot_mm: '3'", "cop_m: 3.0"])
 def test_a_bad_tolerance_names_the_path(tmp_path: Path, bad: str) -> None:
     with pytest.raises(Exception, match=r"defaults\.convergence\.tolerance"):
-        _resolve(tmp_path, TASK.replace("cop_mm: 3.0", bad, 1))
+        resolve_text(tmp_path, TASK.replace("cop_mm: 3.0", bad, 1))
+
+
+def test_the_leaf_judges_each_new_base_point_afresh() -> None:
+    """The verdict is kept per base measurement, so a new base point is judged again."""
+    spec = roll_spec(cost_threshold=1e-6, min_improvement=1e-9, max_updates=10)
+    spec = replace(spec, objective=_objective(),
+                   convergence=replace(spec.convergence, tolerance=TOL))
+    state = start_search(FakeDriver(), spec)
+    state.history, state.updates = [5.0], 0
+    state.base_measurement = _measurement(4.0, 2.0, 0.3)
+    leaf = CheckConvergence()
+    leaf.tick_once()
+    leaf.tick_once()
+    assert leaf.status == Status.FAILURE
+    state = bb("search")
+    state.history, state.updates = [5.0, 4.0], 1
+    state.base_measurement = _measurement(2.0, 2.0, 0.3)
+    leaf.tick_once()
+    assert leaf.status == Status.SUCCESS and bb("search").reason == "within_tolerance"
