@@ -46,6 +46,7 @@ from behaviours.measure import Measure, take_measurement
 from behaviours.mirror import mirror_joint_name, mirror_posture, mirror_side
 from behaviours.motion import MoveToPosture, MoveWatchdogError, PostureCommand, WaypointMove
 from behaviours.objective import SetObjective
+from behaviours.parameters import MeasureParameters, Replanner, measure_quantities
 from behaviours.perturb import Perturb
 from behaviours.replay import MirrorStoredTrajectory, ReplayStored
 from behaviours.run import InitRun, TickBudgetExceededError, run_until_done
@@ -89,6 +90,7 @@ __all__ = [
     "HardwareChange",
     "InitRun",
     "Measure",
+    "MeasureParameters",
     "MirrorStoredTrajectory",
     "MissingCollaboratorError",
     "MotionOptions",
@@ -100,6 +102,7 @@ __all__ = [
     "PostureCommand",
     "Probe",
     "ReplayStored",
+    "Replanner",
     "SafetyAbort",
     "SearchLog",
     "SearchLogger",
@@ -129,6 +132,7 @@ __all__ = [
     "dot_source",
     "dot_tree",
     "evaluate",
+    "measure_quantities",
     "measurement_to_dict",
     "mirror_joint_name",
     "mirror_posture",

@@ -26,6 +26,12 @@ touches the blackboard, so this table is the whole shared state of a run.
     InitRun (``[]``), StoreSolution (appends).  Reader: the runner
     (summary.json).
 
+``/proprio/replanned`` -- ``dict[str, TransitionSpec]``
+    Transitions resolved again during the run with parameters measured as
+    a transition started (``measure: ..., at: NAME`` in the task file).
+    Writers: InitRun (``{}``), MeasureParameters.  Reader: SetObjective,
+    which takes a transition's spec from here when it is there.
+
 ``/proprio/search`` is a mutable record: leaves change fields in place and
 write it back (``client.search = state``) so the blackboard's activity stream
 shows who changed it.  ``/proprio/commanded`` is the last target sent to each
@@ -52,6 +58,7 @@ from tasks.plan import TransitionSpec
 __all__ = [
     "KEY_ABORT",
     "KEY_COMMANDED",
+    "KEY_REPLANNED",
     "KEY_RESULTS",
     "KEY_SEARCH",
     "NAMESPACE",
@@ -80,6 +87,8 @@ KEY_COMMANDED = "commanded"
 KEY_ABORT = "abort"
 #: Results of the transitions solved in this run (``list[TransitionResult]``).
 KEY_RESULTS = "results"
+#: Transitions re-resolved with values measured during the run (name -> spec).
+KEY_REPLANNED = "replanned"
 
 ProbeKind = Literal["base", "probe", "trial"]
 

@@ -71,10 +71,17 @@ The whole plan::
     Sequence "<plan name>" (memory=True)
       InitRun
       [MoveToPosture "Start posture" | "Resume at <last solved>"]
-      <transition> | HardwareChange | <calibration subtree> ...   one per plan step
+      [MeasureParameters] <transition> | HardwareChange | <calibration subtree> ...
+                                                           one per plan step
+
+A transition that parameters are measured at (``measure: ..., at: NAME``)
+is preceded by MeasureParameters, which measures them there and hands the
+re-resolved transitions to the SetObjective leaves that follow.
 
 Collaborators are handed over with
-``tree.setup(driver=..., sensor=..., store=..., logger=...)``.
+``tree.setup(driver=..., sensor=..., store=..., logger=...)``, plus ``replan=``
+(:data:`behaviours.parameters.Replanner`) when the plan measures parameters
+during the run.
 """
 
 from __future__ import annotations
@@ -91,6 +98,7 @@ from behaviours.measure import Measure
 from behaviours.motion import MoveToPosture
 from behaviours.objective import SetObjective
 from behaviours.optimizers.leaves import AveragingMeasure, EstimateNoise, NeedJacobian
+from behaviours.parameters import MeasureParameters
 from behaviours.perturb import Perturb, PerturbAll
 from behaviours.replay import ReplayPath, ReplayStored
 from behaviours.run import InitRun
@@ -387,7 +395,8 @@ def build_root(
 ) -> py_trees.composites.Sequence:
     """The root behaviour of ``plan`` (see :func:`build_tree`).
 
-    Transitions become :func:`build_transition` subtrees, hardware-change
+    Transitions become :func:`build_transition` subtrees (after a
+    MeasureParameters leaf where ``plan.measure_at`` says so), hardware-change
     steps :class:`~behaviours.hardware.HardwareChange` leaves, calibration
     steps whatever ``calibration_factory(spec)`` returns (UnsupportedStepError
     without one).
@@ -414,6 +423,11 @@ def build_root(
     elif move_to_start and plan.start_posture:
         root.add_child(MoveToPosture("Start posture", plan.start_posture, **opts.moves()))
     for step in plan.steps[skip:]:
+        if step.transition is not None and step.transition.name in plan.measure_at:
+            measure = MeasureParameters(step.transition.name,
+                                        plan.measure_at[step.transition.name])
+            measure.expect(plan.transitions)
+            root.add_child(measure)
         root.add_child(
             _step_subtree(step, plan, on_transition_done, calibration_factory, replay_path, opts)
         )
@@ -443,7 +457,8 @@ def build_tree(
       "final" (move straight to the solved posture), for transitions whose
       ``warm_start`` is "trajectory" ("final" and "model" are kept).
 
-    Then ``tree.setup(driver=..., sensor=..., store=..., logger=None)`` and
+    Then ``tree.setup(driver=..., sensor=..., store=..., logger=None)`` (and
+    ``replan=`` when ``plan.measure_at`` is not empty) and
     tick (:func:`behaviours.run.run_until_done`).
     """
     root = build_root(

@@ -11,6 +11,9 @@ idiom); each leaf takes what it needs with :func:`require` (or
   (``sensing.sensor.RigSensor`` on a rig, a fake in tests).
 - ``store``: a :class:`behaviours.store.TrajectoryStore`.
 - ``logger``: a :class:`SearchLogger` (``behaviours.store.SearchLog``) or None.
+- ``replan``: a :data:`behaviours.parameters.Replanner` (resolves the task
+  again with values measured during the run); only plans that measure
+  parameters at a transition need it.
 """
 
 from __future__ import annotations

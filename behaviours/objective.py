@@ -13,6 +13,7 @@ from py_trees.common import Status
 from behaviours.blackboard import (
     KEY_ABORT,
     KEY_COMMANDED,
+    KEY_REPLANNED,
     KEY_SEARCH,
     SearchState,
     attach_client,
@@ -35,6 +36,10 @@ class SetObjective(py_trees.behaviour.Behaviour):
     angle (``driver.read_joints()``), clipped to the joint limits.  A later
     ``ReplayStored`` overwrites it with the replayed posture.
 
+    The spec is the one the tree was built with, unless MeasureParameters
+    resolved this transition again during the run (``/proprio/replanned``):
+    then its targets come from the values measured there.
+
     Lifecycle:
 
     - ``setup(driver=...)``: keeps the driver.
@@ -48,7 +53,9 @@ class SetObjective(py_trees.behaviour.Behaviour):
     def __init__(self, spec: TransitionSpec, name: str | None = None):
         super().__init__(name=name or f"SetObjective {spec.name}")
         self.spec = spec
-        self.blackboard = attach_client(self, read=(KEY_COMMANDED,), write=(KEY_SEARCH, KEY_ABORT))
+        self.blackboard = attach_client(
+            self, read=(KEY_COMMANDED, KEY_REPLANNED), write=(KEY_SEARCH, KEY_ABORT)
+        )
         self.driver: Driver | None = None
 
     def setup(self, **kwargs: object) -> None:
@@ -69,14 +76,15 @@ class SetObjective(py_trees.behaviour.Behaviour):
                 t=self.driver.now(),
             )
             return Status.FAILURE
+        spec = read_optional(self.blackboard, KEY_REPLANNED, {}).get(self.spec.name, self.spec)
         commanded = read_optional(self.blackboard, KEY_COMMANDED, {})
-        missing = [j for j in self.spec.joints if j not in commanded]
+        missing = [j for j in spec.joints if j not in commanded]
         measured = self.driver.read_joints() if missing else {}
-        raw = {j: commanded[j] if j in commanded else measured[j] for j in self.spec.joints}
+        raw = {j: commanded[j] if j in commanded else measured[j] for j in spec.joints}
         base, _ = clamp_to_limits(raw, limits)
         self.blackboard.set(
             KEY_SEARCH,
-            SearchState(spec=self.spec, base_q=base, t_start=self.driver.now()),
+            SearchState(spec=spec, base_q=base, t_start=self.driver.now()),
             overwrite=True,
         )
         self.feedback_message = f"q0 = {base}"

@@ -7,7 +7,13 @@ from collections.abc import Callable
 import py_trees
 from py_trees.common import Status
 
-from behaviours.blackboard import KEY_ABORT, KEY_COMMANDED, KEY_RESULTS, attach_client
+from behaviours.blackboard import (
+    KEY_ABORT,
+    KEY_COMMANDED,
+    KEY_REPLANNED,
+    KEY_RESULTS,
+    attach_client,
+)
 
 __all__ = ["DEFAULT_MAX_TICKS", "InitRun", "TickBudgetExceededError", "run_until_done"]
 
@@ -16,8 +22,9 @@ DEFAULT_MAX_TICKS = 1_000_000
 
 
 class InitRun(py_trees.behaviour.Behaviour):
-    """Reset ``/proprio/commanded`` ({}), ``/proprio/results`` ([]) and
-    ``/proprio/abort`` (None) at the start of a run.
+    """Reset ``/proprio/commanded`` ({}), ``/proprio/results`` ([]),
+    ``/proprio/replanned`` ({}) and ``/proprio/abort`` (None) at the start of
+    a run.
 
     Lifecycle: ``setup()`` nothing; ``initialise()`` nothing; ``update()``
     one tick, writes the keys, SUCCESS; ``terminate()`` nothing.
@@ -25,11 +32,14 @@ class InitRun(py_trees.behaviour.Behaviour):
 
     def __init__(self, name: str = "InitRun"):
         super().__init__(name=name)
-        self.blackboard = attach_client(self, write=(KEY_COMMANDED, KEY_RESULTS, KEY_ABORT))
+        self.blackboard = attach_client(
+            self, write=(KEY_COMMANDED, KEY_RESULTS, KEY_REPLANNED, KEY_ABORT)
+        )
 
     def update(self) -> Status:
         self.blackboard.set(KEY_COMMANDED, {}, overwrite=True)
         self.blackboard.set(KEY_RESULTS, [], overwrite=True)
+        self.blackboard.set(KEY_REPLANNED, {}, overwrite=True)
         self.blackboard.set(KEY_ABORT, None, overwrite=True)
         return Status.SUCCESS
 

@@ -39,6 +39,7 @@ import argparse
 import shutil
 import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -88,13 +89,20 @@ def record(keep: Path | None) -> tuple[CalibrationRecord, dict[str, Any]]:
     try:
         sensor = RigSensor(driver, driver.rig())
         measured = measure_start_parameters(sensor, required_measurements(loaded), driver)
-        plan = resolve(loaded, measured=measured, joint_names=driver.joint_names(),
-                       joint_limits=driver.joint_limits(), rig=driver.rig())
-        steps = tuple(s for s in plan.steps if not (s.calibration and s.calibration.kind == "fit"))
-        plan = Plan(name=plan.name, source=plan.source, steps=steps,
-                    start_posture=plan.start_posture, mirror_rule=plan.mirror_rule)
-        tree = build_tree(plan, calibration_factory=lambda s: calibration_factory(s, out))
-        tree.setup(driver=driver, sensor=sensor, store=TrajectoryStore())
+
+        def plan_with(values: dict[str, float]) -> Plan:
+            """The task without its fit step (the fit happens here, per noise level)."""
+            full = resolve(loaded, measured={**measured, **values},
+                           joint_names=driver.joint_names(),
+                           joint_limits=driver.joint_limits(), rig=driver.rig())
+            steps = tuple(s for s in full.steps
+                          if not (s.calibration and s.calibration.kind == "fit"))
+            return replace(full, steps=steps)
+
+        tree = build_tree(plan_with({}),
+                          calibration_factory=lambda s: calibration_factory(s, out))
+        # the task measures its stance as cal_start begins (tasks/calibrate_shoes.yaml)
+        tree.setup(driver=driver, sensor=sensor, store=TrajectoryStore(), replan=plan_with)
         status = run_until_done(tree)
     finally:
         driver.close()

@@ -8,7 +8,10 @@ The order of a run is what keeps a robot and its results safe:
    start (e.g. the foot spacing), then resolve and validate the plan
    (value errors, e.g. a CoP target outside the support polygon: still
    nothing has moved);
-4. build the tree, tick it to the end, printing progress;
+4. build the tree, tick it to the end, printing progress; where a parameter
+   is measured as a transition starts (``at:``), the tree measures it there
+   and the runner resolves the task again (the same checks; a failure stops
+   the robot where it stands) and rewrites ``plan.json``;
 5. whatever happens (success, a fall, Ctrl-C, a lost robot), hold the robot,
    keep ``trajectory.json`` (written after every solved transition) and write
    ``summary.json`` saying where and why the run stopped.
@@ -42,6 +45,7 @@ from behaviours import (
     snapshot,
 )
 from behaviours.blackboard import KEY_SEARCH, absolute_key
+from behaviours.parameters import measure_quantities
 from behaviours.store import SearchLog, TrajectoryStore, write_json_atomic
 from sensing.clearance import plates_touch
 from tasks.loader import load_task, required_measurements, resolve
@@ -92,26 +96,9 @@ def plan_for_display(task: str) -> Plan:
 def measure_start_parameters(
     sensor: Any, quantities: frozenset[str], driver: Any | None = None
 ) -> dict[str, float]:
-    """Measure, standing still, the quantities a task asks for at start.
-
-    ``foot_spacing`` is the lateral distance between the shoe centres in the
-    right foot's floating base; ``half_foot_spacing`` is half of it;
-    ``torso_roll`` and ``torso_pitch`` are the inertial unit's tilt (rad,
-    needs ``driver``).
-    """
-    if not quantities:
-        return {}
-    out: dict[str, float] = {}
-    if quantities & {"foot_spacing", "half_foot_spacing"}:
-        m = sensor.measure("right")
-        spacing = float(abs(m.feet_base["left"][1]))
-        out.update(foot_spacing=spacing, half_foot_spacing=spacing / 2.0)
-    if quantities & {"torso_roll", "torso_pitch"}:
-        if driver is None:
-            raise ValueError("measuring the torso tilt needs the driver's inertial unit")
-        imu = driver.read_imu()
-        out.update(torso_roll=float(imu.roll_rad), torso_pitch=float(imu.pitch_rad))
-    return out
+    """Measure, standing still, the quantities a task asks for at start
+    (:func:`behaviours.parameters.measure_quantities`)."""
+    return measure_quantities(sensor, quantities, driver)
 
 
 def _feet_midpoint(sensor: Any) -> np.ndarray:
@@ -126,6 +113,8 @@ def _start_parameters(
 
     A run stops anywhere (a fall, Ctrl-C); measuring the foot spacing or the
     torso tilt again there would move every target of the rest of the plan.
+    The kept values include those measured at a transition (``at:``), which
+    the transitions after it were resolved with.
     """
     if resume_dir is not None and (resume_dir / PLAN_FILE).is_file():
         try:
@@ -266,14 +255,29 @@ def run_task(
                           on_transition_done=progress.transition_done,
                           calibration_factory=lambda spec: calibration_factory(
                               spec, Path(out_dir), plan=plan))
+        latest = [plan]
+
+        def replan(new: Mapping[str, float]) -> Plan:
+            """Resolve again with values measured during the run (MeasureParameters)."""
+            values = {**measured, **new}
+            replanned = resolve(loaded, measured=values, joint_names=driver.joint_names(),
+                                joint_limits=limits, rig=rig)
+            measured.update(new)
+            latest.append(replanned)
+            write_json_atomic(Path(out_dir) / PLAN_FILE, _plan_dict(replanned, measured))
+            if out:
+                shown = ", ".join(f"{k} = {v:.4g}" for k, v in sorted(new.items()))
+                print(f"  measured {shown}: targets resolved again", file=out, flush=True)
+            return replanned
+
         with SearchLog(Path(out_dir) / SEARCH_LOG_FILE) as log:
-            tree.setup(driver=driver, sensor=sensor, store=store, logger=log)
+            tree.setup(driver=driver, sensor=sensor, store=store, logger=log, replan=replan)
             try:
                 status = run_until_done(tree, post_tick=progress.tick)
             except KeyboardInterrupt:
                 interrupted = True
                 tree.interrupt()
-        summary = _summary(plan, driver_name, options, store, status, interrupted,
+        summary = _summary(latest[-1], driver_name, options, store, status, interrupted,
                            sensor, start_mid, wall0)
     finally:
         try:

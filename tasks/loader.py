@@ -78,8 +78,10 @@ __all__ = [
     "CONTACT_Z_TOLERANCE_M",
     "LoadedTask",
     "TaskError",
+    "deferred_measurements",
     "json_schema",
     "load_task",
+    "measured_key",
     "required_measurements",
     "resolve",
     "validate_file",
@@ -357,12 +359,35 @@ def _collect(task: LoadedTask) -> _Scope:
 
 
 def required_measurements(task: LoadedTask) -> frozenset[str]:
-    """The quantities the runner must measure before :func:`resolve` (e.g. foot_spacing)."""
+    """The quantities the runner must measure before :func:`resolve` (e.g. foot_spacing).
+
+    Parameters measured ``at`` a transition are not among them
+    (:func:`deferred_measurements`).
+    """
     return frozenset(
         p.definition.measure
         for p in _collect(task).params.values()
-        if isinstance(p.definition, MeasuredParameter)
+        if isinstance(p.definition, MeasuredParameter) and p.definition.at is None
     )
+
+
+def deferred_measurements(task: LoadedTask) -> dict[str, frozenset[str]]:
+    """Transition name -> the quantities measured when it starts (``measure: ..., at: NAME``)."""
+    out: dict[str, set[str]] = {}
+    for p in _collect(task).params.values():
+        d = p.definition
+        if isinstance(d, MeasuredParameter) and d.at is not None:
+            out.setdefault(d.at, set()).add(d.measure)
+    return {name: frozenset(q) for name, q in out.items()}
+
+
+def measured_key(quantity: str, at: str | None = None) -> str:
+    """The key of a measured value in ``resolve(measured=...)`` and ``plan.json``.
+
+    ``foot_spacing`` when measured at start, ``foot_spacing@cal_start`` when
+    measured as transition ``cal_start`` starts.
+    """
+    return quantity if at is None else f"{quantity}@{at}"
 
 
 # =========================================================================== parameters
@@ -376,24 +401,47 @@ def _hint(name: str, known: Collection[str], what: str = "parameters") -> str:
     return f"; known {what}: {', '.join(sorted(known))}" if known else f"; no {what} are defined"
 
 
-def _measured_value(quantity: str, measured: Mapping[str, float]) -> float | None:
-    if quantity in measured:
-        return float(measured[quantity])
-    if quantity == "half_foot_spacing" and "foot_spacing" in measured:
-        return float(measured["foot_spacing"]) / 2.0
-    if quantity == "foot_spacing" and "half_foot_spacing" in measured:
-        return 2.0 * float(measured["half_foot_spacing"])
+#: quantity -> (another quantity that gives it, factor from that one to this one)
+_EQUIVALENT_QUANTITIES: dict[str, tuple[str, float]] = {
+    "half_foot_spacing": ("foot_spacing", 0.5),
+    "foot_spacing": ("half_foot_spacing", 2.0),
+}
+
+
+def _measured_value(
+    quantity: str, measured: Mapping[str, float], at: str | None = None
+) -> float | None:
+    key = measured_key(quantity, at)
+    if key in measured:
+        return float(measured[key])
+    if quantity in _EQUIVALENT_QUANTITIES:
+        other, factor = _EQUIVALENT_QUANTITIES[quantity]
+        if measured_key(other, at) in measured:
+            return factor * float(measured[measured_key(other, at)])
     return None
 
 
 def _evaluate_parameters(
-    scope: _Scope, measured: Mapping[str, float] | None
+    scope: _Scope,
+    measured: Mapping[str, float] | None,
+    shift: Mapping[str, float] | None = None,
 ) -> dict[str, float]:
+    """Every parameter's value.  A parameter measured ``at`` a transition takes
+    its measured value when ``measured`` has it, else its nominal (the runner
+    measures it when that transition starts and resolves again).  ``shift``:
+    parameter -> an amount added to it (how :func:`_check_deferred` finds the
+    transitions that use it)."""
     values: dict[str, float] = {}
     active: list[str] = []
 
     def compute(entry: _Param) -> float:
         d = entry.definition
+        if isinstance(d, MeasuredParameter) and d.at is not None:
+            got = _measured_value(d.measure, measured or {}, d.at)
+            value = d.nominal if got is None else got
+            if not math.isfinite(value):
+                raise entry.at.error(f"measured {d.measure} is not finite", value)
+            return value + (shift or {}).get(name_of[id(entry)], 0.0)
         if isinstance(d, MeasuredParameter):
             if measured is None:
                 return d.nominal
@@ -439,6 +487,7 @@ def _evaluate_parameters(
             active.pop()
         return values[name]
 
+    name_of = {id(entry): name for name, entry in scope.params.items()}
     for name in scope.params:
         value_of(name)
     return {name: values[name] for name in scope.params}
@@ -863,7 +912,20 @@ def resolve(
     if not isinstance(task, LoadedTask):
         task = load_task(task)
     scope = _collect(task)
-    values = _evaluate_parameters(scope, measured)
+    plan = _build_plan(task, scope, _evaluate_parameters(scope, measured),
+                       joint_names, joint_limits, rig)
+    _check_deferred(task, scope, plan, measured, joint_names, joint_limits, rig)
+    return plan
+
+
+def _build_plan(
+    task: LoadedTask,
+    scope: _Scope,
+    values: dict[str, float],
+    joint_names: Collection[str],
+    joint_limits: Mapping[str, object] | None,
+    rig: RigLayout,
+) -> Plan:
     rule = _mirror_rule(scope)
     resolver = _Resolver(scope, values, joint_names, rig, rule)
     _check_joint_groups(scope, resolver)
@@ -872,6 +934,11 @@ def resolve(
     if not resolver.steps:
         raise task.source.error("the task has no steps (its sequence is empty)", ("sequence",))
     transitions = [s.transition for s in resolver.steps if s.transition is not None]
+    deferred: dict[str, set[str]] = {}
+    for p in scope.params.values():
+        d = p.definition
+        if isinstance(d, MeasuredParameter) and d.at is not None:
+            deferred.setdefault(d.at, set()).add(d.measure)
     return Plan(
         name=task.model.name,
         source=str(task.path),
@@ -882,7 +949,50 @@ def resolve(
         planned_distance_m=float(sum(t.planned_advance_m for t in transitions)),
         description=task.model.description,
         driver_options={d: dict(o) for d, o in scope.driver_options.items()},
+        measure_at={name: tuple(sorted(q)) for name, q in deferred.items()},
     )
+
+
+def _check_deferred(
+    task: LoadedTask,
+    scope: _Scope,
+    plan: Plan,
+    measured: Mapping[str, float] | None,
+    joint_names: Collection[str],
+    joint_limits: Mapping[str, object] | None,
+    rig: RigLayout,
+) -> None:
+    """Every ``at`` names a transition of the plan, and no transition before
+    it uses the parameter (it would run with the nominal value).
+
+    The use is found by resolving again with the parameter moved a little:
+    any transition before ``at`` whose spec changes depends on it.
+    """
+    order = [t.name for t in plan.transitions]
+    for name, entry in scope.params.items():
+        d = entry.definition
+        if not isinstance(d, MeasuredParameter) or d.at is None:
+            continue
+        where = entry.at.child("at")
+        if d.at not in order:
+            raise where.error(
+                f"parameter {name!r} is measured at transition {d.at!r}, which is not in "
+                f"the plan{_hint(d.at, order, 'transitions')}",
+                d.at,
+            )
+        delta = 1e-6 * max(1.0, abs(plan.parameters[name]))
+        moved = _build_plan(task, scope, _evaluate_parameters(scope, measured, {name: delta}),
+                            joint_names, joint_limits, rig)
+        for before, after in zip(plan.transitions, moved.transitions, strict=True):
+            if before.name == d.at:
+                break
+            if before != after:
+                raise where.error(
+                    f"parameter {name!r} is measured when {d.at!r} starts, but the earlier "
+                    f"transition {before.name!r} uses it (it would run with the nominal "
+                    f"value); give that transition its own parameter",
+                    d.at,
+                )
 
 
 def validate_file(

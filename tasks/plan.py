@@ -294,6 +294,9 @@ class Plan:
     description: str = ""
     #: driver name -> {KEY: VALUE} defaults; the CLI merges --driver-opt over them.
     driver_options: dict[str, dict[str, str]] = field(default_factory=dict)
+    #: transition name -> quantities measured when it starts (parameters with
+    #: ``at:``); the tree measures them there and the runner resolves again.
+    measure_at: dict[str, tuple[str, ...]] = field(default_factory=dict)
 
     @property
     def transitions(self) -> tuple[TransitionSpec, ...]:

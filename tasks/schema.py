@@ -235,7 +235,12 @@ DriverOptionValue = Annotated[
 
 
 class MeasuredParameter(_Strict):
-    """A parameter measured on the robot when the task starts."""
+    """A parameter measured on the robot when the task starts (or a transition does).
+
+    ``at`` defers the measurement to the moment a named transition starts:
+    in a composed task (walk, then calibrate) the stance the calibration
+    starts from is where the walk ended, not where the run began.
+    """
 
     measure: MeasurableQuantity = Field(
         description="quantity the runner measures at start: 'foot_spacing' (lateral "
@@ -245,6 +250,11 @@ class MeasuredParameter(_Strict):
     nominal: Finite = Field(
         description="value used when nothing is measured (e.g. `proprio validate`), "
         "in the quantity's unit (m or rad)"
+    )
+    at: StepRef | None = Field(
+        default=None,
+        description="measure it when this transition starts instead of when the task "
+        "starts (no transition before it may use the parameter)",
     )
 
 
