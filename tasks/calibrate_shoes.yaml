@@ -5,15 +5,18 @@
 #    gets it there) right of the centre, back to it, left of it and back,
 #    along the lateral sway (LHipRoll searched, the other three roll joints
 #    coupled to it: `coupled`, see walk.yaml); then forward, back and to the
-#    centre with the two ankle pitch joints.  The path is a cross:
-#    the lateral arm moves load between the shoes (and their inner and outer
-#    cells), the sagittal arm between the front and rear cells of both, so
-#    every cell's load changes while the robot stays in double support.
+#    centre with the two ankle pitch joints.  The path is a cross, swept
+#    twice: the lateral arm moves load between the shoes (and their inner
+#    and outer cells), the sagittal arm between the front and rear cells of
+#    both, so every cell's load changes while the robot stays in double
+#    support; the second sweep puts the held-out postures of step 5 inside
+#    the range the training postures cover.  The stance is measured as
+#    cal_start begins (cal_w): after a walk the feet are where it left them.
 # 2. record_reference: with the shoes still accurate, walk every base point
 #    of those searches again (first back to the start of the path without
 #    measuring, then forwards) and record GRF, CoP, per-cell forces, raw
 #    voltages and the cell positions the camera sees: the reference, with
-#    the joint trajectory.  ~66 postures, 20 load-cell readings each.
+#    the joint trajectory.  ~130 postures, 20 load-cell readings each.
 # 3. hardware_change: the shoes drift (a repair, re-tightened screws).
 # 4. replay: walk the same postures the same way, record the raw voltages.
 # 5. fit: all 8 cells (f = a S + b) by Eq. 12 on 70 % of the postures, judged
@@ -57,7 +60,7 @@
 # the targets to the millimetre.  Settings are per transition, not
 # `defaults`, so including this file (walk_and_calibrate.yaml) leaves other
 # transitions' settings alone.  Targets are in the right foot's floating
-# base (x forward, y left, metres); the centre between the shoes is [0, w].
+# base (x forward, y left, metres); the centre between the shoes is [0, cal_w].
 # The lateral excursion is modest (15 mm): standing on the inner edges of
 # its shoes, the simulated NAO puts ~60 % of its weight on one foot there
 # already, ~90 % at 20 mm.
@@ -67,8 +70,14 @@ description: >-
   reference, let the shoes drift, replay, fit all 8 load cells.
 
 parameters:
-  w: {measure: half_foot_spacing, nominal: 0.056}   # half the shoe spacing
-  W: 2*w                                            # shoe spacing
+  # Half the shoe spacing, measured as cal_start begins: in a composed task
+  # (walk_and_calibrate.yaml) that is where the walk left the feet, not where
+  # the run began (after the single-support walk, seed 0: 124.6 mm, not
+  # 112.9 mm; centred on the old spacing, the CoP path left a load cell
+  # almost unloaded and the fit refused the data).  Run alone, cal_start is
+  # the first transition, so it is the spacing at start.
+  cal_w: {measure: half_foot_spacing, at: cal_start, nominal: 0.056}
+  cal_W: 2*cal_w                                    # shoe spacing
   cal_dy: 0.015     # lateral CoP excursion from the centre (m)
   cal_dx: 0.012     # sagittal CoP excursion (m)
 
@@ -115,8 +124,8 @@ sequence:
         LAnkleRoll: {joint: LHipRoll, ratio: -1}
         RHipRoll: {joint: LHipRoll, ratio: 1}
         RAnkleRoll: {joint: LHipRoll, ratio: -1}
-      cop: [0, w]
-      feet: {left: [0, W, 0], right: [0, 0, 0]}
+      cop: [0, cal_w]
+      feet: {left: [0, cal_W, 0], right: [0, 0, 0]}
       perturbation_rad: 0.005
       max_step_rad: 0.03
       optimizer: {kind: levenberg_marquardt, lm_damping: 1.0}
@@ -126,8 +135,8 @@ sequence:
       base: right
       joints: [LHipRoll]
       coupled: *sway
-      cop: [0, w - cal_dy]
-      feet: {left: [0, W, 0], right: [0, 0, 0]}
+      cop: [0, cal_w - cal_dy]
+      feet: {left: [0, cal_W, 0], right: [0, 0, 0]}
       perturbation_rad: 0.005
       max_step_rad: 0.03
       optimizer: {kind: levenberg_marquardt, lm_damping: 1.0}
@@ -137,8 +146,8 @@ sequence:
       base: right
       joints: [LHipRoll]
       coupled: *sway
-      cop: [0, w]
-      feet: {left: [0, W, 0], right: [0, 0, 0]}
+      cop: [0, cal_w]
+      feet: {left: [0, cal_W, 0], right: [0, 0, 0]}
       perturbation_rad: 0.005
       max_step_rad: 0.03
       optimizer: {kind: levenberg_marquardt, lm_damping: 1.0}
@@ -148,8 +157,8 @@ sequence:
       base: right
       joints: [LHipRoll]
       coupled: *sway
-      cop: [0, w + cal_dy]
-      feet: {left: [0, W, 0], right: [0, 0, 0]}
+      cop: [0, cal_w + cal_dy]
+      feet: {left: [0, cal_W, 0], right: [0, 0, 0]}
       perturbation_rad: 0.005
       max_step_rad: 0.03
       optimizer: {kind: levenberg_marquardt, lm_damping: 1.0}
@@ -159,8 +168,8 @@ sequence:
       base: right
       joints: [LHipRoll]
       coupled: *sway
-      cop: [0, w]
-      feet: {left: [0, W, 0], right: [0, 0, 0]}
+      cop: [0, cal_w]
+      feet: {left: [0, cal_W, 0], right: [0, 0, 0]}
       perturbation_rad: 0.005
       max_step_rad: 0.03
       optimizer: {kind: levenberg_marquardt, lm_damping: 1.0}
@@ -170,8 +179,8 @@ sequence:
       name: cal_front
       base: right
       joints: ankle_pitch
-      cop: [cal_dx, w]
-      feet: {left: [0, W, 0], right: [0, 0, 0]}
+      cop: [cal_dx, cal_w]
+      feet: {left: [0, cal_W, 0], right: [0, 0, 0]}
       perturbation_rad: 0.005
       max_step_rad: 0.03
       optimizer: {kind: levenberg_marquardt, lm_damping: 1.0}
@@ -180,8 +189,8 @@ sequence:
       name: cal_back
       base: right
       joints: ankle_pitch
-      cop: [-cal_dx, w]
-      feet: {left: [0, W, 0], right: [0, 0, 0]}
+      cop: [-cal_dx, cal_w]
+      feet: {left: [0, cal_W, 0], right: [0, 0, 0]}
       perturbation_rad: 0.005
       max_step_rad: 0.03
       optimizer: {kind: levenberg_marquardt, lm_damping: 1.0}
@@ -190,8 +199,93 @@ sequence:
       name: cal_centre
       base: right
       joints: ankle_pitch
-      cop: [0, w]
-      feet: {left: [0, W, 0], right: [0, 0, 0]}
+      cop: [0, cal_w]
+      feet: {left: [0, cal_W, 0], right: [0, 0, 0]}
+      perturbation_rad: 0.005
+      max_step_rad: 0.03
+      optimizer: {kind: levenberg_marquardt, lm_damping: 1.0}
+      convergence: {cost_threshold: 0.005, min_improvement: 1.0e-4, max_updates: 8}
+
+  # --- the same cross once more ---------------------------------------------
+  # The fit is judged on the last 30 % of the postures (one held-out block).
+  # With one sweep that block was the back arm alone: no training posture
+  # loaded the rear cells that way, the test error was an extrapolation, and
+  # its ratio to the training error swung between 1.0 and 2.0 when the start
+  # spacing moved by a micrometre (seed 0).  With two sweeps the held-out
+  # block (the second sweep's sagittal arm) lies in the range the training
+  # postures cover, as in use: the shoes measure the stances they were
+  # calibrated over.
+  - transition:
+      name: cal_right_2
+      base: right
+      joints: [LHipRoll]
+      coupled: *sway
+      cop: [0, cal_w - cal_dy]
+      feet: {left: [0, cal_W, 0], right: [0, 0, 0]}
+      perturbation_rad: 0.005
+      max_step_rad: 0.03
+      optimizer: {kind: levenberg_marquardt, lm_damping: 1.0}
+      convergence: {cost_threshold: 0.005, min_improvement: 1.0e-4, max_updates: 10}
+  - transition:
+      name: cal_back_from_right_2
+      base: right
+      joints: [LHipRoll]
+      coupled: *sway
+      cop: [0, cal_w]
+      feet: {left: [0, cal_W, 0], right: [0, 0, 0]}
+      perturbation_rad: 0.005
+      max_step_rad: 0.03
+      optimizer: {kind: levenberg_marquardt, lm_damping: 1.0}
+      convergence: {cost_threshold: 0.005, min_improvement: 1.0e-4, max_updates: 8}
+  - transition:
+      name: cal_left_2
+      base: right
+      joints: [LHipRoll]
+      coupled: *sway
+      cop: [0, cal_w + cal_dy]
+      feet: {left: [0, cal_W, 0], right: [0, 0, 0]}
+      perturbation_rad: 0.005
+      max_step_rad: 0.03
+      optimizer: {kind: levenberg_marquardt, lm_damping: 1.0}
+      convergence: {cost_threshold: 0.005, min_improvement: 1.0e-4, max_updates: 10}
+  - transition:
+      name: cal_middle_2
+      base: right
+      joints: [LHipRoll]
+      coupled: *sway
+      cop: [0, cal_w]
+      feet: {left: [0, cal_W, 0], right: [0, 0, 0]}
+      perturbation_rad: 0.005
+      max_step_rad: 0.03
+      optimizer: {kind: levenberg_marquardt, lm_damping: 1.0}
+      convergence: {cost_threshold: 0.005, min_improvement: 1.0e-4, max_updates: 8}
+  # the sagittal arm again
+  - transition:
+      name: cal_front_2
+      base: right
+      joints: ankle_pitch
+      cop: [cal_dx, cal_w]
+      feet: {left: [0, cal_W, 0], right: [0, 0, 0]}
+      perturbation_rad: 0.005
+      max_step_rad: 0.03
+      optimizer: {kind: levenberg_marquardt, lm_damping: 1.0}
+      convergence: {cost_threshold: 0.005, min_improvement: 1.0e-4, max_updates: 8}
+  - transition:
+      name: cal_back_2
+      base: right
+      joints: ankle_pitch
+      cop: [-cal_dx, cal_w]
+      feet: {left: [0, cal_W, 0], right: [0, 0, 0]}
+      perturbation_rad: 0.005
+      max_step_rad: 0.03
+      optimizer: {kind: levenberg_marquardt, lm_damping: 1.0}
+      convergence: {cost_threshold: 0.005, min_improvement: 1.0e-4, max_updates: 8}
+  - transition:
+      name: cal_centre_2
+      base: right
+      joints: ankle_pitch
+      cop: [0, cal_w]
+      feet: {left: [0, cal_W, 0], right: [0, 0, 0]}
       perturbation_rad: 0.005
       max_step_rad: 0.03
       optimizer: {kind: levenberg_marquardt, lm_damping: 1.0}
@@ -202,7 +296,9 @@ sequence:
       kind: record_reference
       source: >-
         cal_right, cal_back_from_right, cal_left, cal_middle,
-        cal_front, cal_back, cal_centre
+        cal_front, cal_back, cal_centre,
+        cal_right_2, cal_back_from_right_2, cal_left_2, cal_middle_2,
+        cal_front_2, cal_back_2, cal_centre_2
       samples_per_posture: 20
 
   # --- 3. the shoes drift ---------------------------------------------------

@@ -6,6 +6,11 @@
 # hardware change, replay, fit).  The reference walks the base points of the
 # calibration's own CoP path, not of the walk: the walk's postures moved the
 # feet, and replaying joint angles never brings feet back to where they were.
+# For the same reason the calibration measures the shoe spacing as its first
+# transition (cal_start) begins, not at the start of the run: on seed 0 the
+# walk ends with the shoes 124.6 mm apart, 11.7 mm wider than at the start,
+# and a CoP path centred on the start spacing left one load cell (left
+# shoe, front left) almost unloaded (std 0.011 N) and the fit refused it.
 #
 # Everything is included as written: the walk keeps its own search settings
 # (the calibration transitions state theirs per transition), and the sim
@@ -18,9 +23,10 @@
 # double-support walk (walk.yaml, seed 0) the calibration did not finish: with
 # earlier versions of that walk the closing centre step ended 18-25 mm off and
 # the CoP path then unloaded the support foot in cal_middle (the safety check
-# stopped it); with the shipped version the path ran, but from its stance one
-# load cell (left shoe, rear left) carried an almost constant force (std
-# 0.011 N) and the fit refused the data as degenerate.
+# stopped it); with a later one the path ran, but from its stance one load
+# cell (left shoe, rear left) carried an almost constant force (std 0.011 N)
+# and the fit refused the data as degenerate (both before the spacing was
+# measured at cal_start).
 name: walk_and_calibrate
 description: >-
   The single-support walk, then MFSC of the shoes (CoP path, reference,

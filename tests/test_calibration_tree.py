@@ -453,7 +453,8 @@ def test_shipped_calibration_tasks_build_trees(tmp_path):
             plan, calibration_factory=lambda s, p=plan: calibration_factory(s, tmp_path, plan=p)
         )
         text = ascii_tree(tree)
-        for leaf in ("RecordReference", "HardwareChange", "Replay", "Fit shoe calibration"):
+        for leaf in ("Measure half_foot_spacing at cal_start", "RecordReference",
+                     "HardwareChange", "Replay", "Fit shoe calibration"):
             assert leaf in text, task
         opts = plan.driver_options["sim"]
         assert opts["payload_at"] == "start" and opts["hardware_change"] == "on_request"

@@ -130,6 +130,13 @@ def test_an_earlier_transition_may_not_use_the_parameter(tmp_path: Path) -> None
     assert "earlier transition 'first' uses it" in message
 
 
+def test_the_shipped_calibration_measures_its_stance_at_cal_start() -> None:
+    plan = _resolve(Path("tasks/walk_and_calibrate.yaml"))
+    assert plan.measure_at == {"cal_start": ("half_foot_spacing",)}
+    assert "half_foot_spacing" in required_measurements(
+        load_task(Path("tasks/walk_and_calibrate.yaml")))  # the walk's own w
+
+
 # ---------------------------------------------------------------- the leaf
 
 
