@@ -207,14 +207,15 @@ sequence:
       convergence: {cost_threshold: 0.005, min_improvement: 1.0e-4, max_updates: 8}
 
   # --- the same cross once more ---------------------------------------------
-  # The fit is judged on the last 30 % of the postures (one held-out block).
-  # With one sweep that block was the back arm alone: no training posture
-  # loaded the rear cells that way, the test error was an extrapolation, and
-  # its ratio to the training error swung between 1.0 and 2.0 when the start
-  # spacing moved by a micrometre (seed 0).  With two sweeps the held-out
-  # block (the second sweep's sagittal arm) lies in the range the training
-  # postures cover, as in use: the shoes measure the stances they were
-  # calibrated over.
+  # The fit is judged on 30 % of the postures held out as one contiguous
+  # block (where it starts is drawn from the fit's seed).  With one sweep
+  # that block was the whole sagittal arm (samples 39-58 of 66): no training
+  # posture leaned forward or back, the test error was an extrapolation, and
+  # its ratio to the training error went from 1.00 to 1.74 when the start
+  # spacing moved by 0.6 um (seed 0).  With two sweeps the held-out block
+  # (samples 70-104 of 117: the second sweep's left and front excursions)
+  # lies in the range the training postures cover, as in use: the shoes
+  # measure the stances they were calibrated over.
   - transition:
       name: cal_right_2
       base: right

@@ -7,6 +7,7 @@ tests reuse its directory or fail before anything moves.
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -88,6 +89,38 @@ def test_resume_keeps_the_start_measurements_of_the_first_start(
     again = json.loads((tmp_path / "again" / "plan.json").read_text())
     assert again["measured"]["half_foot_spacing"] == 0.05
     assert again["parameters"]["w"] == pytest.approx(0.05)
+
+
+#: shift_cop, then back to the middle, centred on the spacing measured as it starts.
+MEASURE_AT_TASK = """
+name: shift_and_back
+parameters:
+  cw: {measure: half_foot_spacing, at: back, nominal: 0.07}
+sequence:
+  - include: {task: shift_cop}
+  - transition:
+      name: back
+      base: right
+      joints: roll
+      cop: [0, cw]
+      feet: {left: [0, 2*cw, 0], right: [0, 0, 0]}
+"""
+
+
+def test_a_parameter_measured_at_a_transition_is_measured_there(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    task = tmp_path / "shift_and_back.yaml"
+    task.write_text(MEASURE_AT_TASK)
+    summary = run_task(str(task), out_dir=tmp_path / "run", stream=sys.stdout)
+    assert summary["completed"], summary.get("abort")
+    assert "half_foot_spacing@back" in capsys.readouterr().out
+    plan = json.loads((tmp_path / "run" / "plan.json").read_text())
+    spacing = plan["measured"]["foot_spacing@back"]
+    assert abs(spacing - 0.113) < 0.005  # the rig's, not the nominal 0.14
+    back = plan["transitions"][-1]
+    assert back["name"] == "back"
+    assert back["objective"]["cop_target_m"][1] == pytest.approx(spacing / 2)
 
 
 class _FallsAfter:
