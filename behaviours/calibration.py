@@ -130,6 +130,7 @@ __all__ = [
     "DATA_FILE",
     "DATA_FORMAT",
     "KEY_CALIBRATION",
+    "MAX_REPLAY_SHIFT_M",
     "REJECTED_FILE",
     "SPLIT_MODE",
     "SPLIT_SEED",
@@ -146,6 +147,8 @@ __all__ = [
     "load_data_file",
     "measure_posture",
     "parse_source",
+    "replay_shifts_m",
+    "usable_samples",
     "write_report_file",
 ]
 
@@ -166,6 +169,15 @@ SPLIT_SEED = 0
 #: The fit's frame: the floating base of this shoe (its frame with roll and
 #: pitch removed), re-measured at every sample (see the module docstring).
 FIT_FRAME_SIDE: Side = "right"
+#: A replayed posture whose load cells the camera sees farther than this (m)
+#: from where the reference saw them is another stance: a shoe slipped in
+#: between, and the same joint angles no longer give the reference's GRF and
+#: CoP.  The fit leaves such samples out.  Why 2 mm: the camera's cell
+#: positions repeat within ~0.6 mm (median), the simulated replays within
+#: 0.1-0.9 mm; one noise-free simulated recording slipped 12.8 mm in the
+#: second left excursion and stood 4.3-4.6 mm off for the rest of the path,
+#: which put a 2.4 mm floor under the CoP error of any fit.
+MAX_REPLAY_SHIFT_M = 0.002
 
 
 class CalibrationStepError(RuntimeError):
@@ -247,7 +259,8 @@ class CalibrationRecord:
     ``reference``: phase-1 samples (accurate shoes).  ``replay``: phase-2
     samples of the same postures, same order.  ``report``: the
     :meth:`CalibrationReport.to_dict` of the last fit, and ``split`` its
-    ``{"train": [...], "test": [...]}`` sample indices.
+    ``{"train": [...], "test": [...], "excluded": [...]}`` sample indices
+    (excluded: left out of the fit, :data:`MAX_REPLAY_SHIFT_M`).
     """
 
     sources: tuple[str, ...] = ()
@@ -292,15 +305,37 @@ def load_data_file(path: str | Path) -> CalibrationRecord:
         raise CalibrationFileError(f"{path}: malformed calibration data ({exc})") from exc
 
 
+def replay_shifts_m(record: CalibrationRecord) -> np.ndarray:
+    """Per sample, how far (m) the camera saw any load cell move between the
+    reference and the replay (the largest coordinate difference in the fit's frame)."""
+    return np.array([
+        float(np.max(np.abs(np.asarray(a.positions_m) - np.asarray(b.positions_m))))
+        for a, b in zip(record.reference, record.replay, strict=True)
+    ])
+
+
+def usable_samples(
+    record: CalibrationRecord, max_shift_m: float = MAX_REPLAY_SHIFT_M
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(kept, excluded)`` sample indices: excluded are the replayed postures
+    that stood more than ``max_shift_m`` elsewhere (:data:`MAX_REPLAY_SHIFT_M`)."""
+    shifts = replay_shifts_m(record)
+    return np.flatnonzero(shifts <= max_shift_m), np.flatnonzero(shifts > max_shift_m)
+
+
 def dataset_from_record(
-    record: CalibrationRecord, *, check_fittable: bool = True
+    record: CalibrationRecord,
+    *,
+    check_fittable: bool = True,
+    samples: Sequence[int] | np.ndarray | None = None,
 ) -> CalibrationDataset:
     """The Eq. 12 data set: phase-2 raw voltages and cell positions paired with
     the phase-1 reference GRF, CoP and cell forces of the same postures.
 
-    Raises :class:`CalibrationDataError` (message says what is wrong) when a
-    phase is missing, the phases do not pair up, or the data cannot identify
-    the 16 parameters.
+    ``samples``: only these sample indices (e.g. :func:`usable_samples`'s
+    kept ones); None takes all.  Raises :class:`CalibrationDataError`
+    (message says what is wrong) when a phase is missing, the phases do not
+    pair up, or the data cannot identify the 16 parameters.
     """
     ref, rep = record.reference, record.replay
     if not ref:
@@ -330,6 +365,15 @@ def dataset_from_record(
             f"{undefined[0]}, GRF {ref[undefined[0]].grf_n:.3g} N): the robot was not standing "
             "on the shoes"
         )
+    if samples is not None:
+        chosen = [int(k) for k in samples]
+        if not chosen:
+            raise CalibrationDataError(
+                f"no usable sample: in every one of the {len(ref)} replayed postures a shoe "
+                f"stood more than {MAX_REPLAY_SHIFT_M * 1000:.0f} mm from where the reference "
+                "saw it (it slipped); record the reference again"
+            )
+        ref, rep = [ref[k] for k in chosen], [rep[k] for k in chosen]
     return CalibrationDataset(
         raw_v=np.array([s.raw_v for s in rep]),
         positions_m=np.array([s.positions_m for s in rep]),
@@ -769,8 +813,10 @@ class Fit(py_trees.behaviour.Behaviour):
     - ``update()``: one tick.  Builds the
       :class:`~sensing.calibration.CalibrationDataset` from
       ``/proprio/calibration`` (phase-2 raw voltages and cell positions,
-      phase-1 GRF, CoP and cell forces), holds out ``test_fraction`` of the
-      samples as one block, fits (:func:`sensing.calibration.calibrate`),
+      phase-1 GRF, CoP and cell forces), leaves out the replayed postures
+      whose shoes stood elsewhere (:data:`MAX_REPLAY_SHIFT_M`, listed under
+      ``meta.excluded``), holds out ``test_fraction`` of the rest as one
+      block, fits (:func:`sensing.calibration.calibrate`),
       writes ``DIR/calibration.json`` (:func:`write_report_file`) and sets
       the sensor's calibration to the result: SUCCESS.  FAILURE with
       ``/proprio/abort``, leaving any existing calibration.json and the
@@ -816,10 +862,14 @@ class Fit(py_trees.behaviour.Behaviour):
                     "no reference was recorded: a fit needs record_reference and replay steps "
                     "before it"
                 )
-            dataset = dataset_from_record(record)
+            dataset_from_record(record, check_fittable=False)  # the phases pair up
+            kept, excluded = usable_samples(record)
+            dataset = dataset_from_record(record, samples=kept)
             n = dataset.n_samples
             train, test = split_indices(n, self.test_fraction, SPLIT_SEED, SPLIT_MODE)
-            record.split = {"train": train.tolist(), "test": test.tolist()}
+            # indices into the recorded samples (the plots draw them all)
+            record.split = {"train": kept[train].tolist(), "test": kept[test].tolist(),
+                            "excluded": excluded.tolist()}
             _save_data(self.out_dir, record)
             report = calibrate(
                 dataset, self.weights, self.test_fraction, SPLIT_SEED, mode=SPLIT_MODE
@@ -838,6 +888,11 @@ class Fit(py_trees.behaviour.Behaviour):
             "sources": list(record.sources),
             "readings_per_posture": record.reference[0].readings,
             "split": {"mode": SPLIT_MODE, "seed": SPLIT_SEED, "test_fraction": self.test_fraction},
+            "excluded": {
+                "max_replay_shift_mm": MAX_REPLAY_SHIFT_M * 1000.0,
+                "samples": excluded.tolist(),
+                "sources": [record.reference[int(k)].source for k in excluded],
+            },
         }
         try:
             write_report_file(self.path, report, meta=meta)
@@ -855,7 +910,9 @@ class Fit(py_trees.behaviour.Behaviour):
         self.feedback_message = (
             f"test GRF MAE {t_ini['grf_mae_n']:.3g} -> {t_cal['grf_mae_n']:.3g} N, "
             f"CoP MAE {t_ini['cop_mae_mm']:.3g} -> {t_cal['cop_mae_mm']:.3g} mm "
-            f"({report.n_train} train / {report.n_test} test samples) -> {self.path}"
+            f"({report.n_train} train / {report.n_test} test samples"
+            + (f", {excluded.size} left out: a shoe moved" if excluded.size else "")
+            + f") -> {self.path}"
         )
         return Status.SUCCESS
 

@@ -47,7 +47,7 @@ import numpy as np
 from _common import bench_main, stats
 from py_trees.common import Status
 
-from behaviours.calibration import DATA_FILE, CalibrationRecord, load_data_file
+from behaviours.calibration import DATA_FILE, CalibrationRecord, load_data_file, usable_samples
 from drivers.sim.options import DRIFT_REFERENCE_LOAD_N, DRIFT_STREAM
 from sensing.calibration import (
     DEFAULT_TEST_FRACTION,
@@ -158,6 +158,10 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         rec, meta = load_data_file(args.data), {"data": str(args.data)}
     else:
         rec, meta = record(Path(args.keep) if args.keep else None)
+    # leave out what the Fit leaf leaves out: replayed postures whose shoes moved
+    kept, excluded = usable_samples(rec)
+    rec = replace(rec, reference=[rec.reference[k] for k in kept],
+                  replay=[rec.replay[k] for k in kept])
     nominal = default_rig().nominal_calibration()
     weights, test_fraction = task_fit_settings()
     levels = []
@@ -195,6 +199,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "benchmark": "calibration",
         **meta,
         "samples": len(rec.reference),
+        "samples_left_out": int(excluded.size),  # a shoe moved > 2 mm (MAX_REPLAY_SHIFT_M)
         "readings_per_posture": rec.reference[0].readings,
         "drift": args.drift,
         "sim_default_noise_n": SIM_DEFAULT_NOISE_N,

@@ -391,6 +391,55 @@ def test_dataset_needs_paired_phases():
         dataset_from_record(CalibrationRecord(reference=record.reference))
 
 
+class SlippingSensor(ShoeSensor):
+    """The left shoe stands 5 mm further left from the replay's ``slip_at``-th posture on."""
+
+    def __init__(self, driver: ShoeDriver, slip_at: int, **kw):
+        super().__init__(driver, **kw)
+        self.slip_at, self.replayed = slip_at, 0
+
+    def measure(self, base_side):
+        if self.driver.changed:
+            self.replayed += 1
+            if self.replayed == self.slip_at + 1:
+                self.feet["left"] = self.feet["left"].copy()
+                self.feet["left"][1, 3] += 0.005
+        return super().measure(base_side)
+
+
+def test_replayed_postures_whose_shoe_moved_are_left_out_of_the_fit(tmp_path):
+    driver = ShoeDriver(polls_per_move=1)
+    sensor = SlippingSensor(driver, slip_at=20)
+    assert run(calibration_tree(tmp_path), driver, sensor, sweep_store()) == S, bb("abort")
+    doc = json.loads((tmp_path / CALIBRATION_FILE).read_text())
+    assert doc["meta"]["excluded"]["samples"] == list(range(20, 30))
+    assert doc["meta"]["excluded"]["sources"] == ["sweep_sag"] * 10
+    assert doc["n_train"] + doc["n_test"] == 20
+    record = load_data_file(tmp_path / DATA_FILE)
+    assert record.split["excluded"] == list(range(20, 30))
+    assert sorted(record.split["train"] + record.split["test"]) == list(range(20))
+    kept, excluded = calmod.usable_samples(record)
+    assert kept.tolist() == list(range(20)) and excluded.tolist() == list(range(20, 30))
+    assert calmod.replay_shifts_m(record)[20:] == pytest.approx(0.005)
+    # the figures draw every sample and mark the left-out ones
+    from proprio.plots import calibration as calplot
+
+    data = calplot.load_calibration_run(tmp_path)
+    assert data.excluded.tolist() == [False] * 20 + [True] * 10
+    assert not (data.test & data.excluded).any() and data.test.sum() == doc["n_test"]
+    assert calplot.plot_grf(data, tmp_path / "grf.png").stat().st_size > 10_000
+
+
+def test_a_replay_whose_shoe_moved_throughout_is_no_fit(tmp_path):
+    driver = ShoeDriver(polls_per_move=1)
+    sensor = SlippingSensor(driver, slip_at=0)
+    assert run(calibration_tree(tmp_path), driver, sensor, sweep_store()) == F
+    abort = bb("abort")
+    assert abort.kind == "calibration_data" and "no usable sample" in abort.reason
+    assert "slipped" in abort.reason
+    assert not (tmp_path / CALIBRATION_FILE).exists()
+
+
 # --------------------------------------------------------------------------- factory
 
 

@@ -66,6 +66,8 @@ INITIAL_COLOR = "#d62728"
 CALIBRATED_COLOR = "#e6a700"
 TEST_MARKER_COLOR = "#111111"
 TEST_BACKGROUND = "#d9d9d9"
+#: Background of the samples the fit left out (a shoe moved between the phases).
+EXCLUDED_BACKGROUND = "#f4c7c3"
 MM_PER_M = 1000.0
 #: Floor of the log error axes (N, mm): an exact match plots here, not at -inf.
 _ERROR_FLOOR = 1e-4
@@ -79,17 +81,19 @@ class CalibrationRun:
     report: dict[str, Any]
     dataset: CalibrationDataset
     test: np.ndarray  # (K,) bool
+    excluded: np.ndarray  # (K,) bool: left out of the fit (a shoe moved)
     grf: dict[str, np.ndarray]  # "reference" | "initial" | "calibrated" -> (K,)
     cop: dict[str, np.ndarray]  # same -> (K, 2), m
     record: CalibrationRecord
 
 
-def _test_mask(record: CalibrationRecord, report: dict[str, Any], k: int) -> np.ndarray:
+def _split_mask(record: CalibrationRecord, part: str, k: int) -> np.ndarray:
+    """(k,) bool: the samples the fit's split lists under ``part`` ("test", "excluded")."""
     mask = np.zeros(k, dtype=bool)
     split = record.split or {}
-    test = [i for i in split.get("test", []) if 0 <= int(i) < k]
-    if test:
-        mask[np.asarray(test, dtype=int)] = True
+    chosen = [i for i in split.get(part, []) if 0 <= int(i) < k]
+    if chosen:
+        mask[np.asarray(chosen, dtype=int)] = True
     return mask
 
 
@@ -110,26 +114,33 @@ def load_calibration_run(run_dir: Path, report_file: str = CALIBRATION_FILE) -> 
         run_dir=run_dir,
         report=report,
         dataset=ds,
-        test=_test_mask(record, report, ds.n_samples),
+        test=_split_mask(record, "test", ds.n_samples),
+        excluded=_split_mask(record, "excluded", ds.n_samples),
         grf=grf,
         cop=cop,
         record=record,
     )
 
 
-def _shade_test(ax: Axes, test: np.ndarray) -> None:
-    """Grey background behind the held-out samples (contiguous runs of them)."""
+def _shade(ax: Axes, mask: np.ndarray, color: str, label: str) -> None:
+    """A background behind the marked samples (contiguous runs of them)."""
     k = 0
-    while k < test.size:
-        if test[k]:
+    while k < mask.size:
+        if mask[k]:
             j = k
-            while j + 1 < test.size and test[j + 1]:
+            while j + 1 < mask.size and mask[j + 1]:
                 j += 1
-            ax.axvspan(k - 0.5, j + 0.5, color=TEST_BACKGROUND, alpha=0.7, linewidth=0,
-                       zorder=0, label="test samples" if k == int(np.argmax(test)) else None)
+            ax.axvspan(k - 0.5, j + 0.5, color=color, alpha=0.7, linewidth=0,
+                       zorder=0, label=label if k == int(np.argmax(mask)) else None)
             k = j + 1
         else:
             k += 1
+
+
+def _shade_test(ax: Axes, run: CalibrationRun) -> None:
+    """Grey behind the held-out samples, pink behind the ones the fit left out."""
+    _shade(ax, run.test, TEST_BACKGROUND, "test samples")
+    _shade(ax, run.excluded, EXCLUDED_BACKGROUND, "left out (a shoe moved)")
 
 
 def _mae(report: dict[str, Any], split: str, which: str, key: str) -> float | None:
@@ -178,7 +189,7 @@ def plot_grf(run: CalibrationRun, path: Path) -> Path:
         fig = new_figure((8.0, 5.2))
         top, bottom = fig.subplots(2, 1, sharex=True, height_ratios=(3, 2))
         for ax in (top, bottom):
-            _shade_test(ax, run.test)
+            _shade_test(ax, run)
         _series(top, x, run, run.grf, "grf_mae_n", "N")
         top.set_ylabel("GRF [N]")
         top.set_title(_title(run, "Ground-reaction force"))
@@ -196,7 +207,7 @@ def plot_cop(run: CalibrationRun, path: Path) -> Path:
         fig = new_figure((8.0, 7.0))
         ax_x, ax_y, ax_e = fig.subplots(3, 1, sharex=True, height_ratios=(2, 2, 1.6))
         for ax in (ax_x, ax_y, ax_e):
-            _shade_test(ax, run.test)
+            _shade_test(ax, run)
         for ax, d, name in ((ax_x, 0, "x"), (ax_y, 1, "y")):
             _series(ax, x, run, {k: v[:, d] for k, v in run.cop.items()}, "cop_mae_mm", "mm",
                     MM_PER_M)
@@ -252,8 +263,10 @@ def plot_path(run: CalibrationRun, path: Path, rig: RigLayout | None = None) -> 
                 markerfacecolor="none", markeredgecolor=INITIAL_COLOR, label="initial guess",
                 zorder=3)
         cal = MM_PER_M * run.cop["calibrated"]
-        for mask, color, label in ((~run.test, CALIBRATED_COLOR, "calibrated (train)"),
-                                   (run.test, TEST_MARKER_COLOR, "calibrated (test)")):
+        train = ~run.test & ~run.excluded
+        for mask, color, label in ((train, CALIBRATED_COLOR, "calibrated (train)"),
+                                   (run.test, TEST_MARKER_COLOR, "calibrated (test)"),
+                                   (run.excluded, EXCLUDED_BACKGROUND, "left out")):
             if mask.any():
                 ax.plot(cal[mask, 0], cal[mask, 1], linestyle="none", marker="^", markersize=4,
                         color=color, label=label, zorder=4)
