@@ -17,8 +17,9 @@ Postures.  ``RecordReference`` walks the *base points* of the solved
 transitions named by its ``source`` (comma- or space-separated; empty: every
 transition stored so far, in the order they were solved): base point k of
 transition T is ``T``'s stored full posture with its searched joints set to
-``T.trajectory[k]`` (the other joints do not move during a transition; a
-warm-started T's trajectory begins with the path its replay drove).
+``T.trajectory[k]`` and its coupled joints where the coupling put them
+(the other joints do not move during a transition; a warm-started T's
+trajectory begins with the path its replay drove).
 Every base point is one sample, so a few transitions of ~10 updates give
 the ~60 samples a fit wants.  ``Replay`` walks exactly the postures the
 reference recorded, in the same order and starting from where the reference
@@ -86,6 +87,7 @@ from behaviours.blackboard import (
 )
 from behaviours.builder import PlanBuildError
 from behaviours.collaborators import Sensor, require
+from behaviours.coupling import follower_path
 from behaviours.motion import (
     FALLEN_REASON,
     MoveWatchdogError,
@@ -707,6 +709,11 @@ class RecordReference(_PostureWalk):
                     f"(solved: {', '.join(self.store.names()) or 'none'})",
                 ) from None
             points = list(sol.trajectory) or [dict(sol.final)]
+            # the coupled followers move with their leaders, as in the search:
+            # left at their end angles they strain the chain (the shoes slid
+            # 105-119 mm apart along the simulated lateral arm, and the robot
+            # crept 52 mm over the bench through the two walks)
+            points = follower_path(points, sol.coupled, sol.posture)
             out += [(name, k, {**sol.posture, **p}) for k, p in enumerate(points)]
         self._walked = tuple(names)
         return out

@@ -30,7 +30,7 @@ from collections.abc import Mapping, Sequence
 
 from drivers.base import JointLimit
 
-__all__ = ["Coupling", "expand_coupled"]
+__all__ = ["Coupling", "expand_coupled", "follower_path"]
 
 #: One coupled joint: ``(follower, leader, ratio)``.
 Coupling = tuple[str, str, float]
@@ -57,4 +57,31 @@ def expand_coupled(
         q = float(current[follower]) + ratio * (float(targets[leader]) - float(current[leader]))
         limit = limits.get(follower)
         out[follower] = limit.clip(q) if limit is not None else q
+    return out
+
+
+def follower_path(
+    points: Sequence[Mapping[str, float]],
+    coupled: Sequence[Coupling],
+    posture: Mapping[str, float],
+    limits: Mapping[str, JointLimit] | None = None,
+) -> list[dict[str, float]]:
+    """Each point (leader angles) with its followers where the coupling put them.
+
+    ``posture`` is a posture of the same transition holding every leader and
+    follower concerned (its stored end posture): ``q_f - ratio * q_l`` is the
+    same at every point of the transition, so the follower at a point is
+    ``posture[f] + ratio * (point[l] - posture[l])`` (clipped to its limits).
+    A point without the leader leaves the follower out.
+    """
+    out = []
+    for p in points:
+        full = {k: float(v) for k, v in p.items()}
+        for follower, leader, ratio in coupled:
+            if leader not in p or follower not in posture or leader not in posture:
+                continue
+            q = float(posture[follower]) + ratio * (float(p[leader]) - float(posture[leader]))
+            limit = (limits or {}).get(follower)
+            full[follower] = limit.clip(q) if limit is not None else q
+        out.append(full)
     return out

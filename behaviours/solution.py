@@ -22,6 +22,7 @@ from behaviours.blackboard import (
 from behaviours.collaborators import require
 from behaviours.convergence import REASON_COST_THRESHOLD
 from behaviours.cost import evaluate
+from behaviours.coupling import follower_path
 from behaviours.store import StoredSolution, TrajectoryStore
 from drivers.base import Driver
 
@@ -100,8 +101,11 @@ class StoreSolution(py_trees.behaviour.Behaviour):
         if state.name != self.transition:
             raise RuntimeError(f"{self.name}: the search on the blackboard is {state.name!r}")
         result = summarise(state, self.driver.now())
-        posture = dict(read_optional(self.blackboard, KEY_COMMANDED, {}))
-        posture.update(state.base_q)
+        commanded = dict(read_optional(self.blackboard, KEY_COMMANDED, {}))
+        # the followers where the final base point puts them (the last command
+        # may have been a rejected trial): the stored posture is one the
+        # coupling could reach, for resume and for walks of the base points
+        (posture,) = follower_path([{**commanded, **state.base_q}], state.spec.coupled, commanded)
         solution = StoredSolution(
             name=state.name,
             joints=tuple(state.spec.joints),
@@ -111,6 +115,7 @@ class StoreSolution(py_trees.behaviour.Behaviour):
             # repeats the whole motion (see SearchState.replayed)
             trajectory=tuple(dict(p) for p in [*state.replayed, *state.base_points]),
             result=result,
+            coupled=tuple(state.spec.coupled),
         )
         try:
             self.store.add(solution)

@@ -117,6 +117,10 @@ class StoredSolution:
       ended (rad) -- what ``--resume`` moves back to.
     - ``trajectory``: the base points q_0, q_1, ... (searched joints), the
       path a mirrored replay follows.
+    - ``coupled``: the transition's ``(follower, leader, ratio)`` couplings;
+      the followers moved with the base points too
+      (:func:`behaviours.coupling.follower_path`), and a walk of the base
+      points that leaves them where they ended strains the closed chain.
     """
 
     name: str
@@ -125,6 +129,7 @@ class StoredSolution:
     posture: dict[str, float]
     trajectory: tuple[dict[str, float], ...] = ()
     result: TransitionResult | None = None
+    coupled: tuple[tuple[str, str, float], ...] = ()
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -134,6 +139,7 @@ class StoredSolution:
             "posture": dict(self.posture),
             "trajectory": [dict(p) for p in self.trajectory],
             "result": self.result.to_dict() if self.result is not None else None,
+            "coupled": [list(c) for c in self.coupled],
         }
 
     @classmethod
@@ -149,6 +155,9 @@ class StoredSolution:
                     {str(k): float(v) for k, v in p.items()} for p in d.get("trajectory", [])
                 ),
                 result=TransitionResult.from_dict(result) if result is not None else None,
+                coupled=tuple(
+                    (str(f), str(lead), float(r)) for f, lead, r in d.get("coupled", [])
+                ),
             )
         except (KeyError, TypeError, ValueError, AttributeError) as e:
             raise StoreFormatError(f"bad stored solution {d!r:.200}: {e}") from e

@@ -6,12 +6,16 @@ import dataclasses
 import textwrap
 from pathlib import Path
 
+import py_trees
 import pytest
-from fakes import FakeDriver, reset_blackboard, roll_spec, start_search, tick_statuses
+from fakes import FakeDriver, bb, reset_blackboard, roll_spec, start_search, tick_statuses
 from py_trees.common import Status
 
-from behaviours.coupling import expand_coupled
+from behaviours.blackboard import KEY_COMMANDED, absolute_key
+from behaviours.coupling import expand_coupled, follower_path
 from behaviours.perturb import Perturb
+from behaviours.solution import StoreSolution
+from behaviours.store import StoredSolution, TrajectoryStore
 from drivers.base import JointLimit
 from sensing.rig import default_rig
 from tasks import TaskError, load_task, resolve
@@ -151,3 +155,36 @@ def test_the_tree_names_the_joints_that_follow_a_probe(tmp_path: Path) -> None:
     names = [b.name for b in build_tree(plan).root.iterate()]
     assert "Perturb LHipRoll + (with LAnkleRoll)" in names
     assert "Perturb RHipRoll + (with RAnkleRoll)" in names  # the mirror
+
+
+# ------------------------------------------------------------------ stored paths
+
+
+def test_the_followers_of_a_stored_path_move_with_its_leader() -> None:
+    end = {"LHipRoll": 0.05, "LAnkleRoll": -0.05, "RHipRoll": 0.05, "RAnkleRoll": -0.05}
+    path = follower_path([{"LHipRoll": 0.0}, {"LHipRoll": 0.05}, {"LKneePitch": 0.7}],
+                         SWAY, end, limits(RAnkleRoll=(-0.77, 0.0)))
+    assert path[0] == pytest.approx(
+        {"LHipRoll": 0.0, "LAnkleRoll": 0.0, "RHipRoll": 0.0, "RAnkleRoll": 0.0})
+    assert path[1] == pytest.approx(end)
+    assert path[2] == {"LKneePitch": 0.7}  # no leader: nothing follows
+
+
+def test_a_stored_solution_keeps_its_couplings_and_a_reachable_posture() -> None:
+    d = FakeDriver(polls_per_move=0)
+    spec = dataclasses.replace(roll_spec(joints=("LHipRoll",)), coupled=SWAY)
+    state = start_search(d, spec)
+    state.base_q = {"LHipRoll": 0.05}
+    state.base_points = [{"LHipRoll": 0.0}, {"LHipRoll": 0.05}]
+    # the last command was a rejected trial at 0.08, its followers coupled to it
+    trial = {"LHipRoll": 0.08, "LAnkleRoll": -0.08, "RHipRoll": 0.08, "RAnkleRoll": -0.08}
+    py_trees.blackboard.Blackboard.set(absolute_key(KEY_COMMANDED), trial)
+    store = TrajectoryStore()
+    leaf = StoreSolution(spec.name)
+    leaf.setup(driver=d, store=store)
+    assert tick_statuses(leaf, 2) == [Status.SUCCESS], bb("abort")
+    sol = store.get(spec.name)
+    assert sol.coupled == SWAY
+    assert sol.posture == pytest.approx(
+        {"LHipRoll": 0.05, "LAnkleRoll": -0.05, "RHipRoll": 0.05, "RAnkleRoll": -0.05})
+    assert StoredSolution.from_dict(sol.to_dict()).coupled == SWAY
