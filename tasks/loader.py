@@ -757,12 +757,15 @@ class _Resolver:
               coupled: tuple[tuple[str, str, float], ...] = ()) -> TransitionSpec:
         if not all(k == 1 for k in iterations):
             start_from, mirror = first_name, False  # replay the first occurrence
+        convergence = settings["convergence"]
+        if start_from is not None and settings.get("warm_convergence"):
+            convergence = _deep_merge(convergence, settings["warm_convergence"])
         return TransitionSpec(
             name=name, joints=joints, objective=objective,
             perturbation_rad=float(settings["perturbation_rad"]),
             max_step_rad=float(settings["max_step_rad"]),
             optimizer=OptimizerSpec(**settings["optimizer"]),
-            convergence=_convergence(settings["convergence"]),
+            convergence=_convergence(convergence),
             start_from=start_from, mirror=mirror, warm_start=settings["warm_start"],
             step_index=self.counter.take(), planned_advance_m=advance, coupled=coupled,
         )

@@ -486,6 +486,12 @@ class Settings(_Strict):
     weights: Weights | None = None
     optimizer: OptimizerSettings | None = None
     convergence: ConvergenceSettings | None = None
+    warm_convergence: ConvergenceSettings | None = Field(
+        default=None,
+        description="convergence settings that replace convergence's (field by field) in a "
+        "warm-started transition (start_from, a mirror, a repetition), e.g. {tolerance: "
+        "{cop_mm: 3, foot_mm: 3, load: 0.02}}: a replay that lands within the goals is done",
+    )
     torso: tuple[ExprValue, ExprValue] | None = Field(
         default=None,
         description="torso [roll, pitch] target, rad, as the robot's inertial unit reports it "

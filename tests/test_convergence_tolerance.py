@@ -164,3 +164,47 @@ def test_the_leaf_judges_each_new_base_point_afresh() -> None:
     state.base_measurement = _measurement(2.0, 2.0, 0.3)
     leaf.tick_once()
     assert leaf.status == Status.SUCCESS and bb("search").reason == "within_tolerance"
+
+
+WARM_TASK = """\
+name: warm_tolerant
+parameters: {W: 0.113}
+defaults:
+  convergence: {max_updates: 12}
+  warm_convergence: {max_updates: 4, tolerance: {cop_mm: 3.0, foot_mm: 3.0}}
+sequence:
+  - repeat:
+      times: 2
+      sequence:
+        - transition:
+            name: shift
+            base: right
+            joints: [LHipRoll]
+            cop: [0, 0.01]
+            feet: {left: [0, W, 0], right: [0, 0, 0]}
+        - mirror: {of: shift, name: shift_back}
+  - transition:
+      name: again
+      base: right
+      joints: [LHipRoll]
+      cop: [0, 0.01]
+      feet: {left: [0, W, 0], right: [0, 0, 0]}
+      start_from: shift
+"""
+
+
+def test_warm_convergence_applies_to_warm_started_transitions_only(tmp_path: Path) -> None:
+    specs = {t.name: t for t in resolve_text(tmp_path, WARM_TASK).transitions}
+    cold = specs["shift"].convergence
+    assert cold.max_updates == 12 and cold.tolerance is None
+    for name in ("shift_back", "shift@2", "shift_back@2", "again"):
+        warm = specs[name]
+        assert warm.start_from is not None, name
+        assert warm.convergence.max_updates == 4, name
+        assert warm.convergence.tolerance == ToleranceSpec(cop_mm=3.0, foot_mm=3.0), name
+        assert warm.convergence.cost_threshold == cold.cost_threshold  # inherited per field
+
+
+def test_a_bad_warm_tolerance_names_the_path(tmp_path: Path) -> None:
+    with pytest.raises(Exception, match=r"defaults\.warm_convergence\.tolerance\.cop_mm"):
+        resolve_text(tmp_path, WARM_TASK.replace("cop_mm: 3.0", "cop_mm: -1", 1))
