@@ -105,6 +105,17 @@ defaults:
   optimizer: {kind: trust_region, tr_norm: box}
   # cost 0.05 = a combined CoP + foot error of about 3 mm.
   convergence: {cost_threshold: 0.05, min_improvement: 0.005, max_updates: 35}
+  # A mirrored or repeated step (a warm start) is done as soon as it lands
+  # within 3 mm of its CoP and foot goals and 0.02 of its load share: the
+  # cost also carries the torso and posture terms, and a replayed slide that
+  # began 1.6 mm off spent 110 searches lowering them (seed 0).  Cold steps
+  # keep the cost rules: stopping them at the goals left the torso
+  # unsettled, and the walk fell on two seeds in five.  Seeds 0-4 (seed 3
+  # falls in its second footstep either way, before any warm step): the
+  # most searches a warm step took fell from 110, 13, 70, 25 to 35, 8, 32,
+  # 17; the totals from 602, 484, 853, 662 to 490, 460, 946, 584; 21, 22,
+  # 15, 20 transitions of 24 met both 5 mm goals (were 23, 22, 16, 20).
+  warm_convergence: {tolerance: {cop_mm: 3.0, foot_mm: 3.0, load: 0.02}}
 
 driver_options: {}
 
