@@ -906,8 +906,10 @@ def resolve(
     """Turn a loaded task into a numeric :class:`Plan`, checking every value.
 
     ``measured``: quantity -> value measured at start (``foot_spacing`` and/or
-    ``half_foot_spacing``, m; either one gives the other); None uses each
-    parameter's ``nominal``.  ``joint_names``/``joint_limits`` are what the
+    ``half_foot_spacing``, m; either one gives the other), and
+    ``QUANTITY@TRANSITION`` (:func:`measured_key`) -> value measured as that
+    transition started, for parameters with ``at:`` (nominal until given);
+    None uses each parameter's ``nominal``.  ``joint_names``/``joint_limits`` are what the
     robot reports (limits as ``(lower, upper)`` or JointLimit-like objects;
     None skips the limit checks).  ``rig`` gives the shoe outlines for the
     support-polygon check.  Raises TaskError.
