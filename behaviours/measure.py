@@ -38,8 +38,16 @@ from behaviours.safety import (
 from behaviours.store import measurement_to_dict
 from drivers.base import Driver, ImuSample
 from sensing.measurement import Measurement, SensingError, UndefinedCopError
+from tasks.plan import Objective
 
-__all__ = ["Measure", "MeasureError", "SearchSample", "take_measurement", "with_imu"]
+__all__ = [
+    "Measure",
+    "MeasureError",
+    "SearchSample",
+    "read_for_cost",
+    "take_measurement",
+    "with_imu",
+]
 
 
 class MeasureError(RuntimeError):
@@ -55,6 +63,25 @@ def with_imu(m: Measurement, imu: ImuSample) -> Measurement:
     if m.torso_tilt_rad is not None:
         return m
     return replace(m, torso_tilt_rad=(float(imu.roll_rad), float(imu.pitch_rad)))
+
+
+def read_for_cost(
+    sensor: Sensor, driver: Driver, objective: Objective
+) -> tuple[Measurement, ImuSample]:
+    """One measurement with everything the cost of ``objective`` reads.
+
+    The sensor's measurement, the torso tilt from the inertial unit, and the
+    joint angles when the objective has a posture term.  Every leaf that
+    measures for the cost takes it here, so none misses a term (the noise
+    estimate once lacked the joint angles and failed on the walk's slides).
+    Raises what ``sensor.measure`` raises (SensingError).
+    """
+    m = sensor.measure(objective.base_side)
+    imu = driver.read_imu()
+    m = with_imu(m, imu)
+    if objective.posture_targets and m.joints_rad is None:
+        m = replace(m, joints_rad=dict(driver.read_joints()))
+    return m, imu
 
 
 class SearchSample:
@@ -100,15 +127,11 @@ def take_measurement(
     """
     objective = state.spec.objective
     try:
-        m = sensor.measure(objective.base_side)
+        m, imu = read_for_cost(sensor, driver, objective)
     except UndefinedCopError as e:
         raise MeasureError("cop_undefined", str(e)) from e
     except SensingError as e:
         raise MeasureError("sensing", str(e)) from e
-    imu = driver.read_imu()
-    m = with_imu(m, imu)
-    if state.spec.objective.posture_targets and m.joints_rad is None:
-        m = replace(m, joints_rad=dict(driver.read_joints()))
     try:
         check_measurement(
             m,

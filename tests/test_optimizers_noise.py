@@ -188,3 +188,17 @@ def test_noise_estimate_raises_the_perturbation_of_a_drowned_joint():
     chosen = bb("optimizer").perturbation
     assert set(chosen) == set(ROLL_JOINTS)
     assert max(chosen.values()) > 0.005
+
+
+def test_the_noise_estimate_reads_what_a_posture_term_needs():
+    """The estimate's extra measurements carry the joint angles, as every search does."""
+    spec = roll_spec(cost_threshold=0.01, max_updates=10)
+    objective = replace(spec.objective, posture_targets={"LHipRoll": 0.0}, w_posture=10.0)
+    spec = replace(spec, objective=objective,
+                   optimizer=OptimizerSpec(kind="trust_region", noise=NoiseSpec(max_repeats=2)))
+    d = FakeDriver(polls_per_move=1)
+    store = TrajectoryStore()
+    tree = build_tree(roll_plan(spec))
+    tree.setup(driver=d, sensor=NoisySensor(d, roll_model(), 1e-4), store=store)
+    assert run_until_done(tree, max_ticks=100_000) == Status.SUCCESS
+    assert store.results()[0].converged

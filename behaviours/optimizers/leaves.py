@@ -33,7 +33,7 @@ from behaviours.blackboard import (
 )
 from behaviours.collaborators import Sensor, require
 from behaviours.cost import CostUndefinedError, evaluate
-from behaviours.measure import Measure, with_imu
+from behaviours.measure import Measure, read_for_cost
 from behaviours.optimizers import state as memory_of
 from behaviours.optimizers.broyden import needs_jacobian
 from behaviours.optimizers.noise import (
@@ -178,8 +178,7 @@ class EstimateNoise(py_trees.behaviour.Behaviour):
         ms = [state.base_measurement]
         try:
             for _ in range(max(noise.samples, 2) - 1):
-                imu = self.driver.read_imu()
-                m = with_imu(self.sensor.measure(objective.base_side), imu)
+                m, imu = read_for_cost(self.sensor, self.driver, objective)
                 check_measurement(
                     m,
                     imu,
