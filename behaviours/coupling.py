@@ -68,20 +68,10 @@ def follower_path(
 ) -> list[dict[str, float]]:
     """Each point (leader angles) with its followers where the coupling put them.
 
-    ``posture`` is a posture of the same transition holding every leader and
-    follower concerned (its stored end posture): ``q_f - ratio * q_l`` is the
-    same at every point of the transition, so the follower at a point is
-    ``posture[f] + ratio * (point[l] - posture[l])`` (clipped to its limits).
-    A point without the leader leaves the follower out.
+    ``posture`` is a posture of the same transition holding the leaders and
+    followers (its stored end posture): ``q_f - ratio * q_l`` is the same at
+    every point of the transition, so each point is :func:`expand_coupled`
+    from ``posture``.  A coupling whose joints ``posture`` lacks is skipped.
     """
-    out = []
-    for p in points:
-        full = {k: float(v) for k, v in p.items()}
-        for follower, leader, ratio in coupled:
-            if leader not in p or follower not in posture or leader not in posture:
-                continue
-            q = float(posture[follower]) + ratio * (float(p[leader]) - float(posture[leader]))
-            limit = (limits or {}).get(follower)
-            full[follower] = limit.clip(q) if limit is not None else q
-        out.append(full)
-    return out
+    known = [c for c in coupled if c[0] in posture and c[1] in posture]
+    return [expand_coupled(p, known, posture, limits or {}) for p in points]

@@ -105,7 +105,8 @@ class StoreSolution(py_trees.behaviour.Behaviour):
         # the followers where the final base point puts them (the last command
         # may have been a rejected trial): the stored posture is one the
         # coupling could reach, for resume and for walks of the base points
-        (posture,) = follower_path([{**commanded, **state.base_q}], state.spec.coupled, commanded)
+        (final,) = follower_path([state.base_q], state.spec.coupled, commanded)
+        posture = {**commanded, **final}
         solution = StoredSolution(
             name=state.name,
             joints=tuple(state.spec.joints),

@@ -373,12 +373,17 @@ def required_measurements(task: LoadedTask) -> frozenset[str]:
 
 def deferred_measurements(task: LoadedTask) -> dict[str, frozenset[str]]:
     """Transition name -> the quantities measured when it starts (``measure: ..., at: NAME``)."""
+    return {name: frozenset(q) for name, q in _deferred(_collect(task)).items()}
+
+
+def _deferred(scope: _Scope) -> dict[str, tuple[str, ...]]:
+    """Transition name -> the quantities its ``at:`` parameters measure, sorted."""
     out: dict[str, set[str]] = {}
-    for p in _collect(task).params.values():
+    for p in scope.params.values():
         d = p.definition
         if isinstance(d, MeasuredParameter) and d.at is not None:
             out.setdefault(d.at, set()).add(d.measure)
-    return {name: frozenset(q) for name, q in out.items()}
+    return {name: tuple(sorted(q)) for name, q in out.items()}
 
 
 def measured_key(quantity: str, at: str | None = None) -> str:
@@ -434,14 +439,14 @@ def _evaluate_parameters(
     values: dict[str, float] = {}
     active: list[str] = []
 
-    def compute(entry: _Param) -> float:
+    def compute(name: str, entry: _Param) -> float:
         d = entry.definition
         if isinstance(d, MeasuredParameter) and d.at is not None:
             got = _measured_value(d.measure, measured or {}, d.at)
             value = d.nominal if got is None else got
             if not math.isfinite(value):
                 raise entry.at.error(f"measured {d.measure} is not finite", value)
-            return value + (shift or {}).get(name_of[id(entry)], 0.0)
+            return value + (shift or {}).get(name, 0.0)
         if isinstance(d, MeasuredParameter):
             if measured is None:
                 return d.nominal
@@ -482,12 +487,11 @@ def _evaluate_parameters(
                                  entry.definition)
         active.append(name)
         try:
-            values[name] = compute(entry)
+            values[name] = compute(name, entry)
         finally:
             active.pop()
         return values[name]
 
-    name_of = {id(entry): name for name, entry in scope.params.items()}
     for name in scope.params:
         value_of(name)
     return {name: values[name] for name in scope.params}
@@ -939,11 +943,6 @@ def _build_plan(
     if not resolver.steps:
         raise task.source.error("the task has no steps (its sequence is empty)", ("sequence",))
     transitions = [s.transition for s in resolver.steps if s.transition is not None]
-    deferred: dict[str, set[str]] = {}
-    for p in scope.params.values():
-        d = p.definition
-        if isinstance(d, MeasuredParameter) and d.at is not None:
-            deferred.setdefault(d.at, set()).add(d.measure)
     return Plan(
         name=task.model.name,
         source=str(task.path),
@@ -954,7 +953,7 @@ def _build_plan(
         planned_distance_m=float(sum(t.planned_advance_m for t in transitions)),
         description=task.model.description,
         driver_options={d: dict(o) for d, o in scope.driver_options.items()},
-        measure_at={name: tuple(sorted(q)) for name, q in deferred.items()},
+        measure_at=_deferred(scope),
     )
 
 
