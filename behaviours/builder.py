@@ -339,7 +339,7 @@ def build_transition(
     if spec.optimizer.noise_handling is not None:
         seq.add_child(EstimateNoise(**opts.checks()))
     seq.add_child(loop)
-    seq.add_child(StoreSolution(spec.name, on_done=on_transition_done))
+    seq.add_child(StoreSolution(spec.name, on_done=on_transition_done, rule=rule))
     return seq
 
 

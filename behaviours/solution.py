@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import weakref
 from collections.abc import Callable
 from typing import Any
 
@@ -23,8 +24,11 @@ from behaviours.collaborators import require
 from behaviours.convergence import REASON_COST_THRESHOLD
 from behaviours.cost import evaluate
 from behaviours.coupling import follower_path
+from behaviours.optimizers import state as memory_of
+from behaviours.optimizers.warm import StoredModel, inherited_jacobian
 from behaviours.store import StoredSolution, TrajectoryStore
 from drivers.base import Driver
+from tasks.plan import MirrorRule
 
 __all__ = ["StoreSolution", "TransitionCallback", "summarise"]
 
@@ -71,7 +75,11 @@ class StoreSolution(py_trees.behaviour.Behaviour):
       :class:`~behaviours.store.StoredSolution` to the store (which persists
       it atomically), appends the result to ``/proprio/results``, calls
       ``on_done(result)``; SUCCESS.  FAILURE (abort kind "store") when the
-      store cannot be written.
+      store cannot be written.  A warm-started transition that ended
+      without a model of its own (it landed within its goals, no update)
+      keeps the one it would have inherited under its own name in
+      ``/proprio/models``: a later repetition of it starts from that model
+      instead of probing afresh.
     - ``terminate()``: nothing.
     """
 
@@ -80,13 +88,17 @@ class StoreSolution(py_trees.behaviour.Behaviour):
         transition: str,
         *,
         on_done: TransitionCallback | None = None,
+        rule: MirrorRule | None = None,
         name: str | None = None,
     ):
         super().__init__(name=name or f"StoreSolution {transition}")
         self.transition = transition
         self.on_done = on_done
+        self.rule = rule if rule is not None else MirrorRule()
         self.blackboard = attach_client(
-            self, read=(KEY_SEARCH, KEY_COMMANDED), write=(KEY_RESULTS, KEY_ABORT)
+            self,
+            read=(KEY_SEARCH, KEY_COMMANDED, memory_of.KEY_MODELS),
+            write=(KEY_RESULTS, KEY_ABORT, memory_of.KEY_MODELS),
         )
         self.driver: Driver | None = None
         self.store: TrajectoryStore | None = None
@@ -130,6 +142,7 @@ class StoreSolution(py_trees.behaviour.Behaviour):
                 t=self.driver.now(),
             )
             return Status.FAILURE
+        self._carry_model(state)
         results = list(read_optional(self.blackboard, KEY_RESULTS, []))
         results.append(result)
         self.blackboard.set(KEY_RESULTS, results, overwrite=True)
@@ -139,3 +152,20 @@ class StoreSolution(py_trees.behaviour.Behaviour):
             f"{result.reason}: f {result.initial_cost:.4g} -> {result.final_cost:.4g}"
         )
         return Status.SUCCESS
+
+    def _carry_model(self, state: SearchState) -> None:
+        """Keep the inherited model of a warm step that made none (see ``update``)."""
+        models = dict(read_optional(self.blackboard, memory_of.KEY_MODELS, {}))
+        own = models.get(state.name)
+        if own is not None and own.belongs_to(self.store):
+            return
+        J = inherited_jacobian(models, state.spec, rule=self.rule, store=self.store)
+        if J is None:
+            return
+        models[state.name] = StoredModel(
+            joints=tuple(state.spec.joints),
+            objective=state.spec.objective,
+            jacobian=J,
+            store=weakref.ref(self.store),
+        )
+        self.blackboard.set(memory_of.KEY_MODELS, models, overwrite=True)

@@ -208,3 +208,25 @@ def test_warm_start_says_whether_the_stored_solution_is_replayed(warm_start, rep
     assert not [r for r in log.rows if r["transition"] == "a->b@2" and r["kind"] == "probe"]
     if not replays:  # it starts where a->b ended, so its first base point is a->b's last
         assert store.get("a->b@2").trajectory[0] == pytest.approx(store.get("a->b").final)
+
+
+def test_a_warm_step_that_needed_no_update_passes_its_model_on():
+    # @2 lands within its goals (no update, no model of its own); @3 repeats
+    # @2 and must refine from the model @2 inherited, not probe afresh
+    opt = OptimizerSpec(kind="trust_region")
+    first = replace(roll_spec("a->b", cop_target=(0.0, -0.01), cost_threshold=1e-6),
+                    optimizer=opt)
+    again = replace(roll_spec("a->b@2", cop_target=(0.0, -0.01), start_from="a->b"),
+                    optimizer=opt)
+    third = replace(roll_spec("a->b@3", cop_target=(0.0, -0.011), start_from="a->b@2"),
+                    optimizer=opt)
+    d = FakeDriver(polls_per_move=1)
+    log, store = RowLog(), TrajectoryStore()
+    tree = build_tree(roll_plan(first, again, third),
+                      options=MotionOptions(replay_relative=False))
+    tree.setup(driver=d, sensor=FakeSensor(d, roll_model()), store=store, logger=log)
+    assert run_until_done(tree, max_ticks=50_000) == Status.SUCCESS
+    _, r2, r3 = store.results()
+    assert r2.updates == 0
+    assert r3.updates >= 1 and r3.final_cost < r3.initial_cost
+    assert not [r for r in log.rows if r["transition"] == "a->b@3" and r["kind"] == "probe"]

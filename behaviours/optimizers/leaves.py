@@ -42,7 +42,7 @@ from behaviours.optimizers.noise import (
     repeats_for,
     residual_noise,
 )
-from behaviours.optimizers.warm import StoredModel, transfer_jacobian
+from behaviours.optimizers.warm import inherited_jacobian
 from behaviours.safety import FALL_TILT_RAD, MIN_SUPPORT_LOAD_N, SafetyAbort, check_measurement
 from drivers.base import Driver
 from sensing.measurement import SensingError
@@ -112,22 +112,10 @@ class NeedJacobian(py_trees.behaviour.Behaviour):
         return Status.SUCCESS if need else Status.FAILURE
 
     def _inherit(self, state: SearchState, memory: memory_of.OptimizerState) -> None:
-        spec = state.spec
-        if spec.start_from is None or memory.jacobian is not None:
+        if memory.jacobian is not None:
             return
         models = read_optional(self.blackboard, memory_of.KEY_MODELS, {})
-        source: StoredModel | None = models.get(spec.start_from)
-        if source is None or not source.belongs_to(self.store):
-            return
-        J = transfer_jacobian(
-            source.jacobian,
-            source.joints,
-            source.objective,
-            spec.joints,
-            spec.objective,
-            mirror=spec.mirror,
-            rule=self.rule,
-        )
+        J = inherited_jacobian(models, state.spec, rule=self.rule, store=self.store)
         if J is None:
             return
         memory.jacobian, memory.transferred, memory.jacobian_age = J, True, 0

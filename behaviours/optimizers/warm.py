@@ -25,7 +25,7 @@ transfer, and the step probes as usual.
 from __future__ import annotations
 
 import weakref
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -33,9 +33,9 @@ import numpy as np
 
 from behaviours.mirror import mirror_joint_name, mirror_side, mirror_sign
 from sensing.rig import SIDES
-from tasks.plan import MirrorRule, Objective
+from tasks.plan import MirrorRule, Objective, TransitionSpec
 
-__all__ = ["StoredModel", "residual_layout", "transfer_jacobian"]
+__all__ = ["StoredModel", "inherited_jacobian", "residual_layout", "transfer_jacobian"]
 
 #: Foot-pose components (x y z roll pitch yaw) a sagittal reflection negates.
 _MIRROR_NEGATED_POSE = (1, 3, 5)
@@ -157,3 +157,32 @@ def transfer_jacobian(
         for i, (k, m_i) in enumerate(col_map):
             out[a, i] = s_a * m_i * (w_dst / w_src) * J[b, k]
     return out
+
+
+def inherited_jacobian(
+    models: Mapping[str, StoredModel],
+    spec: TransitionSpec,
+    *,
+    rule: MirrorRule,
+    store: object | None,
+) -> np.ndarray | None:
+    """The J a warm-started ``spec`` inherits from its source's model, or None.
+
+    None when ``spec`` is not warm-started, its source has no model measured
+    in this run (``store``), or the model does not map
+    (:func:`transfer_jacobian`).
+    """
+    if spec.start_from is None:
+        return None
+    source = models.get(spec.start_from)
+    if source is None or not source.belongs_to(store):
+        return None
+    return transfer_jacobian(
+        source.jacobian,
+        source.joints,
+        source.objective,
+        spec.joints,
+        spec.objective,
+        mirror=spec.mirror,
+        rule=rule,
+    )
