@@ -120,8 +120,23 @@ def override_optimizer(src: Path, optimizer: Mapping[str, Any], out_dir: Path) -
 
 
 #: Directory of finished runs (``--cache``): a run whose task text, optimizer,
-#: seed and noise match one there is not repeated.  None: no cache.
+#: seed, noise and controller source match one there is not repeated.  None:
+#: no cache.
 CACHE_DIR: Path | None = None
+
+#: The packages whose source decides a run (a cached run of other code is stale).
+_SOURCE_PACKAGES = ("behaviours", "drivers", "sensing", "tasks")
+
+
+def source_digest() -> str:
+    """Digest of the controller's source files, part of every cache key."""
+    root = Path(__file__).resolve().parent.parent
+    h = hashlib.sha1()
+    for package in _SOURCE_PACKAGES:
+        for f in sorted((root / package).rglob("*.py")):
+            h.update(str(f.relative_to(root)).encode())
+            h.update(f.read_bytes())
+    return h.hexdigest()[:16]
 
 
 def run_once(
@@ -129,7 +144,8 @@ def run_once(
 ) -> dict[str, Any]:
     """One simulated run of ``task`` with ``optimizer`` (or its cached result)."""
     key = hashlib.sha1(
-        json.dumps([task_text(task), dict(optimizer), seed, noise_n], sort_keys=True).encode()
+        json.dumps([task_text(task), dict(optimizer), seed, noise_n, source_digest()],
+                   sort_keys=True).encode()
     ).hexdigest()[:16]
     cached = None if CACHE_DIR is None else CACHE_DIR / f"{task.stem}-{seed}-{key}.json"
     if cached is not None and cached.is_file():
