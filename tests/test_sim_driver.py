@@ -107,6 +107,21 @@ def test_standing_ten_seconds(sim: SimDriver) -> None:
     assert abs(imu.roll_rad) < 0.01 and abs(imu.pitch_rad) < 0.2  # StandInit leans ~0.1 rad
 
 
+def test_shoe_offset_is_kinematics_on_a_scratch_state(sim: SimDriver) -> None:
+    # standing: the truth's shoe poses; a hip roll swings the other shoe
+    # sideways; the live simulation does not move
+    gt = sim.simulator_ground_truth()
+    right, left = gt.shoe_poses["right"], gt.shoe_poses["left"]
+    expected = right[:3, :3].T @ (left[:3, 3] - right[:3, 3])
+    qpos = sim.data.qpos.copy()
+    np.testing.assert_allclose(sim.simulator_shoe_offset({}, base="right"), expected, atol=1e-9)
+    swung = sim.simulator_shoe_offset({"LHipRoll": 0.05}, base="right")
+    assert swung[1] > expected[1] + 0.005  # the left leg rolls out: the shoe moves left
+    back = sim.simulator_shoe_offset({}, base="left")
+    assert back[1] == pytest.approx(-expected[1], abs=1e-3)
+    assert np.array_equal(sim.data.qpos, qpos)
+
+
 # ---------------------------------------------------------------- load cells
 
 

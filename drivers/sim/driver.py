@@ -551,6 +551,28 @@ class SimDriver:
             torque_limits_nm=self._torque_limits(),
         )
 
+    def simulator_shoe_offset(self, joints: Mapping[str, float], *, base: Side) -> np.ndarray:
+        """Kinematic truth for benchmarks: the other shoe in ``base``'s shoe frame (m).
+
+        Where the simulator's kinematics put the other shoe's origin, as
+        [x, y, z] in the frame of the ``base`` shoe, with the joints at
+        ``joints`` (rad; joints left out keep their current angles).  It is
+        computed on a scratch copy of the state: the simulation does not move.
+        Why: comparing this for the measured and for the commanded angles of
+        a search shows how much of a commanded step the servos and the floor
+        absorbed (``benchmarks/foot_drag.py``); the controller never sees it.
+        """
+        m = self.model
+        scratch = mujoco.MjData(m)
+        scratch.qpos[:] = self.data.qpos
+        for name, value in joints.items():
+            scratch.qpos[m.joint(name).qposadr[0]] = float(value)
+        mujoco.mj_kinematics(m, scratch)
+        other: Side = "left" if base == "right" else "right"
+        b, o = self._shoe_sites[base], self._shoe_sites[other]
+        R = scratch.site_xmat[b].reshape(3, 3)
+        return R.T @ (scratch.site_xpos[o] - scratch.site_xpos[b])
+
     def _servo_demands(self) -> np.ndarray:
         """(nu,) unclipped servo output gain·ctrl + b0 + b1·length + b2·velocity (N·m).
 
