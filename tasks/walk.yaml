@@ -115,6 +115,8 @@ defaults:
   # most searches a warm step took fell from 110, 13, 70, 25 to 35, 8, 32,
   # 17; the totals from 602, 484, 853, 662 to 490, 460, 946, 584; 21, 22,
   # 15, 20 transitions of 24 met both 5 mm goals (were 23, 22, 16, 20).
+  # (Seventh session: a warm step that needs no update now hands its
+  # inherited model on; seed 4 became 680 searches, 18 of 24, max 12.)
   warm_convergence: {tolerance: {cop_mm: 3.0, foot_mm: 3.0, load: 0.02}}
 
 driver_options: {}
