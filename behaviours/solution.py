@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import weakref
 from collections.abc import Callable
 from typing import Any
 
@@ -155,17 +154,12 @@ class StoreSolution(py_trees.behaviour.Behaviour):
 
     def _carry_model(self, state: SearchState) -> None:
         """Keep the inherited model of a warm step that made none (see ``update``)."""
-        models = dict(read_optional(self.blackboard, memory_of.KEY_MODELS, {}))
+        models = read_optional(self.blackboard, memory_of.KEY_MODELS, {})
         own = models.get(state.name)
         if own is not None and own.belongs_to(self.store):
             return
         J = inherited_jacobian(models, state.spec, rule=self.rule, store=self.store)
-        if J is None:
-            return
-        models[state.name] = StoredModel(
-            joints=tuple(state.spec.joints),
-            objective=state.spec.objective,
-            jacobian=J,
-            store=weakref.ref(self.store),
-        )
-        self.blackboard.set(memory_of.KEY_MODELS, models, overwrite=True)
+        if J is not None:
+            memory_of.store_model(
+                self.blackboard, state.name, StoredModel.of(state.spec, J, self.store)
+            )

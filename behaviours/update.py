@@ -54,7 +54,6 @@ Every step is scaled so that no joint moves more than ``max_step_rad``
 
 from __future__ import annotations
 
-import weakref
 from collections.abc import Sequence
 from typing import Any
 
@@ -671,14 +670,9 @@ class Update(py_trees.behaviour.Behaviour):
         memory_of.store(self.blackboard, memory)
         if memory.jacobian is None:
             return
-        models = dict(read_optional(self.blackboard, memory_of.KEY_MODELS, {}))
-        models[state.name] = StoredModel(
-            joints=tuple(state.spec.joints),
-            objective=state.spec.objective,
-            jacobian=np.array(memory.jacobian, copy=True),
-            store=None if self._store is None else weakref.ref(self._store),
+        memory_of.store_model(
+            self.blackboard, state.name, StoredModel.of(state.spec, memory.jacobian, self._store)
         )
-        self.blackboard.set(memory_of.KEY_MODELS, models, overwrite=True)
 
     def _extra(self, n: int) -> None:
         state = self._state()

@@ -33,6 +33,7 @@ every seed.
 from __future__ import annotations
 
 import argparse
+import functools
 import hashlib
 import json
 import statistics
@@ -128,8 +129,9 @@ CACHE_DIR: Path | None = None
 _SOURCE_PACKAGES = ("behaviours", "drivers", "sensing", "tasks")
 
 
+@functools.cache
 def source_digest() -> str:
-    """Digest of the controller's source files, part of every cache key."""
+    """Digest of the controller's source files, part of every cache key (read once)."""
     root = Path(__file__).resolve().parent.parent
     h = hashlib.sha1()
     for package in _SOURCE_PACKAGES:

@@ -20,7 +20,10 @@ import py_trees
 
 from behaviours.blackboard import SearchState, read_optional
 
-__all__ = ["KEY_MODELS", "KEY_OPTIMIZER", "ModelPoint", "OptimizerState", "current", "store"]
+__all__ = [
+    "KEY_MODELS", "KEY_OPTIMIZER", "ModelPoint", "OptimizerState", "current", "store",
+    "store_model",
+]
 
 #: Blackboard key (under ``/proprio``) of the :class:`OptimizerState`.
 KEY_OPTIMIZER = "optimizer"
@@ -94,3 +97,10 @@ def current(client: py_trees.blackboard.Client, state: SearchState) -> Optimizer
 def store(client: py_trees.blackboard.Client, memory: OptimizerState) -> None:
     """Write ``memory`` back to ``/proprio/optimizer`` (the client needs WRITE)."""
     client.set(KEY_OPTIMIZER, memory, overwrite=True)
+
+
+def store_model(client: py_trees.blackboard.Client, name: str, model: object) -> None:
+    """Make ``model`` transition ``name``'s in ``/proprio/models`` (the client needs WRITE)."""
+    models = dict(read_optional(client, KEY_MODELS, {}))
+    models[name] = model
+    client.set(KEY_MODELS, models, overwrite=True)

@@ -59,6 +59,16 @@ class StoredModel:
     jacobian: np.ndarray
     store: weakref.ref[Any] | None = None
 
+    @classmethod
+    def of(cls, spec: TransitionSpec, jacobian: np.ndarray, store: object | None) -> StoredModel:
+        """``spec``'s model ``jacobian`` (copied), measured in the run using ``store``."""
+        return cls(
+            joints=tuple(spec.joints),
+            objective=spec.objective,
+            jacobian=np.array(jacobian, dtype=float, copy=True),
+            store=None if store is None else weakref.ref(store),
+        )
+
     def belongs_to(self, store: object | None) -> bool:
         """True when this model was measured in the run using ``store``."""
         if self.store is None or store is None:
