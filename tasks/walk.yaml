@@ -192,13 +192,29 @@ sequence:
         - transition:
             name: onto_left          # CoP onto the left shoe
             base: left
-            joints: [LHipRoll]
-            coupled: *sway
+            # The sway, plus a sagittal lean: both ankle pitches tilt the legs
+            # forward or back and both hip pitches take it back out of the
+            # torso (ratio -1), so the torso's pitch stays.  Along the sway
+            # alone the CoP drifts about 4 mm backwards as the weight moves
+            # onto the front shoe, and these shifts ended 5-7 mm off.
+            joints: [LHipRoll, LAnklePitch]
+            coupled: &sway_lean
+              <<: *sway
+              RAnklePitch: {joint: LAnklePitch, ratio: 1}
+              LHipPitch: {joint: LAnklePitch, ratio: -1}
+              RHipPitch: {joint: LAnklePitch, ratio: -1}
             # Table I, e->f: C_d = -[s', 0]. The CoP is s/2 behind the left shoe's
-            # centre (between the feet) and roll joints cannot move it forward.
+            # centre (between the feet).
             cop: [-s/2, -d]
             feet: {right: [-s, -W, 0], left: [0, 0, 0]}
             load: {right: 0.3}
+            # The centre step before leaves the torso rolled by 20-35 mrad
+            # (the legs end at unequal lengths), which neither DOF here can
+            # undo: at the default torso weight that error outweighed the
+            # CoP's, and the lean served the roll instead of the CoP.  A lower
+            # torso weight and a higher CoP weight let these shifts end within
+            # their 5 mm (seventh and eighth sessions in the notes).
+            weights: {torso: [100.0, 0.0], cop: [3.0e4, 3.0e4]}
         - transition:
             name: unload_right       # unload the right foot where it stands
             base: left
@@ -238,11 +254,12 @@ sequence:
   - transition:
       name: close_onto_left
       base: left
-      joints: [LHipRoll]
-      coupled: *sway
+      joints: [LHipRoll, LAnklePitch]
+      coupled: *sway_lean
       cop: [-s/2, -d]
       feet: {right: [-s, -W, 0], left: [0, 0, 0]}
       load: {right: 0.3}
+      weights: {torso: [100.0, 0.0], cop: [3.0e4, 3.0e4]}
       start_from: onto_left      # same targets: replay that solution first
   - transition:
       name: close_unload_right
