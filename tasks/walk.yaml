@@ -29,8 +29,10 @@
 #
 # `advance_m` is the planned forward advance of the midpoint between the
 # shoes: s/2 for a half step, s for a full step (planned distance 5 s).
-# STATUS (simulator, default world, seeds 0-2, `python benchmarks/walk.py
-# --json --seeds 0 1 2`): see docs/notes/walk-tuning.md, third session.
+# STATUS (simulator, default world, seeds 0-9, `python benchmarks/walk.py
+# --json --seeds 0 1 2 3 4 5 6 7 8 9`): see docs/notes/walk-tuning.md,
+# eighth session.  Seeds 0, 1, 2 and 5 meet both 5 mm goals in all 24
+# transitions; seed 8 falls in its fourth footstep.
 name: walk
 description: >-
   Double-support walk: 6 footsteps of step length s, the right leg's cycle
