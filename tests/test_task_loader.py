@@ -448,8 +448,16 @@ def test_walk_makes_at_least_four_steps_and_ends_with_feet_together(rig: RigLayo
     # the weight shifts sway: one roll joint searched, the other three follow
     assert t[0].joints == ("LHipRoll",)
     assert {f for f, _, _ in t[0].coupled} == {"LAnkleRoll", "RHipRoll", "RAnkleRoll"}
+    # the later shifts also lean (both ankle pitches, both hip pitches at -1),
+    # and the mirror swaps the sides of every coupling
+    onto_left = next(x for x in t if x.name == "onto_left")
+    assert onto_left.joints == ("LHipRoll", "LAnklePitch")
+    assert {(f, by, r) for f, by, r in onto_left.coupled} >= {
+        ("RAnklePitch", "LAnklePitch", 1.0), ("LHipPitch", "LAnklePitch", -1.0),
+        ("RHipPitch", "LAnklePitch", -1.0)}
     onto_right = next(x for x in t if x.name == "onto_right")
-    assert onto_right.joints == ("RHipRoll",) and onto_right.mirror
+    assert onto_right.joints == ("RHipRoll", "RAnklePitch") and onto_right.mirror
+    assert ("LHipPitch", "RAnklePitch", -1.0) in set(onto_right.coupled)
     footsteps = [x for x in t if x.planned_advance_m > 0]
     assert len(footsteps) >= 4
     assert plan.planned_distance_m == pytest.approx(sum(x.planned_advance_m for x in t))
