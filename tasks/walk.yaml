@@ -221,7 +221,13 @@ sequence:
             name: unload_right       # unload the right foot where it stands
             base: left
             joints: legs
-            cop: [-s/2, -d]
+            # The CoP moves forward to the left shoe's centre while the rear
+            # foot unloads, so the slide after it moves it s/2, not s: a
+            # slide that had to move the CoP by s rolled the torso in its
+            # first trials, touched the free foot down and dragged it in
+            # (eighth session: no fall on ten seeds, and the payload walk
+            # completes on seeds 0 and 1).
+            cop: [0, -d]
             feet: {right: [-s, -W, 0], left: [0, 0, 0]}
             load: {right: 0.0}
             weights: {torso: [1.0e3, 100.0]}
@@ -267,7 +273,7 @@ sequence:
       name: close_unload_right
       base: left
       joints: legs
-      cop: [-s/2, -d]
+      cop: [0, -d]
       feet: {right: [-s, -W, 0], left: [0, 0, 0]}
       load: {right: 0.0}
       weights: {torso: [1.0e3, 100.0]}
