@@ -31,8 +31,9 @@
 # shoes: s/2 for a half step, s for a full step (planned distance 5 s).
 # STATUS (simulator, default world, seeds 0-9, `python benchmarks/walk.py
 # --json --seeds 0 1 2 3 4 5 6 7 8 9`): see docs/notes/walk-tuning.md,
-# eighth session.  Seeds 0, 1, 2 and 5 meet both 5 mm goals in all 24
-# transitions; seed 8 falls in its fourth footstep.
+# eighth session.  No seed falls; seeds 0, 1, 2 and 5 meet both 5 mm goals
+# in all 24 transitions; on seeds 3, 6, 7 and 8 a slide jams and the walk
+# stops short (0.034-0.084 m).
 name: walk
 description: >-
   Double-support walk: 6 footsteps of step length s, the right leg's cycle
