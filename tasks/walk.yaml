@@ -217,7 +217,7 @@ sequence:
             # CoP's, and the lean served the roll instead of the CoP.  A lower
             # torso weight and a higher CoP weight let these shifts end within
             # their 5 mm (seventh and eighth sessions in the notes).
-            weights: {torso: [100.0, 0.0], cop: [3.0e4, 3.0e4]}
+            weights: &shift_weights {torso: [100.0, 0.0], cop: [3.0e4, 3.0e4]}
         - transition:
             name: unload_right       # unload the right foot where it stands
             base: left
@@ -268,7 +268,7 @@ sequence:
       cop: [-s/2, -d]
       feet: {right: [-s, -W, 0], left: [0, 0, 0]}
       load: {right: 0.3}
-      weights: {torso: [100.0, 0.0], cop: [3.0e4, 3.0e4]}
+      weights: *shift_weights
       start_from: onto_left      # same targets: replay that solution first
   - transition:
       name: close_unload_right

@@ -452,7 +452,7 @@ def test_walk_makes_at_least_four_steps_and_ends_with_feet_together(rig: RigLayo
     # and the mirror swaps the sides of every coupling
     onto_left = next(x for x in t if x.name == "onto_left")
     assert onto_left.joints == ("LHipRoll", "LAnklePitch")
-    assert {(f, by, r) for f, by, r in onto_left.coupled} >= {
+    assert set(onto_left.coupled) >= {
         ("RAnklePitch", "LAnklePitch", 1.0), ("LHipPitch", "LAnklePitch", -1.0),
         ("RHipPitch", "LAnklePitch", -1.0)}
     onto_right = next(x for x in t if x.name == "onto_right")
