@@ -49,6 +49,9 @@ parameters:
   # sits on the lift-off kink.  The paper's NAO run also chose a target
   # nearer the centre of the double-support polygon.
   d: 0.015
+  # The slides keep the shoe plates at least this far apart (m; 12 mm at
+  # the start).
+  gap: 0.006
   # The torso's standing tilt, as the inertial unit reports it at start: the
   # searches keep the torso upright (see `torso` below).
   tilt_roll: {measure: torso_roll, nominal: 0.0}
@@ -169,7 +172,19 @@ sequence:
       # slides straightened both legs a little at every step (seed 1: knees
       # at ~0 after six steps), until a straight leg could no longer lengthen
       # to take its share in the centre steps.  0.1 rad off costs 0.05.
-      weights: {torso: [1.0e3, 100.0], posture: 10.0}
+      # The free shoe's roll and pitch weigh as much as its position (1e4,
+      # not 1e3: 10 mrad costs 0.5).  At 1e3 the first long trial of a slide
+      # tilted the free shoe by 10-55 mrad, an edge of it touched down (5-8 %
+      # of the weight), friction at that edge held it, and on seeds 6, 7 and
+      # 8 the slide jammed 40-70 mm short.  And the plates keep a gap
+      # (`min_shoe_gap`, the one-sided clearance term): a foot pressed
+      # against the other shoe hangs on it.  Ninth session in the notes.
+      weights: &slide_weights
+        torso: [1.0e3, 100.0]
+        posture: 10.0
+        foot: [1.0e4, 1.0e4, 1.0e4, 1.0e4, 1.0e4, 1.0e3]
+        clearance: 1.0e6      # 1 mm inside the gap costs 0.5
+      min_shoe_gap: gap
       posture: {RKneePitch: 0.7}
   - transition:               # d -> e: CoP to the middle of the feet
       name: d_e
@@ -240,7 +255,8 @@ sequence:
             feet: {right: [s, -W, 0], left: [0, 0, 0]}
             load: {right: 0.0}
             advance_m: s
-            weights: {torso: [1.0e3, 100.0], posture: 10.0}
+            weights: *slide_weights
+            min_shoe_gap: gap
             posture: {LKneePitch: 0.7}   # the support knee, as in b_d
         - transition:
             name: centre_after_right # CoP to the middle of the feet
@@ -287,7 +303,8 @@ sequence:
       feet: {right: [0, -W, 0], left: [0, 0, 0]}
       load: {right: 0.0}
       advance_m: s/2
-      weights: {torso: [1.0e3, 100.0], posture: 10.0}
+      weights: *slide_weights
+      min_shoe_gap: gap
       posture: {LKneePitch: 0.7}
   - transition:
       name: close_centre         # CoP back between the feet: standing again

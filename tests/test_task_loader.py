@@ -460,6 +460,13 @@ def test_walk_makes_at_least_four_steps_and_ends_with_feet_together(rig: RigLayo
     assert ("LHipPitch", "RAnklePitch", -1.0) in set(onto_right.coupled)
     footsteps = [x for x in t if x.planned_advance_m > 0]
     assert len(footsteps) >= 4
+    # every slide (mirrored ones too) keeps the free shoe flat -- its roll and
+    # pitch weigh as much as its position, so no edge of it digs in -- and
+    # the plates apart
+    for slide in footsteps:
+        assert slide.objective.w_p[3:5] == slide.objective.w_p[:2], slide.name
+        assert slide.objective.min_shoe_gap_m == pytest.approx(plan.parameters["gap"])
+        assert slide.objective.w_clearance > 0.0
     assert plan.planned_distance_m == pytest.approx(sum(x.planned_advance_m for x in t))
     assert any(x.mirror for x in t)
     last = t[-1].objective
