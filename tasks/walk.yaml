@@ -31,9 +31,10 @@
 # shoes: s/2 for a half step, s for a full step (planned distance 5 s).
 # STATUS (simulator, default world, seeds 0-9, `python benchmarks/walk.py
 # --json --seeds 0 1 2 3 4 5 6 7 8 9`): see docs/notes/walk-tuning.md,
-# eighth session.  No seed falls; seeds 0, 1, 2 and 5 meet both 5 mm goals
-# in all 24 transitions; on seeds 3, 6, 7 and 8 a slide jams and the walk
-# stops short (0.034-0.084 m).
+# ninth session.  No seed falls; seeds 0, 6, 7 and 8 meet both 5 mm goals
+# in all 24 transitions, seven seeds cover 0.142-0.159 m; on seeds 3, 4 and
+# 9 the first unload drags the free foot 15-20 mm and the walk covers
+# 0.090-0.117 m.
 name: walk
 description: >-
   Double-support walk: 6 footsteps of step length s, the right leg's cycle
@@ -174,9 +175,9 @@ sequence:
       # to take its share in the centre steps.  0.1 rad off costs 0.05.
       # The free shoe's roll and pitch weigh as much as its position (1e4,
       # not 1e3: 10 mrad costs 0.5).  At 1e3 the first long trial of a slide
-      # tilted the free shoe by 10-55 mrad, an edge of it touched down (5-8 %
+      # tilted the free shoe by 10-56 mrad, an edge of it touched down (4-8 %
       # of the weight), friction at that edge held it, and on seeds 6, 7 and
-      # 8 the slide jammed 40-70 mm short.  And the plates keep a gap
+      # 8 the slide jammed 43-72 mm short.  And the plates keep a gap
       # (`min_shoe_gap`, the one-sided clearance term): a foot pressed
       # against the other shoe hangs on it.  Ninth session in the notes.
       weights: &slide_weights
