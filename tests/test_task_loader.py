@@ -20,6 +20,7 @@ from tasks import (
     MirrorRule,
     Plan,
     TaskError,
+    TransitionSpec,
     find_task,
     load_task,
     mirror_posture,
@@ -476,10 +477,35 @@ def test_walk_makes_at_least_four_steps_and_ends_with_feet_together(rig: RigLayo
 
 def test_walk_single_support_lifts_the_foot(rig: RigLayout) -> None:
     plan = validate_file("walk_single_support", joint_names=NAO_JOINTS, rig=rig)
-    b_c = next(t for t in plan.transitions if t.name == "b_c")
+    t = plan.transitions
+    b_c = next(x for x in t if x.name == "b_c")
     assert b_c.objective.feet_targets["left"][2] == pytest.approx(plan.parameters["h"])
-    lift_left = next(t for t in plan.transitions if t.name == "lift_left")
+    lift_left = next(x for x in t if x.name == "lift_left")
     assert lift_left.mirror and lift_left.objective.base_side == "right"
+
+    def free(x: TransitionSpec) -> str:
+        return "right" if x.objective.base_side == "left" else "left"
+
+    lifts = [i for i, x in enumerate(t) if x.objective.feet_targets[free(x)][2] > 0.0]
+    assert len(lifts) >= 4
+    for i in lifts:
+        lift, before, after = t[i], t[i - 1], t[i + 1]
+        side = free(lift)
+        # the foot comes off the floor unloaded where it stands (as walk.yaml's
+        # unloads), and the step that follows puts it down
+        assert before.objective.load_targets == {side: 0.0}, lift.name
+        assert before.objective.feet_targets[side][2] == pytest.approx(0.0)
+        assert after.objective.feet_targets[side][2] == pytest.approx(0.0)
+        assert after.planned_advance_m > 0.0, after.name
+        # the lift and the placement keep the free shoe flat and the plates
+        # apart, as walk.yaml's slides do
+        for x in (lift, after):
+            assert x.objective.w_p[3:5] == x.objective.w_p[:2], x.name
+            assert x.objective.min_shoe_gap_m == pytest.approx(plan.parameters["gap"])
+            assert x.objective.w_clearance > 0.0
+    # the first weight shift sways (one roll joint searched, three follow)
+    assert t[0].joints == ("LHipRoll",)
+    assert {f for f, _, _ in t[0].coupled} == {"LAnkleRoll", "RHipRoll", "RAnkleRoll"}
 
 
 def test_the_tasks_package_imports_no_simulator() -> None:
