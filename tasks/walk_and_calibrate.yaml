@@ -7,10 +7,13 @@
 # calibration's own CoP path, not of the walk: the walk's postures moved the
 # feet, and replaying joint angles never brings feet back to where they were.
 # For the same reason the calibration measures the shoe spacing as its first
-# transition (cal_start) begins, not at the start of the run: on seed 0 the
-# walk ends with the shoes 124.6 mm apart, 11.7 mm wider than at the start,
-# and a CoP path centred on the start spacing left one load cell (left
-# shoe, front left) almost unloaded (std 0.011 N) and the fit refused it.
+# transition (cal_start) begins, not at the start of the run: on seed 0 an
+# earlier single-support walk ended with the shoes 124.6 mm apart, 11.7 mm
+# wider than at the start, and a CoP path centred on the start spacing left
+# one load cell (left shoe, front left) almost unloaded (std 0.011 N) and
+# the fit refused it.  The tenth session's walk ends them 115.0 mm apart
+# (112.9 mm at the start); the fit then reaches a test error of 0.038 N and
+# 0.14 mm (`proprio run tasks/walk_and_calibrate.yaml`, seed 0).
 #
 # Everything is included as written: the walk keeps its own search settings
 # (the calibration transitions state theirs per transition), and the sim
