@@ -35,7 +35,7 @@
 # (`python benchmarks/single_support.py --json`, seed 0): the support leg's
 # HipRoll carries the most, at most 0.64 of NAO's 5 N·m at a measurement and
 # 0.76 in a move; no motor saturates.  The lifted shoe is 8.0-9.6 mm up and
-# carries 0 N.  Until the ninth session this file lifted the foot straight
+# carries 0 N.  Until the tenth session this file lifted the foot straight
 # from a 10 % share with the roll joints free; on the tenth session's
 # machine that walk covered 0.014 m (0 of 16 transitions within the goals).
 name: walk_single_support

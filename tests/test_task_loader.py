@@ -20,7 +20,6 @@ from tasks import (
     MirrorRule,
     Plan,
     TaskError,
-    TransitionSpec,
     find_task,
     load_task,
     mirror_posture,
@@ -29,6 +28,7 @@ from tasks import (
     shipped_tasks,
     validate_file,
 )
+from tasks.mirroring import other_side
 
 DATA = Path(__file__).resolve().parent / "data" / "tasks"
 ROOT = Path(__file__).resolve().parents[1]
@@ -482,15 +482,12 @@ def test_walk_single_support_lifts_the_foot(rig: RigLayout) -> None:
     assert b_c.objective.feet_targets["left"][2] == pytest.approx(plan.parameters["h"])
     lift_left = next(x for x in t if x.name == "lift_left")
     assert lift_left.mirror and lift_left.objective.base_side == "right"
-
-    def free(x: TransitionSpec) -> str:
-        return "right" if x.objective.base_side == "left" else "left"
-
-    lifts = [i for i, x in enumerate(t) if x.objective.feet_targets[free(x)][2] > 0.0]
+    lifts = [i for i, x in enumerate(t)
+             if x.objective.feet_targets[other_side(x.objective.base_side)][2] > 0.0]
     assert len(lifts) >= 4
     for i in lifts:
         lift, before, after = t[i], t[i - 1], t[i + 1]
-        side = free(lift)
+        side = other_side(lift.objective.base_side)
         # the foot comes off the floor unloaded where it stands (as walk.yaml's
         # unloads), and the step that follows puts it down
         assert before.objective.load_targets == {side: 0.0}, lift.name
