@@ -137,6 +137,10 @@ class OptimizerSpec:
     step that took a foot's load share across ``tr_contact_refresh`` since
     the last probes (a foot turned free, or friction caught it) drops the
     old points and probes afresh: they describe another contact state.
+    ``tr_warm_refine_mm`` (mm, or None): a warm-started transition that
+    inherited its source's model and starts within that distance of its CoP
+    and foot goals never probes afresh (neither rule above applies to it);
+    where that model gives no acceptable step it stops.
 
     SPSA (``spsa``): every joint perturbed at once by +/- c_k Delta (Delta
     random signs, ``spsa_seed``), g = (f+ - f-) / (2 c_k) Delta, step
@@ -162,6 +166,7 @@ class OptimizerSpec:
     tr_probes: Literal["forward", "central"] = "forward"
     tr_norm: Literal["ball", "box"] = "box"
     tr_contact_refresh: float = 0.03
+    tr_warm_refine_mm: float | None = None
     spsa_stability: float = 2.0
     spsa_alpha: float = 0.602
     spsa_gamma: float = 0.101

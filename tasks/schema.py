@@ -414,6 +414,15 @@ class OptimizerSettings(_Strict):
         "that turned free (or was caught by friction) answers the joints differently, so "
         "the old model describes another contact state.  0: never; default 0.03",
     )
+    tr_warm_refine_mm: Positive | None = Field(
+        default=None,
+        description="trust_region: a warm-started transition (a mirror, a repetition, "
+        "start_from) that inherited its source's measured model and starts within this "
+        "many mm of its CoP and foot goals only refines: it never probes afresh, and it "
+        "ends where that model stops giving acceptable steps (one trial search per step). "
+        "Farther off it is searched like a cold one. Left out: a warm step may always "
+        "probe afresh",
+    )
     spsa_stability: NonNegative | None = Field(
         default=None, description="SPSA: A of the gain a_k = step / (k + 1 + A)^alpha"
     )

@@ -230,3 +230,47 @@ def test_a_warm_step_that_needed_no_update_passes_its_model_on():
     assert r2.updates == 0
     assert r3.updates >= 1 and r3.final_cost < r3.initial_cost
     assert not [r for r in log.rows if r["transition"] == "a->b@3" and r["kind"] == "probe"]
+
+
+class SwitchingSensor(FakeSensor):
+    """Measures ``after`` once transition ``source`` is stored: the robot
+    changed (a foot caught by friction, say), so the model the warm step
+    inherits from ``source`` no longer holds."""
+
+    def __init__(self, driver, before, after, store, source):
+        super().__init__(driver, before)
+        self.after, self.store, self.source = after, store, source
+
+    def measure(self, base_side):
+        if self.source in self.store:
+            self.model = self.after
+        return super().measure(base_side)
+
+
+@pytest.mark.parametrize(("refine_mm", "probes_afresh"), [(None, True), (1.0, True),
+                                                          (50.0, False)])
+def test_a_warm_step_near_its_goals_ends_where_its_inherited_model_fails(refine_mm,
+                                                                         probes_afresh):
+    # @2 starts 2 mm off its CoP goal: tr_warm_refine_mm 50 makes it a
+    # refinement, 1 mm (or none) lets it probe afresh like a cold step
+    opt = OptimizerSpec(kind="trust_region", tr_warm_refine_mm=refine_mm)
+    first = replace(roll_spec("a->b", cop_target=(0.0, -0.01)), optimizer=opt)
+    again = replace(roll_spec("a->b@2", cop_target=(0.0, -0.012), start_from="a->b"),
+                    optimizer=opt)
+    d = FakeDriver(polls_per_move=1)
+    log, store = RowLog(), TrajectoryStore()
+    tree = build_tree(roll_plan(first, again), options=MotionOptions(replay_relative=False))
+    stuck = replace(roll_model(), cop_jac=np.zeros((2, 4)), feet_jac={})  # nothing moves
+    sensor = SwitchingSensor(d, roll_model(), stuck, store, "a->b")
+    tree.setup(driver=d, sensor=sensor, store=store, logger=log)
+    assert run_until_done(tree, max_ticks=50_000) == Status.SUCCESS
+    r2 = store.get("a->b@2").result
+    rows = [r for r in log.rows if r["transition"] == "a->b@2"]
+    probes = [r for r in rows if r["kind"] == "probe"]
+    # either way the step ends by the improvement rule where it began
+    assert r2.reason == "min_improvement" and r2.final_cost == pytest.approx(r2.initial_cost)
+    if probes_afresh:  # the failing inherited model is probed afresh
+        assert len(probes) == len(ROLL_JOINTS)
+    else:  # only the inherited model's trials (all rejected), then it stops
+        assert not probes
+        assert r2.searches == len(rows) <= 1 + opt.tr_max_trials + 1

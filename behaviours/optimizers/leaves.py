@@ -48,7 +48,9 @@ from drivers.base import Driver
 from sensing.measurement import SensingError
 from tasks.plan import MirrorRule
 
-__all__ = ["AveragingMeasure", "EstimateNoise", "NeedJacobian", "search_repeats"]
+__all__ = [
+    "AveragingMeasure", "EstimateNoise", "NeedJacobian", "search_repeats", "starts_near_goals",
+]
 
 
 def search_repeats(client: py_trees.blackboard.Client) -> int:
@@ -72,7 +74,10 @@ class NeedJacobian(py_trees.behaviour.Behaviour):
     (:func:`~behaviours.optimizers.warm.transfer_jacobian`, mirrored with
     ``rule`` when the step is a mirror), starts from it instead of probing;
     the rules above then decide as for any remembered model (a warm step
-    that refines well never probes, one that started far off may).
+    that refines well never probes, one that started far off may).  With
+    ``tr_warm_refine_mm`` set and the start within that many mm of the CoP
+    and foot goals, the inherited model is marked ``refine_only``: the
+    trust-region update then never asks for fresh probes.
     """
 
     def __init__(self, name: str = "NeedJacobian?", *, rule: MirrorRule | None = None):
@@ -119,6 +124,23 @@ class NeedJacobian(py_trees.behaviour.Behaviour):
         if J is None:
             return
         memory.jacobian, memory.transferred, memory.jacobian_age = J, True, 0
+        memory.refine_only = starts_near_goals(state, state.spec.optimizer.tr_warm_refine_mm)
+
+
+def starts_near_goals(state: SearchState, within_mm: float | None) -> bool:
+    """True when the base measurement is within ``within_mm`` of every CoP and foot goal.
+
+    False without a distance, a base measurement, a CoP or foot term, or when
+    the cost is undefined there (a refinement needs a goal it is near).
+    """
+    if within_mm is None or state.base_measurement is None:
+        return False
+    try:
+        breakdown = evaluate(state.base_measurement, state.spec.objective)
+    except CostUndefinedError:
+        return False
+    errors = [e for e in (breakdown.cop_error_mm, breakdown.foot_error_mm) if e is not None]
+    return bool(errors) and all(e <= within_mm for e in errors)
 
 
 class EstimateNoise(py_trees.behaviour.Behaviour):

@@ -51,7 +51,9 @@ class OptimizerState:
     - ``radius``: the trust radius (rad); ``points``: measured points the
       trust-region model is fitted to; ``refresh``: the model asked for new
       probes; ``transferred``: the model was inherited by a warm start
-      (:mod:`behaviours.optimizers.warm`) rather than probed;
+      (:mod:`behaviours.optimizers.warm`) rather than probed; ``refine_only``:
+      it was, and the step started within ``tr_warm_refine_mm`` of its goals,
+      so it never probes afresh;
       ``forced``: trust-region steps taken in a row without sufficient decrease;
       ``probed_shares``: each foot's load share where the model was last
       probed (a step that takes a share across the contact threshold asks
@@ -72,6 +74,7 @@ class OptimizerState:
     points: list[ModelPoint] = field(default_factory=list)
     refresh: bool = False
     transferred: bool = False
+    refine_only: bool = False
     warm_checked: bool = False
     forced: int = 0
     probed_shares: dict[str, float] | None = None
