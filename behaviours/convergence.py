@@ -3,7 +3,8 @@
 In order: f(q_k) < ``cost_threshold`` ("cost_threshold"); the last base
 point meets every ``tolerance`` of the spec ("within_tolerance": the CoP,
 foot and load-share errors in their own units); two consecutive base costs
-differ by less than ``min_improvement`` ("min_improvement", the rule that
+differ by less than ``min_improvement``, or by less than the fraction
+``min_relative_improvement`` of the cost ("min_improvement", the rule that
 ends objectives the joints cannot reach exactly); ``max_updates`` updates
 done ("max_updates", the guard that keeps a search from looping forever).
 All but the last count as converged.
@@ -41,6 +42,7 @@ __all__ = [
     "CheckConvergence",
     "ConvergenceReason",
     "convergence_reason",
+    "improvement_threshold",
     "within_tolerance",
 ]
 
@@ -75,6 +77,18 @@ def within_tolerance(breakdown: CostBreakdown, tolerance: ToleranceSpec | None) 
     return bool(checks) and all(checks)
 
 
+def improvement_threshold(cost: float, spec: ConvergenceSpec) -> float:
+    """The change of f below which the improvement rule stops a search at cost ``cost``.
+
+    max(``min_improvement``, ``min_relative_improvement`` * |f|): the absolute
+    form ends searches near their goal; the relative one (scipy's ``ftol``)
+    ends those stuck far from it, where the measurement noise moves a large
+    cost by more than any absolute threshold that suits small costs, so the
+    absolute rule alone let them run to ``max_updates``.
+    """
+    return max(spec.min_improvement, spec.min_relative_improvement * abs(cost))
+
+
 def convergence_reason(
     history: Sequence[float],
     updates: int,
@@ -93,7 +107,7 @@ def convergence_reason(
     if goals_met:
         return REASON_WITHIN_TOLERANCE
     if (not recheck and len(history) >= 2
-            and abs(history[-1] - history[-2]) < spec.min_improvement):
+            and abs(history[-1] - history[-2]) < improvement_threshold(history[-1], spec)):
         return REASON_MIN_IMPROVEMENT
     if updates >= spec.max_updates:
         return REASON_MAX_UPDATES

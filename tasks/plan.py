@@ -202,12 +202,14 @@ class ToleranceSpec:
 class ConvergenceSpec:
     """Stop when f < ``cost_threshold``, or when the last base point meets every
     ``tolerance``, or when two consecutive costs differ by less than
-    ``min_improvement``, or after ``max_updates`` updates."""
+    ``min_improvement`` or by less than ``min_relative_improvement`` times the
+    cost, or after ``max_updates`` updates."""
 
     cost_threshold: float
     min_improvement: float
     max_updates: int
     tolerance: ToleranceSpec | None = None
+    min_relative_improvement: float = 0.0
 
 
 @dataclass(frozen=True)

@@ -114,7 +114,8 @@ BUILTIN_SETTINGS: dict[str, Any] = {
         "spsa_gamma": 0.101,
         "spsa_seed": 0,
     },
-    "convergence": {"cost_threshold": 0.01, "min_improvement": 1.0e-4, "max_updates": 30},
+    "convergence": {"cost_threshold": 0.01, "min_improvement": 1.0e-4,
+                    "min_relative_improvement": 0.0, "max_updates": 30},
 }
 
 _PARAM_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
@@ -473,6 +474,13 @@ class ConvergenceSettings(_Strict):
     )
     min_improvement: NonNegative | None = Field(
         default=None, description="stop when two consecutive costs differ by less than this"
+    )
+    min_relative_improvement: Fraction | None = Field(
+        default=None,
+        description="stop when two consecutive costs differ by less than this fraction of "
+        "the cost (the relative form of min_improvement, as scipy's ftol: a search stuck "
+        "far from its goal, whose cost the noise moves by more than min_improvement); "
+        "default 0 (off)",
     )
     max_updates: Count | None = Field(
         default=None, description="stop after this many gradient updates"

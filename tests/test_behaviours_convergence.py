@@ -44,6 +44,22 @@ def test_a_recheck_defers_only_the_improvement_rule():
     assert convergence_reason([0.5, 0.5], 5, SPEC, recheck=True) == "max_updates"
 
 
+def test_the_relative_improvement_rule_ends_a_search_stuck_far_from_its_goal():
+    # at 3x the load-cell noise a search stuck at f ~ 12 moved by 0.01-0.1 per
+    # update: the absolute rule never fired and it ran to max_updates
+    rel = ConvergenceSpec(cost_threshold=0.01, min_improvement=1e-3, max_updates=5,
+                          min_relative_improvement=0.002)
+    stuck = [12.3, 12.28]
+    assert convergence_reason(stuck, 1, SPEC) is None
+    assert convergence_reason(stuck, 1, rel) == "min_improvement"
+    # far off and still gaining more than the fraction: it goes on
+    assert convergence_reason([12.3, 12.2], 1, rel) is None
+    # near the goal the absolute threshold is the larger one, as without the rule
+    assert convergence_reason([0.1, 0.0995], 1, rel) == "min_improvement"
+    assert convergence_reason([0.1, 0.0985], 1, rel) is None
+    assert convergence_reason(stuck, 1, rel, recheck=True) is None
+
+
 def test_zero_update_budget_stops_at_once():
     assert convergence_reason([1.0], 0, ConvergenceSpec(0.0, 0.0, 0)) == "max_updates"
 

@@ -208,3 +208,15 @@ def test_warm_convergence_applies_to_warm_started_transitions_only(tmp_path: Pat
 def test_a_bad_warm_tolerance_names_the_path(tmp_path: Path) -> None:
     with pytest.raises(Exception, match=r"defaults\.warm_convergence\.tolerance\.cop_mm"):
         resolve_text(tmp_path, WARM_TASK.replace("cop_mm: 3.0", "cop_mm: -1", 1))
+
+
+def test_the_relative_improvement_rule_is_read_and_checked(tmp_path: Path) -> None:
+    text = WARM_TASK.replace("max_updates: 12", "max_updates: 12, min_relative_improvement: 0.001")
+    assert text != WARM_TASK
+    specs = {t.name: t for t in resolve_text(tmp_path, text).transitions}
+    assert specs["shift"].convergence.min_relative_improvement == 0.001
+    assert specs["again"].convergence.min_relative_improvement == 0.001  # warm: inherited
+    assert {t.convergence.min_relative_improvement
+            for t in resolve_text(tmp_path, WARM_TASK).transitions} == {0.0}  # off by default
+    with pytest.raises(Exception, match=r"convergence\.min_relative_improvement"):
+        resolve_text(tmp_path, text.replace("0.001", "1.5"))
