@@ -110,8 +110,15 @@ defaults:
   # build a linear model, then one search per trial step.  Fewer moves also
   # mean less ratcheting of the feet than LM's 2n probes per update.
   optimizer: {kind: trust_region, tr_norm: box}
-  # cost 0.05 = a combined CoP + foot error of about 3 mm.
-  convergence: {cost_threshold: 0.05, min_improvement: 0.005, max_updates: 35}
+  # cost 0.05 = a combined CoP + foot error of about 3 mm.  The improvement
+  # rule also ends a search whose cost changes by less than 0.07 % of itself
+  # (min_relative_improvement): with the load-cell noise at 3x its default, a
+  # search stuck far from its goal (f ~ 12) moved by 0.01-0.1 per update,
+  # more than min_improvement, and ran to max_updates; 50 updates (was 35)
+  # let the slow slides finish.  At 3x noise seeds 0-4 now converge (were 2
+  # of 5); at 0.1 % seed 3 fell at the default noise (eleventh session).
+  convergence: {cost_threshold: 0.05, min_improvement: 0.005, min_relative_improvement: 0.0007,
+                max_updates: 50}
   # A mirrored or repeated step (a warm start) is done as soon as it lands
   # within 3 mm of its CoP and foot goals and 0.02 of its load share: the
   # cost also carries the torso and posture terms, and a replayed slide that
