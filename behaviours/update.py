@@ -44,10 +44,11 @@ Optimizers (``TransitionSpec.optimizer``):
   trial is taken anyway, at most ``tr_forced_steps`` times in a row (then
   probed afresh), and after that the robot returns to q and f(q) is
   recorded again (the search stops on ``min_improvement``).  A warm step
-  that started within ``tr_warm_refine_mm`` of its goals
-  (:meth:`Update._refine_only`) never asks for fresh probes: where the
-  inherited model stops giving acceptable steps, it stops as a freshly
-  probed one would.
+  that started within ``tr_warm_refine_mm`` of its goals (its inherited
+  model marked ``refine_only`` by NeedJacobian) never asks for fresh
+  probes: one trial search per step, and where the inherited model stops
+  giving acceptable steps it stops as a freshly probed one would, instead
+  of spending n probes per refresh on a posture already near its goals.
 
 - ``spsa``: g from the two all-joint probes (:mod:`behaviours.optimizers.spsa`),
   d = -a_k g.
@@ -517,7 +518,7 @@ class Update(py_trees.behaviour.Behaviour):
         ``moved``: the robot is at a rejected trial and goes back to the base point.
         """
         assert memory.radius is not None
-        stop = self._fresh or self._refine_only(state, memory)
+        stop = self._fresh or memory.refine_only
         if not stop:
             memory.refresh = True
             memory.radius = max(memory.radius, min(state.spec.perturbation_rad,
@@ -580,7 +581,7 @@ class Update(py_trees.behaviour.Behaviour):
                 f"({self._trials} trial(s))"
             )
             shares = _load_shares(sample.measurement)
-            if self._refine_only(state, memory):
+            if memory.refine_only:
                 pass  # a warm step near its goals only refines: no fresh probes
             elif (memory.probed_shares is not None and shares is not None
                     and contact_changed(memory.probed_shares, shares, opt.tr_contact_refresh)):
@@ -670,18 +671,6 @@ class Update(py_trees.behaviour.Behaviour):
                 h_max=state.spec.max_step_rad,
             )
         memory_of.store(self.blackboard, memory)
-
-    @staticmethod
-    def _refine_only(state: SearchState, memory: memory_of.OptimizerState) -> bool:
-        """True in a warm step that may not probe afresh (``tr_warm_refine_mm``).
-
-        A mirrored or repeated step that starts near its goals, with its
-        source's measured model, only refines: one trial search per step,
-        and where that model (refitted from the trials) stops giving
-        acceptable steps the step ends, instead of spending n probes per
-        refresh on a posture already near its goals.
-        """
-        return state.spec.start_from is not None and memory.transferred and memory.refine_only
 
     def _remember(self, state: SearchState, memory: memory_of.OptimizerState) -> None:
         """Store ``memory``, and its model for later warm starts (``/proprio/models``)."""

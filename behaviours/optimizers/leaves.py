@@ -32,6 +32,7 @@ from behaviours.blackboard import (
     write_abort,
 )
 from behaviours.collaborators import Sensor, require
+from behaviours.convergence import within_tolerance
 from behaviours.cost import CostUndefinedError, evaluate
 from behaviours.measure import Measure, read_for_cost
 from behaviours.optimizers import state as memory_of
@@ -46,7 +47,7 @@ from behaviours.optimizers.warm import inherited_jacobian
 from behaviours.safety import FALL_TILT_RAD, MIN_SUPPORT_LOAD_N, SafetyAbort, check_measurement
 from drivers.base import Driver
 from sensing.measurement import SensingError
-from tasks.plan import MirrorRule
+from tasks.plan import MirrorRule, ToleranceSpec
 
 __all__ = [
     "AveragingMeasure", "EstimateNoise", "NeedJacobian", "search_repeats", "starts_near_goals",
@@ -139,8 +140,7 @@ def starts_near_goals(state: SearchState, within_mm: float | None) -> bool:
         breakdown = evaluate(state.base_measurement, state.spec.objective)
     except CostUndefinedError:
         return False
-    errors = [e for e in (breakdown.cop_error_mm, breakdown.foot_error_mm) if e is not None]
-    return bool(errors) and all(e <= within_mm for e in errors)
+    return within_tolerance(breakdown, ToleranceSpec(cop_mm=within_mm, foot_mm=within_mm))
 
 
 class EstimateNoise(py_trees.behaviour.Behaviour):
