@@ -618,9 +618,13 @@ class Update(py_trees.behaviour.Behaviour):
         elif self._fresh and memory.forced < opt.tr_forced_steps:
             # a fresh model found no decrease: take its last (shortest) trial anyway,
             # where the robot is, and probe afresh there (friction and contact make
-            # some objectives reachable only through a worse posture)
+            # some objectives reachable only through a worse posture).  The
+            # improvement rule waits for those probes: a forced step is not an
+            # improvement step, and a small change across it once ended searches
+            # at the worse posture, before the probes it was taken for.
             memory.forced += 1
             memory.refresh = True
+            state.recheck = True
             memory.radius = max(memory.radius, min(state.spec.perturbation_rad,
                                                    state.spec.max_step_rad))
             self._advance(state, self._target)

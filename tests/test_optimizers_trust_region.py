@@ -26,6 +26,7 @@ from py_trees.common import Status
 
 from behaviours import TrajectoryStore, ascii_tree, build_tree, run_until_done
 from behaviours.blackboard import Probe
+from behaviours.convergence import convergence_reason
 from behaviours.cost import evaluate
 from behaviours.optimizers import state as memory_of
 from behaviours.optimizers.state import ModelPoint
@@ -287,6 +288,10 @@ def test_a_fresh_model_that_finds_no_decrease_forces_one_step():
     assert state.updates == 1 and state.history[-1] > f0  # the last trial, taken anyway
     assert state.base_q == pytest.approx(d.commands[-1])
     assert memory.forced == 1 and memory.refresh
+    # the improvement rule waits for those probes, however little f changed
+    assert state.recheck
+    tiny = replace(spec.convergence, min_improvement=1e6)
+    assert convergence_reason(state.history, state.updates, tiny, recheck=state.recheck) is None
     # fresh probes there find a decrease again, which ends the forced streak
     state.probes = prepared_probes(spec, d, state)
     leaf = Update()

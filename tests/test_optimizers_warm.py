@@ -269,8 +269,9 @@ def test_a_warm_step_near_its_goals_ends_where_its_inherited_model_fails(refine_
     probes = [r for r in rows if r["kind"] == "probe"]
     # either way the step ends by the improvement rule where it began
     assert r2.reason == "min_improvement" and r2.final_cost == pytest.approx(r2.initial_cost)
-    if probes_afresh:  # the failing inherited model is probed afresh
-        assert len(probes) == len(ROLL_JOINTS)
+    if probes_afresh:  # the failing inherited model is probed afresh; that fresh
+        # model finds nothing either, so its last trial is forced and probed once more
+        assert len(probes) == 2 * len(ROLL_JOINTS)
     else:  # only the inherited model's trials (all rejected), then it stops
         assert not probes
         assert r2.searches == len(rows) <= 1 + opt.tr_max_trials + 1
