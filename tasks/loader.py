@@ -23,7 +23,9 @@ Composition rules (documented in the schema too):
   same file, or in files that file includes.
 - ``repeat`` unrolls its body ``times`` times.  In iteration k > 1 every
   transition is renamed ``NAME@k`` (``NAME@k.j`` for nested repeats) and
-  warm-starts from its first occurrence (``start_from = NAME``, not mirrored).
+  warm-starts from its first occurrence (``start_from = NAME``, not mirrored),
+  or with ``warm_from: latest`` from the most recent instance of NAME or of
+  its mirror partner (mirrored when it is the partner's).
   Each iteration is one walking step (``TransitionSpec.step_index``).
 - ``mirror`` copies an earlier transition with left and right swapped (see
   :mod:`tasks.mirroring`) and warm-starts from its mirrored solution.
@@ -560,6 +562,13 @@ class _Resolver:
         self.steps: list[PlanStep] = []
         self.by_name: dict[str, _Resolved] = {}
         self.counter = _StepCounter()
+        #: (motion, instance name) of every transition so far, in order; the
+        #: motion is the name without its ``@k`` suffix
+        self.instances: list[tuple[str, str]] = []
+        #: motion -> the motions it mirrors or that mirror it
+        self.partners: dict[str, set[str]] = {}
+        #: the innermost repeat's ``warm_from`` ("first" outside any repeat)
+        self.warm_from = "first"
 
     # -- walking
 
@@ -573,15 +582,18 @@ class _Resolver:
             assert kind is not None  # the schema guarantees one key
             at = _At(task.source, path + (kind,))
             if item.transition is not None:
-                self._add(self._transition(item.transition, at, iterations))
+                self._add(self._transition(item.transition, at, iterations),
+                          item.transition.name)
             elif item.mirror is not None:
-                self._add(self._mirror(item.mirror, at, iterations))
+                self._add(self._mirror(item.mirror, at, iterations), item.mirror.name)
             elif item.repeat is not None:
+                outer, self.warm_from = self.warm_from, item.repeat.warm_from
                 for k in range(1, item.repeat.times + 1):
                     self.counter.boundary()
                     self.run(task, item.repeat.sequence, path + ("repeat", "sequence"),
                              iterations + (k,))
                 self.counter.boundary()
+                self.warm_from = outer
             elif item.include is not None:
                 child = task.includes[path]
                 self.run(child, child.model.sequence, ("sequence",), iterations)
@@ -595,9 +607,19 @@ class _Resolver:
                 self.steps.append(PlanStep(hardware_change=HardwareChangeSpec(
                     description=item.hardware_change.description)))
 
-    def _add(self, resolved: _Resolved) -> None:
+    def _add(self, resolved: _Resolved, motion: str) -> None:
         self.by_name[resolved.spec.name] = resolved
+        self.instances.append((motion, resolved.spec.name))
         self.steps.append(PlanStep(transition=resolved.spec))
+
+    def _repeat_source(self, motion: str) -> tuple[str, bool]:
+        """(start_from, mirror) of a later iteration of ``motion`` (see ``warm_from``)."""
+        if self.warm_from == "latest":
+            family = {motion} | self.partners.get(motion, set())
+            for earlier, name in reversed(self.instances):
+                if earlier in family:
+                    return name, earlier != motion
+        return motion, False
 
     # -- checks shared by transitions and mirrors
 
@@ -760,7 +782,7 @@ class _Resolver:
               advance: float, iterations: tuple[int, ...], first_name: str,
               coupled: tuple[tuple[str, str, float], ...] = ()) -> TransitionSpec:
         if not all(k == 1 for k in iterations):
-            start_from, mirror = first_name, False  # replay the first occurrence
+            start_from, mirror = self._repeat_source(first_name)
         convergence = settings["convergence"]
         if start_from is not None and settings.get("warm_convergence"):
             convergence = _deep_merge(convergence, settings["warm_convergence"])
@@ -821,6 +843,9 @@ class _Resolver:
         name = _instance_name(m.name, iterations)
         self._unique(name, at.child("name"))
         original = self._reference(m.of, at.child("of"), "mirror.of")
+        partner = m.of.split("@", 1)[0]
+        self.partners.setdefault(m.name, set()).add(partner)
+        self.partners.setdefault(partner, set()).add(m.name)
         joints = []
         for joint in original.spec.joints:
             mirrored = mirror_joint_name(joint, self.rule)

@@ -654,11 +654,22 @@ class MirrorItem(Settings):
 class RepeatItem(_Strict):
     """Repeat a sub-sequence; iteration k > 1 names its transitions ``NAME@k``.
 
-    Later iterations warm-start each transition from its first occurrence.
+    Later iterations warm-start each transition from an earlier solution of
+    the same motion: its first occurrence (``warm_from: first``) or the
+    latest one of it or of its mirror (``latest``).
     Each iteration is one walking step (``step_index``).
     """
 
     times: Annotated[Count, Field(le=1000, description="number of iterations")]
+    warm_from: Literal["first", "latest"] = Field(
+        default="first",
+        description="where iteration k > 1 warm-starts each transition NAME: first "
+        "(default): from NAME's first occurrence; latest: from the most recent solved "
+        "instance of NAME or of the transition it mirrors (or that mirrors it), mirrored "
+        "when that is the other leg's.  A first occurrence solved from an unusual start "
+        "(a foot left off its place) stores an unusual path; the latest solution reflects "
+        "where the robot walks now",
+    )
     sequence: Annotated[list[SequenceItem], Field(min_length=1)]
 
 

@@ -271,6 +271,48 @@ def test_repeat_unrolls_with_suffixes_warm_starts_and_steps(tmp_path: Path,
     assert kinds == ["T", "T", "T", "C"] * 1 + ["T", "T", "C"] * 2 + ["T"]
 
 
+def test_repeat_warm_from_latest_starts_from_the_latest_of_a_motion_or_its_mirror(
+        tmp_path: Path, rig: RigLayout) -> None:
+    path = write(tmp_path, "latest.yaml", """\
+        name: latest
+        sequence:
+          - transition: {name: first, base: right, joints: [LHipRoll], cop: [0, 0]}
+          - repeat:
+              times: 3
+              warm_from: latest
+              sequence:
+                - transition: {name: go, base: left, joints: [LHipPitch], cop: [0, 0]}
+                - mirror: {of: go, name: og}
+                - transition: {name: alone, base: left, joints: [LHipPitch], cop: [0, 0]}
+        """)
+    t = plan_of(path, rig).transitions
+    assert [(x.name, x.start_from, x.mirror) for x in t] == [
+        ("first", None, False),
+        ("go", None, False), ("og", "go", True), ("alone", None, False),
+        # the previous iteration's mirror, mirrored back; then the mirror of that
+        ("go@2", "og", True), ("og@2", "go@2", True), ("alone@2", "alone", False),
+        ("go@3", "og@2", True), ("og@3", "go@3", True), ("alone@3", "alone@2", False),
+    ]
+    assert t[4].objective == t[1].objective and t[5].objective == t[2].objective
+
+
+def test_repeat_warm_from_names_the_field_and_value_when_wrong(
+        tmp_path: Path, rig: RigLayout) -> None:
+    path = write(tmp_path, "bad_warm_from.yaml", """\
+        name: bad
+        sequence:
+          - repeat:
+              times: 2
+              warm_from: last
+              sequence:
+                - transition: {name: go, base: left, joints: [LHipPitch], cop: [0, 0]}
+        """)
+    with pytest.raises(TaskError) as err:
+        plan_of(path, rig)
+    text = str(err.value)
+    assert "bad_warm_from.yaml" in text and "warm_from" in text and "'last'" in text
+
+
 def test_nested_repeats_get_unique_names(tmp_path: Path, rig: RigLayout) -> None:
     path = write(tmp_path, "nested.yaml", """\
         name: nested
