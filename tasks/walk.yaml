@@ -29,12 +29,9 @@
 #
 # `advance_m` is the planned forward advance of the midpoint between the
 # shoes: s/2 for a half step, s for a full step (planned distance 5 s).
-# STATUS (simulator, default world, seeds 0-9, `python benchmarks/walk.py
-# --json --seeds 0 1 2 3 4 5 6 7 8 9`): see docs/notes/walk-tuning.md,
-# ninth session.  No seed falls; seeds 0, 6, 7 and 8 meet both 5 mm goals
-# in all 24 transitions, seven seeds cover 0.142-0.159 m; on seeds 3, 4 and
-# 9 the first unload drags the free foot 15-20 mm and the walk covers
-# 0.090-0.117 m.
+# STATUS (simulator, default world, seeds 0-9): the README's status and
+# docs/notes/walk-tuning.md (twelfth session); `python benchmarks/walk.py
+# --json --seeds 0 1 2 3 4 5 6 7 8 9` runs the same seeds.
 name: walk
 description: >-
   Double-support walk: 6 footsteps of step length s, the right leg's cycle
@@ -109,7 +106,12 @@ defaults:
   # Model-based trust region on the measured residuals (issue 6): n probes
   # build a linear model, then one search per trial step.  Fewer moves also
   # mean less ratcheting of the feet than LM's 2n probes per update.
-  optimizer: {kind: trust_region, tr_norm: box}
+  # A warm step (mirror or repetition) that starts within 6 mm of its CoP and
+  # foot goals only refines with the model it inherited: one trial search per
+  # step, no fresh probes (tr_warm_refine_mm).  Farther off it is searched as
+  # a cold step would be.  Twelfth session: with warm_from below, the largest
+  # warm step on seeds 0-2 fell from 13-36 searches to 6.
+  optimizer: {kind: trust_region, tr_norm: box, tr_warm_refine_mm: 6.0}
   # cost 0.05 = a combined CoP + foot error of about 3 mm.  The improvement
   # rule also ends a search whose cost changes by less than 0.07 % of itself
   # (min_relative_improvement): with the load-cell noise at 3x its default, a
@@ -213,6 +215,12 @@ sequence:
   # --- two full cycles; each foot moves from s behind to s ahead ------------
   - repeat:
       times: 2
+      # Each step of the second cycle starts from the latest solution of its
+      # motion or of its mirror (the first cycle's left leg, mirrored back),
+      # not from the first cycle's: where the first half step left a foot off
+      # its place (seeds 3 and 4), the first cycle's right leg was solved
+      # from there, and replaying its path started right_forward@2 53 mm off.
+      warm_from: latest
       sequence:
         # Right foot, in the left foot's base (it starts at [-s, -W]).
         - transition:
@@ -311,7 +319,11 @@ sequence:
       feet: {right: [0, -W, 0], left: [0, 0, 0]}
       load: {right: 0.0}
       advance_m: s/2
-      weights: *slide_weights
+      # The CoP weight of the weight shifts: close_centre's sway and knee
+      # cannot move the CoP forward or back, so what this slide leaves in x
+      # stays (4.4-5.1 mm on seeds 0-2, and close_centre then ended 6-10 mm
+      # off in y as well).
+      weights: {<<: *slide_weights, cop: [3.0e4, 3.0e4]}
       min_shoe_gap: gap
       posture: {LKneePitch: 0.7}
   - transition:
@@ -322,3 +334,7 @@ sequence:
       cop: [0, -w]
       feet: {right: [0, -W, 0], left: [0, 0, 0]}
       load: {right: 0.5}
+      # As in the weight shifts: at the default torso weight the torso's roll
+      # (30-40 mrad here, which the sway and knee cannot undo) outweighed
+      # the CoP's error.
+      weights: *shift_weights
