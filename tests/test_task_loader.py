@@ -14,6 +14,7 @@ from pathlib import Path
 
 import pytest
 
+from behaviours import ascii_tree, build_tree
 from sensing.rig import RigLayout, default_rig
 from tasks import (
     LoadedTask,
@@ -294,6 +295,15 @@ def test_repeat_warm_from_latest_starts_from_the_latest_of_a_motion_or_its_mirro
         ("go@3", "og@2", True), ("og@3", "go@3", True), ("alone@3", "alone@2", False),
     ]
     assert t[4].objective == t[1].objective and t[5].objective == t[2].objective
+    # each repetition's subtree replays its source, mirrored
+    text = ascii_tree(build_tree(plan_of(path, rig)))
+
+    def block(name: str) -> str:
+        return text[text.index(f"SetObjective {name}\n"):text.index(f"StoreSolution {name}\n")]
+
+    assert "MirrorStoredTrajectory og\n" in block("go@2")
+    assert "MirrorStoredTrajectory go@2\n" in block("og@2")
+    assert "MirrorStoredTrajectory" not in block("alone@2")
 
 
 def test_repeat_warm_from_names_the_field_and_value_when_wrong(
