@@ -533,6 +533,12 @@ def _instance_name(name: str, iterations: tuple[int, ...]) -> str:
     return f"{name}@{'.'.join(str(k) for k in iterations)}"
 
 
+def _motion_name(name: str) -> str:
+    """The motion an instance name repeats: ``a_b`` for ``a_b@2`` (the inverse of
+    :func:`_instance_name`; the schema keeps '@' out of the names a file gives)."""
+    return name.split("@", 1)[0]
+
+
 def _joint_limits(value: object) -> tuple[float, float]:
     """(lower, upper) from a tuple or from a driver's JointLimit-like object."""
     if hasattr(value, "lower_rad") and hasattr(value, "upper_rad"):
@@ -562,8 +568,8 @@ class _Resolver:
         self.steps: list[PlanStep] = []
         self.by_name: dict[str, _Resolved] = {}
         self.counter = _StepCounter()
-        #: (motion, instance name) of every transition so far, in order; the
-        #: motion is the name without its ``@k`` suffix
+        #: (motion, instance name) of every transition so far, in order (see
+        #: :func:`_motion_name`)
         self.instances: list[tuple[str, str]] = []
         #: motion -> the motions it mirrors or that mirror it
         self.partners: dict[str, set[str]] = {}
@@ -582,10 +588,9 @@ class _Resolver:
             assert kind is not None  # the schema guarantees one key
             at = _At(task.source, path + (kind,))
             if item.transition is not None:
-                self._add(self._transition(item.transition, at, iterations),
-                          item.transition.name)
+                self._add(self._transition(item.transition, at, iterations))
             elif item.mirror is not None:
-                self._add(self._mirror(item.mirror, at, iterations), item.mirror.name)
+                self._add(self._mirror(item.mirror, at, iterations))
             elif item.repeat is not None:
                 outer, self.warm_from = self.warm_from, item.repeat.warm_from
                 for k in range(1, item.repeat.times + 1):
@@ -607,9 +612,9 @@ class _Resolver:
                 self.steps.append(PlanStep(hardware_change=HardwareChangeSpec(
                     description=item.hardware_change.description)))
 
-    def _add(self, resolved: _Resolved, motion: str) -> None:
+    def _add(self, resolved: _Resolved) -> None:
         self.by_name[resolved.spec.name] = resolved
-        self.instances.append((motion, resolved.spec.name))
+        self.instances.append((_motion_name(resolved.spec.name), resolved.spec.name))
         self.steps.append(PlanStep(transition=resolved.spec))
 
     def _repeat_source(self, motion: str) -> tuple[str, bool]:
@@ -843,7 +848,7 @@ class _Resolver:
         name = _instance_name(m.name, iterations)
         self._unique(name, at.child("name"))
         original = self._reference(m.of, at.child("of"), "mirror.of")
-        partner = m.of.split("@", 1)[0]
+        partner = _motion_name(m.of)
         self.partners.setdefault(m.name, set()).add(partner)
         self.partners.setdefault(partner, set()).add(m.name)
         joints = []

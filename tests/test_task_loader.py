@@ -286,7 +286,8 @@ def test_repeat_warm_from_latest_starts_from_the_latest_of_a_motion_or_its_mirro
                 - mirror: {of: go, name: og}
                 - transition: {name: alone, base: left, joints: [LHipPitch], cop: [0, 0]}
         """)
-    t = plan_of(path, rig).transitions
+    plan = plan_of(path, rig)
+    t = plan.transitions
     assert [(x.name, x.start_from, x.mirror) for x in t] == [
         ("first", None, False),
         ("go", None, False), ("og", "go", True), ("alone", None, False),
@@ -296,7 +297,7 @@ def test_repeat_warm_from_latest_starts_from_the_latest_of_a_motion_or_its_mirro
     ]
     assert t[4].objective == t[1].objective and t[5].objective == t[2].objective
     # each repetition's subtree replays its source, mirrored
-    text = ascii_tree(build_tree(plan_of(path, rig)))
+    text = ascii_tree(build_tree(plan))
 
     def block(name: str) -> str:
         return text[text.index(f"SetObjective {name}\n"):text.index(f"StoreSolution {name}\n")]
