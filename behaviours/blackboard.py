@@ -176,6 +176,14 @@ class SearchState:
       began (searched joints; the first is where the replay started).  The
       stored trajectory begins with them, so a later replay of this
       transition repeats the whole motion, not only its refinement.
+    - ``first_measurement``: the measurement of the first base point;
+      ``entry_measurement``: the last base measurement of the transition
+      before this one (where the robot stood when this one began, before
+      any replay), or None.  Together with ``base_measurement`` they give
+      what the whole motion changed (a warm start's replay correction).
+    - ``replay_predicted_mm``: when the replay was corrected, the larger of
+      the CoP and foot errors its plain replay was predicted to land at (mm);
+      else None.
     """
 
     spec: TransitionSpec
@@ -199,6 +207,9 @@ class SearchState:
     reason: str | None = None
     recheck: bool = False
     replayed: list[dict[str, float]] = field(default_factory=list)
+    first_measurement: Measurement | None = None
+    entry_measurement: Measurement | None = None
+    replay_predicted_mm: float | None = None
 
     @property
     def name(self) -> str:
@@ -214,6 +225,8 @@ class SearchState:
         self.base_points.append(dict(self.base_q))
         if measurement is not None:
             self.base_measurement = measurement
+            if self.first_measurement is None:
+                self.first_measurement = measurement
         self.probes = []
 
 
@@ -300,7 +313,9 @@ class TransitionResult:
     ``searches`` counts every measurement (probes, trials, base points).
     ``shoe_gap_mm`` is the gap between the two shoe plates at the last base
     point (:mod:`sensing.clearance`; 0 when they touch), None when the
-    measurement did not report it.
+    measurement did not report it.  ``replay_predicted_mm``: for a warm start
+    whose replay was corrected (:mod:`behaviours.replay`), the goal error the
+    plain replay was predicted to land at; None when it was not corrected.
     """
 
     name: str
@@ -318,10 +333,11 @@ class TransitionResult:
     timeouts: int = 0
     duration_s: float = 0.0
     shoe_gap_mm: float | None = None
+    replay_predicted_mm: float | None = None
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
-        for k in ("cop_error_mm", "foot_error_mm", "shoe_gap_mm"):
+        for k in ("cop_error_mm", "foot_error_mm", "shoe_gap_mm", "replay_predicted_mm"):
             d[k] = _finite_or_none(d[k])
         return d
 

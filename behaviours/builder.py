@@ -207,6 +207,13 @@ def _optimizer_problems(spec: TransitionSpec) -> list[str]:
             "trust_region needs tr_radius > 0, 0 < tr_accept < 1, tr_max_trials >= 1, "
             "tr_min_radius > 0 and tr_forced_steps >= 0"
         )
+    if opt.warm_replay_correct_mm is not None and opt.kind not in (
+        "trust_region", "levenberg_marquardt"
+    ):
+        problems.append(
+            f"warm_replay_correct_mm needs a measured model to correct with (kind "
+            f"trust_region or levenberg_marquardt), got kind {opt.kind!r}"
+        )
     if opt.kind == "spsa" and not (opt.spsa_alpha > 0.0 and opt.spsa_stability >= 0.0):
         problems.append("spsa needs spsa_alpha > 0 and spsa_stability >= 0")
     noise = opt.noise_handling

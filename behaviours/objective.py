@@ -23,9 +23,13 @@ from behaviours.blackboard import (
 from behaviours.collaborators import require
 from behaviours.safety import clamp_to_limits
 from drivers.base import Driver
+from sensing.measurement import Measurement
 from tasks.plan import TransitionSpec
 
 __all__ = ["SetObjective"]
+
+#: Two commanded angles this close (rad) are the same posture.
+_SAME_POSTURE_RAD = 1e-9
 
 
 class SetObjective(py_trees.behaviour.Behaviour):
@@ -39,6 +43,11 @@ class SetObjective(py_trees.behaviour.Behaviour):
     The spec is the one the tree was built with, unless MeasureParameters
     resolved this transition again during the run (``/proprio/replanned``):
     then its targets come from the values measured there.
+
+    The previous transition's last base measurement is kept as the new
+    state's ``entry_measurement`` while the robot still stands there (every
+    joint it searched still commanded to its base point): a warm start's
+    replay correction predicts from it where the replay will land.
 
     Lifecycle:
 
@@ -82,10 +91,28 @@ class SetObjective(py_trees.behaviour.Behaviour):
         measured = self.driver.read_joints() if missing else {}
         raw = {j: commanded[j] if j in commanded else measured[j] for j in spec.joints}
         base, _ = clamp_to_limits(raw, limits)
+        entry = self._entry_measurement(spec, commanded)
         self.blackboard.set(
             KEY_SEARCH,
-            SearchState(spec=spec, base_q=base, t_start=self.driver.now()),
+            SearchState(spec=spec, base_q=base, t_start=self.driver.now(),
+                        entry_measurement=entry),
             overwrite=True,
         )
         self.feedback_message = f"q0 = {base}"
         return Status.SUCCESS
+
+    def _entry_measurement(
+        self, spec: TransitionSpec, commanded: dict[str, float]
+    ) -> Measurement | None:
+        """The previous transition's last base measurement, if the robot is still there.
+
+        A search ends at its base point, so that measurement describes where
+        this transition starts; anything commanded since (a calibration, a
+        move between) makes it stale, and then there is none.
+        """
+        previous: SearchState | None = read_optional(self.blackboard, KEY_SEARCH, None)
+        if previous is None or previous.name == spec.name or previous.base_measurement is None:
+            return None
+        still = all(j in commanded and abs(commanded[j] - q) <= _SAME_POSTURE_RAD
+                    for j, q in previous.base_q.items())
+        return previous.base_measurement if still else None

@@ -12,17 +12,41 @@ exactly the mirror of the stored start (feet slide a few millimetres, the
 redundant pitch joints settle elsewhere), and absolute angles would make the
 robot jump there first: in the simulated walk that jump began onto_right at
 an 83 mm CoP error.  ``relative=False`` replays the absolute angles.
+
+A relative replay repeats what the source's joints did, and that is only the
+motion of the step when the source began near where it was planned.  A
+source solved from an unusual stance (a foot left 35 mm short by a jammed
+slide) did its own corrections too, and its mirror replays them where they
+are not needed: in the simulated walk a mirrored unload began 37 mm off its
+foot goal that way.  With the optimizer's ``warm_replay_correct_mm`` set,
+the replay predicts where it will land -- the residual where the robot
+stands (the previous step's last measurement, ``entry_measurement``) plus
+what the replay changed for its source (``StoredModel.moved``, mirrored) --
+and when that is farther from the CoP or foot goals than the limit, adds the
+correction of :func:`~behaviours.optimizers.warm.replay_correction` (from the
+inherited model) to the path, growing along it to all of it at the end.  No
+search is spent on it: every number comes from measurements already taken.
 """
 
 from __future__ import annotations
 
 from typing import Any, Literal
 
+import numpy as np
+import py_trees
+
 from behaviours.blackboard import KEY_COMMANDED, KEY_SEARCH, SearchState, read_optional
 from behaviours.collaborators import require
+from behaviours.cost import CostUndefinedError, evaluate
 from behaviours.coupling import Coupling
 from behaviours.mirror import mirror_posture
 from behaviours.motion import WaypointMove
+from behaviours.optimizers.state import KEY_MODELS
+from behaviours.optimizers.warm import (
+    inherited_motion,
+    predicted_goal_errors_mm,
+    replay_correction,
+)
 from behaviours.store import StoredSolutionMissingError, TrajectoryStore
 from drivers.base import DEFAULT_MAX_SPEED_RAD_S, DEFAULT_SETTLE_TIMEOUT_S
 from tasks.plan import MirrorRule
@@ -71,6 +95,9 @@ class ReplayStored(WaypointMove):
         self.rule = rule if rule is not None else MirrorRule()
         self.store: TrajectoryStore | None = None
         self._path_start: dict[str, float] = {}
+        #: the correction added to the replay's end (searched joints, rad), if any
+        self.correction: dict[str, float] = {}
+        self.blackboard.register_key(key=KEY_MODELS, access=py_trees.common.Access.READ)
 
     def setup(self, **kwargs: Any) -> None:
         super().setup(**kwargs)
@@ -95,8 +122,49 @@ class ReplayStored(WaypointMove):
             start = mirror_posture(start, self.rule)
         now = self._current(start)
         self._path_start = now
-        return [{j: now[j] + q - start[j] if j in start else q for j, q in p.items()}
-                for p in points]
+        relative = [{j: now[j] + q - start[j] if j in start else q for j, q in p.items()}
+                    for p in points]
+        return self._corrected(relative, now)
+
+    def _corrected(
+        self, points: list[dict[str, float]], start: dict[str, float]
+    ) -> list[dict[str, float]]:
+        """``points`` with the replay correction (module docstring) added, if one applies."""
+        self.correction = {}
+        state: SearchState | None = read_optional(self.blackboard, KEY_SEARCH, None)
+        if state is None or state.entry_measurement is None:
+            return points
+        spec = state.spec
+        limit_mm = spec.optimizer.warm_replay_correct_mm
+        if limit_mm is None:
+            return points
+        inherited = inherited_motion(
+            read_optional(self.blackboard, KEY_MODELS, {}), spec, rule=self.rule, store=self.store
+        )
+        if inherited is None:
+            return points
+        J, moved = inherited
+        try:
+            r_entry = evaluate(state.entry_measurement, spec.objective).residual
+        except CostUndefinedError:
+            return points
+        end = points[-1]
+        displacement = np.array([end.get(j, start.get(j, 0.0)) - start.get(j, end.get(j, 0.0))
+                                 for j in spec.joints])
+        c = replay_correction(J, np.asarray(r_entry) + moved, spec.objective, displacement,
+                              limit_mm=limit_mm, slack_rad=spec.max_step_rad)
+        if c is None:
+            return points
+        self.correction = {j: float(x) for j, x in zip(spec.joints, c, strict=True)}
+        state.replay_predicted_mm = max(
+            predicted_goal_errors_mm(np.asarray(r_entry) + moved, spec.objective))
+        self.blackboard.set(KEY_SEARCH, state, overwrite=True)
+        last = max(len(points) - 1, 1)
+        out = []
+        for k, p in enumerate(points):
+            share = k / last if len(points) > 1 else 1.0
+            out.append({j: q + share * self.correction.get(j, 0.0) for j, q in p.items()})
+        return out
 
     def _current(self, joints: dict[str, float]) -> dict[str, float]:
         """Where each joint is now: last commanded by this run, else measured."""

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import replace
 from typing import Any
 
 import py_trees
@@ -24,7 +25,7 @@ from behaviours.convergence import REASON_COST_THRESHOLD
 from behaviours.cost import evaluate
 from behaviours.coupling import follower_path
 from behaviours.optimizers import state as memory_of
-from behaviours.optimizers.warm import StoredModel, inherited_jacobian
+from behaviours.optimizers.warm import StoredModel, inherited_jacobian, measured_motion
 from behaviours.store import StoredSolution, TrajectoryStore
 from drivers.base import Driver
 from tasks.plan import MirrorRule
@@ -60,6 +61,7 @@ def summarise(state: SearchState, t_end: float) -> TransitionResult:
         timeouts=len(state.timeouts),
         duration_s=float(t_end - state.t_start),
         shoe_gap_mm=gap_mm,
+        replay_predicted_mm=state.replay_predicted_mm,
     )
 
 
@@ -153,13 +155,16 @@ class StoreSolution(py_trees.behaviour.Behaviour):
         return Status.SUCCESS
 
     def _carry_model(self, state: SearchState) -> None:
-        """Keep the inherited model of a warm step that made none (see ``update``)."""
+        """Keep this step's model (or, for a warm step that made none, the one it
+        inherited) with the motion it finally measured, for later warm starts."""
         models = read_optional(self.blackboard, memory_of.KEY_MODELS, {})
+        moved = measured_motion(state)
         own = models.get(state.name)
         if own is not None and own.belongs_to(self.store):
+            memory_of.store_model(self.blackboard, state.name, replace(own, moved=moved))
             return
         J = inherited_jacobian(models, state.spec, rule=self.rule, store=self.store)
         if J is not None:
             memory_of.store_model(
-                self.blackboard, state.name, StoredModel.of(state.spec, J, self.store)
+                self.blackboard, state.name, StoredModel.of(state.spec, J, self.store, moved)
             )

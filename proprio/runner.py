@@ -158,6 +158,10 @@ class _Progress:
                 file=self.stream,
                 flush=True,
             )
+            predicted = getattr(result, "replay_predicted_mm", None)
+            if predicted is not None:
+                print(f"  ({result.name}'s replay was corrected: as stored it was predicted "
+                      f"to land {predicted:.1f} mm off its goals)", file=self.stream, flush=True)
             if shoes_touch(result):
                 print(f"  warning: {TOUCH_WARNING}", file=self.stream, flush=True)
 

@@ -141,6 +141,11 @@ class OptimizerSpec:
     inherited its source's model and starts within that distance of its CoP
     and foot goals never probes afresh (neither rule above applies to it);
     where that model gives no acceptable step it stops.
+    ``warm_replay_correct_mm`` (mm, or None): a warm start whose plain replay
+    is predicted (from where the robot stands and what the replay did to
+    its source) to land farther than this from its CoP or foot goals is
+    corrected with the inherited model before it is driven
+    (:mod:`behaviours.replay`).
 
     SPSA (``spsa``): every joint perturbed at once by +/- c_k Delta (Delta
     random signs, ``spsa_seed``), g = (f+ - f-) / (2 c_k) Delta, step
@@ -167,6 +172,7 @@ class OptimizerSpec:
     tr_norm: Literal["ball", "box"] = "box"
     tr_contact_refresh: float = 0.03
     tr_warm_refine_mm: float | None = None
+    warm_replay_correct_mm: float | None = None
     spsa_stability: float = 2.0
     spsa_alpha: float = 0.602
     spsa_gamma: float = 0.101

@@ -424,6 +424,14 @@ class OptimizerSettings(_Strict):
         "Farther off it is searched like a cold one. Left out: a warm step may always "
         "probe afresh",
     )
+    warm_replay_correct_mm: Positive | None = Field(
+        default=None,
+        description="trust_region or levenberg_marquardt: a warm start whose replay is "
+        "predicted to land more than this many mm off its CoP or foot goals (predicted "
+        "from where the robot stands and what the replay did to its source: a source "
+        "solved from an unusual stance replays its own corrections) is corrected with "
+        "the inherited model before it is driven. Left out: replays are driven as stored",
+    )
     spsa_stability: NonNegative | None = Field(
         default=None, description="SPSA: A of the gain a_k = step / (k + 1 + A)^alpha"
     )

@@ -11,6 +11,7 @@ from fakes import (
     FakeDriver,
     FakeSensor,
     bb,
+    make_measurement,
     reset_blackboard,
     roll_model,
     roll_spec,
@@ -19,7 +20,7 @@ from fakes import (
 )
 from py_trees.common import Status
 
-from behaviours.blackboard import KEY_COMMANDED, attach_client
+from behaviours.blackboard import KEY_COMMANDED, KEY_SEARCH, attach_client
 from behaviours.collaborators import MissingCollaboratorError
 from behaviours.measure import Measure
 from behaviours.motion import MoveToPosture
@@ -62,6 +63,26 @@ def test_base_point_prefers_the_last_command():
     leaf.setup(driver=d)
     leaf.tick_once()
     assert bb("search").base_q["LHipRoll"] == 0.1 and bb("search").name == "next"
+
+
+@pytest.mark.parametrize(("moved_since", "kept"), [(False, True), (True, False)])
+def test_the_previous_steps_last_measurement_is_kept_while_the_robot_stands_there(moved_since,
+                                                                                   kept):
+    d = FakeDriver()
+    first = start_search(d, roll_spec())
+    m = make_measurement()
+    first.record_base(1.0, m)
+    writer = attach_client(MoveToPosture("w", {}), write=(KEY_COMMANDED, KEY_SEARCH))
+    writer.set(KEY_SEARCH, first, overwrite=True)
+    commanded = dict(first.base_q)
+    if moved_since:  # something else (a calibration, a move) commanded the hips since
+        commanded["LHipRoll"] += 0.05
+    writer.set(KEY_COMMANDED, commanded)
+    leaf = SetObjective(roll_spec(name="next"))
+    leaf.setup(driver=d)
+    leaf.tick_once()
+    assert (bb("search").entry_measurement is m) is kept
+    assert first.first_measurement is m
 
 
 def test_unknown_joint_fails():

@@ -56,7 +56,13 @@ def test_optimizers_are_chosen_per_task_and_per_transition(tmp_path):
     assert lm.noise == NoiseSpec(samples=3, max_repeats=2)  # merged per field
     assert e_f.kind == "spsa" and e_f.noise_handling is None
     assert a_b.spsa_alpha == pytest.approx(0.602)  # built-in defaults fill the rest
+    assert a_b.warm_replay_correct_mm is None  # replays are driven as stored unless asked
     build_tree(plan)
+    path.write_text(TASK.replace("tr_radius: 0.02,",
+                                 "tr_radius: 0.02, warm_replay_correct_mm: 12,"))
+    plan = resolve(load_task(path), measured=None, joint_names=tuple(NAO_JOINT_LIMITS),
+                   joint_limits=NAO_JOINT_LIMITS, rig=default_rig())
+    assert plan.transitions[0].optimizer.warm_replay_correct_mm == 12.0
 
 
 def test_warm_start_is_a_setting_with_a_default(tmp_path):
@@ -73,7 +79,8 @@ def test_warm_start_is_a_setting_with_a_default(tmp_path):
 
 
 def test_unknown_or_bad_settings_are_rejected_at_load(tmp_path):
-    for bad in ("jacobian_refresh: 0", "tr_accept: 1.5", "kind: dfols", "noise: {k: -1}"):
+    for bad in ("jacobian_refresh: 0", "tr_accept: 1.5", "kind: dfols", "noise: {k: -1}",
+                "warm_replay_correct_mm: -1"):
         path = tmp_path / "bad.yaml"
         path.write_text(TASK.replace("tr_radius: 0.02", bad))
         with pytest.raises(Exception, match="optimizer"):
@@ -87,6 +94,8 @@ def test_unknown_or_bad_settings_are_rejected_at_load(tmp_path):
         (OptimizerSpec(kind="trust_region", tr_accept=1.0), "trust_region"),
         (OptimizerSpec(kind="spsa", spsa_alpha=0.0), "spsa"),
         (OptimizerSpec(kind="trust_region", noise=NoiseSpec(samples=1)), "noise"),
+        (OptimizerSpec(kind="gradient_descent", warm_replay_correct_mm=6.0),
+         "warm_replay_correct_mm needs a measured model"),
     ],
 )
 def test_the_builder_rejects_settings_that_cannot_work(optimizer, match):
