@@ -64,7 +64,10 @@ class ReplayStored(WaypointMove):
     - ``setup(driver=..., store=...)``: keeps the driver and the store.
     - ``initialise()``: looks ``source`` up in the store (FAILURE, abort kind
       "missing_posture", when absent), mirrors the waypoints when ``mirror``,
-      clips them to the limits, starts the first move.
+      adds the replay correction when one applies (module docstring; it is
+      kept in ``correction`` and its prediction in the search state's
+      ``replay_predicted_mm``), clips them to the limits, starts the first
+      move.
     - ``update()``: RUNNING while moving, SUCCESS at the end, FAILURE on a
       fall; on arrival the current transition's base point (``base_q`` in
       ``/proprio/search``) becomes the replayed posture, and the path driven
