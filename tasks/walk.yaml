@@ -30,7 +30,8 @@
 # `advance_m` is the planned forward advance of the midpoint between the
 # shoes: s/2 for a half step, s for a full step (planned distance 5 s).
 # STATUS (simulator, default world, seeds 0-9): the README's status and
-# docs/notes/walk-tuning.md (twelfth session); `python benchmarks/walk.py
+# docs/notes/walk-tuning.md (twelfth session; thirteenth for an AMD machine,
+# where seed 9 falls); `python benchmarks/walk.py
 # --json --seeds 0 1 2 3 4 5 6 7 8 9` runs the same seeds.
 name: walk
 description: >-
