@@ -107,12 +107,20 @@ defaults:
   # Model-based trust region on the measured residuals (issue 6): n probes
   # build a linear model, then one search per trial step.  Fewer moves also
   # mean less ratcheting of the feet than LM's 2n probes per update.
-  # A warm step (mirror or repetition) that starts within 6 mm of its CoP and
+  # A warm step (mirror or repetition) that starts within 10 mm of its CoP and
   # foot goals only refines with the model it inherited: one trial search per
   # step, no fresh probes (tr_warm_refine_mm).  Farther off it is searched as
-  # a cold step would be.  Twelfth session: with warm_from below, the largest
-  # warm step on seeds 0-2 fell from 13-36 searches to 6.
-  optimizer: {kind: trust_region, tr_norm: box, tr_warm_refine_mm: 6.0}
+  # a cold step would be.  Twelfth session (6 mm): with warm_from below, the
+  # largest warm step on seeds 0-2 fell from 13-36 searches to 6.  Thirteenth
+  # (10 mm, AMD machine): seed 2's mirrored unload lands 9.3 mm off; searched
+  # as a cold step it took 75 searches, refined 8.
+  # A replay predicted to land more than 12 mm off its goals (from where the
+  # robot stands and what the replay did to its source) is first corrected
+  # with the inherited model (warm_replay_correct_mm): a mirror of a step
+  # solved from a dragged stance replays that stance's corrections (seed 3's
+  # mirrored unload, predicted 36.7 mm off: 80 searches, 14 corrected).
+  optimizer: {kind: trust_region, tr_norm: box, tr_warm_refine_mm: 10.0,
+              warm_replay_correct_mm: 12.0}
   # cost 0.05 = a combined CoP + foot error of about 3 mm.  The improvement
   # rule also ends a search whose cost changes by less than 0.07 % of itself
   # (min_relative_improvement): with the load-cell noise at 3x its default, a
