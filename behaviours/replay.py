@@ -152,22 +152,20 @@ class ReplayStored(WaypointMove):
         except CostUndefinedError:
             return points
         end = points[-1]
-        displacement = np.array([end.get(j, start.get(j, 0.0)) - start.get(j, end.get(j, 0.0))
+        displacement = np.array([end[j] - start[j] if j in end and j in start else 0.0
                                  for j in spec.joints])
-        c = replay_correction(J, np.asarray(r_entry) + moved, spec.objective, displacement,
+        r_predicted = np.asarray(r_entry) + moved
+        c = replay_correction(J, r_predicted, spec.objective, displacement,
                               limit_mm=limit_mm, slack_rad=spec.max_step_rad)
         if c is None:
             return points
         self.correction = {j: float(x) for j, x in zip(spec.joints, c, strict=True)}
-        state.replay_predicted_mm = max(
-            predicted_goal_errors_mm(np.asarray(r_entry) + moved, spec.objective))
+        state.replay_predicted_mm = max(predicted_goal_errors_mm(r_predicted, spec.objective))
         self.blackboard.set(KEY_SEARCH, state, overwrite=True)
-        last = max(len(points) - 1, 1)
-        out = []
-        for k, p in enumerate(points):
-            share = k / last if len(points) > 1 else 1.0
-            out.append({j: q + share * self.correction.get(j, 0.0) for j, q in p.items()})
-        return out
+        # none of it at the path's start, all of it at its end
+        last = len(points) - 1
+        return [{j: q + (k / last if last else 1.0) * self.correction.get(j, 0.0)
+                 for j, q in p.items()} for k, p in enumerate(points)]
 
     def _current(self, joints: dict[str, float]) -> dict[str, float]:
         """Where each joint is now: last commanded by this run, else measured."""

@@ -408,3 +408,16 @@ def start_search(driver: FakeDriver, spec: TransitionSpec) -> Any:
     leaf.tick_once()
     assert leaf.status == py_trees.common.Status.SUCCESS, leaf.feedback_message
     return bb("search")
+
+
+def feet_objective(**kw: Any) -> Objective:
+    """A CoP and two-feet objective in the right foot's base (warm-start tests);
+    ``kw`` overrides any field."""
+    base: dict[str, Any] = {
+        "base_side": "right",
+        "cop_target_m": (0.0, 0.0),
+        "feet_targets": {"left": (0.0, 0.1, 0.0, 0.0, 0.0, 0.0), "right": (0.0,) * 6},
+        "w_c": (1e4, 1e4),
+        "w_p": (1e4, 1e4, 1e4, 1e3, 1e3, 1e3),
+    }
+    return Objective(**{**base, **kw})

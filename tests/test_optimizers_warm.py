@@ -15,6 +15,7 @@ from fakes import (
     roll_plan,
     roll_spec,
 )
+from fakes import feet_objective as objective
 from py_trees.common import Status
 
 from behaviours import TrajectoryStore, ascii_tree, build_tree, run_until_done
@@ -22,7 +23,7 @@ from behaviours.builder import MotionOptions
 from behaviours.mirror import mirror_posture
 from behaviours.optimizers.warm import residual_layout, transfer_jacobian
 from tasks.mirroring import mirror_objective
-from tasks.plan import MirrorRule, Objective, OptimizerSpec
+from tasks.plan import MirrorRule, OptimizerSpec
 
 RULE = MirrorRule()
 
@@ -32,17 +33,6 @@ def _clean_blackboard():
     reset_blackboard()
     yield
     reset_blackboard()
-
-
-def objective(**kw) -> Objective:
-    base = {
-        "base_side": "right",
-        "cop_target_m": (0.0, 0.0),
-        "feet_targets": {"left": (0.0, 0.1, 0.0, 0.0, 0.0, 0.0), "right": (0.0,) * 6},
-        "w_c": (1e4, 1e4),
-        "w_p": (1e4, 1e4, 1e4, 1e3, 1e3, 1e3),
-    }
-    return Objective(**{**base, **kw})
 
 
 def test_layout_follows_the_cost_order():

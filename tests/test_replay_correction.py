@@ -16,6 +16,7 @@ from fakes import (
     roll_plan,
     roll_spec,
 )
+from fakes import feet_objective as objective
 from py_trees.common import Status
 
 from behaviours import TrajectoryStore, build_tree, run_until_done
@@ -29,7 +30,7 @@ from behaviours.optimizers.warm import (
     transfer_residual,
 )
 from tasks.mirroring import mirror_objective
-from tasks.plan import MirrorRule, Objective, OptimizerSpec
+from tasks.plan import MirrorRule, OptimizerSpec
 
 RULE = MirrorRule()
 
@@ -39,17 +40,6 @@ def _clean_blackboard():
     reset_blackboard()
     yield
     reset_blackboard()
-
-
-def objective(**kw) -> Objective:
-    base = {
-        "base_side": "right",
-        "cop_target_m": (0.0, 0.0),
-        "feet_targets": {"left": (0.0, 0.1, 0.0, 0.0, 0.0, 0.0), "right": (0.0,) * 6},
-        "w_c": (1e4, 1e4),
-        "w_p": (1e4, 1e4, 1e4, 1e3, 1e3, 1e3),
-    }
-    return Objective(**{**base, **kw})
 
 
 def test_a_motion_transfers_as_the_jacobian_does():

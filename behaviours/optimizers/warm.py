@@ -33,15 +33,18 @@ from __future__ import annotations
 import weakref
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from scipy.optimize import lsq_linear
 
-from behaviours.cost import CostUndefinedError, evaluate
+from behaviours.cost import M_TO_MM, CostUndefinedError, evaluate
 from behaviours.mirror import mirror_joint_name, mirror_side, mirror_sign
 from sensing.rig import SIDES
 from tasks.plan import MirrorRule, Objective, TransitionSpec
+
+if TYPE_CHECKING:
+    from behaviours.blackboard import SearchState
 
 __all__ = [
     "StoredModel",
@@ -292,8 +295,8 @@ def inherited_motion(
     return None if moved is None else (J, moved)
 
 
-def measured_motion(state: Any) -> np.ndarray | None:
-    """What the transition of ``state`` (a SearchState) changed, in its residual rows.
+def measured_motion(state: SearchState) -> np.ndarray | None:
+    """What the transition of ``state`` changed, in its residual rows.
 
     The residual at the last base point minus the one where the motion
     began: the first base point of a cold step; for a warm step the
@@ -317,9 +320,6 @@ def measured_motion(state: Any) -> np.ndarray | None:
 #: Relative weight of |c|^2 in the replay correction: of corrections that fit
 #: the model equally well, the smallest.
 CORRECTION_REGULARISATION = 1e-3
-#: Metres to millimetres.
-_MM = 1000.0
-
 
 def _goal_rows(objective: Objective) -> tuple[list[int], dict[str, list[int]], np.ndarray]:
     """CoP rows, each foot's position rows, and every row's sqrt weight."""
@@ -330,6 +330,12 @@ def _goal_rows(objective: Objective) -> tuple[list[int], dict[str, list[int]], n
         if t in SIDES and c < 3:
             feet.setdefault(t, []).append(i)
     return cop, feet, np.array([w for _, _, w in layout])
+
+
+def _goal_mask(objective: Objective) -> np.ndarray:
+    """True for the residual rows of the goals: the CoP and every foot-pose component."""
+    return np.array([t == "cop" or t in SIDES for t, _, _ in residual_layout(objective)],
+                    dtype=bool)
 
 
 def predicted_goal_errors_mm(r: np.ndarray, objective: Objective) -> tuple[float, float]:
@@ -343,7 +349,7 @@ def predicted_goal_errors_mm(r: np.ndarray, objective: Objective) -> tuple[float
 
     def norm(rows: list[int]) -> float:
         e = [r[i] / sw[i] for i in rows if sw[i] > 0.0]
-        return float(np.linalg.norm(e)) * _MM if e else 0.0
+        return float(np.linalg.norm(e)) * M_TO_MM if e else 0.0
 
     return norm(cop), max((norm(rows) for rows in feet.values()), default=0.0)
 
@@ -377,15 +383,10 @@ def replay_correction(
     """
     J = np.asarray(J, dtype=float)
     r = np.asarray(r_predicted, dtype=float)
-    if max(predicted_goal_errors_mm(r, objective)) <= limit_mm:
+    before = max(predicted_goal_errors_mm(r, objective))
+    if before <= limit_mm:
         return None
-    cop, feet, _ = _goal_rows(objective)
-    layout = residual_layout(objective)
-    goal = np.zeros(len(layout), dtype=bool)
-    goal[cop] = True
-    for i, (t, _, _) in enumerate(layout):
-        if t in SIDES:
-            goal[i] = True  # every pose component of a foot target is a goal
+    goal = _goal_mask(objective)
     b = np.where(goal, -r, 0.0)
     n = J.shape[1]
     scale = max(float(np.max(np.sum(J**2, axis=0))), 1e-12)
@@ -399,7 +400,4 @@ def replay_correction(
                      bounds=(-bound[free], bound[free]), method="bvls")
     c[free] = np.clip(sol.x, -bound[free], bound[free])
     r_after = r + np.where(goal, J @ c, 0.0)
-    if max(predicted_goal_errors_mm(r_after, objective)) >= max(
-            predicted_goal_errors_mm(r, objective)):
-        return None
-    return c
+    return c if max(predicted_goal_errors_mm(r_after, objective)) < before else None
