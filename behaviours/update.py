@@ -45,8 +45,9 @@ Optimizers (``TransitionSpec.optimizer``):
   probed afresh), and after that the robot returns to q and f(q) is
   recorded again (the search stops on ``min_improvement``).  A warm step
   that started within ``tr_warm_refine_mm`` of its goals (its inherited
-  model marked ``refine_only`` by NeedJacobian) never asks for fresh
-  probes: one trial search per step, and where the inherited model stops
+  model marked ``refine_only`` by NeedJacobian), or that the inherited
+  model's accepted steps brought there before any fresh probe, never asks
+  for fresh probes: one trial search per step, and where the inherited model stops
   giving acceptable steps it stops as a freshly probed one would, instead
   of spending n probes per refresh on a posture already near its goals.
 
@@ -87,7 +88,7 @@ from behaviours.motion import (
 )
 from behaviours.optimizers import state as memory_of
 from behaviours.optimizers.broyden import broyden_update
-from behaviours.optimizers.leaves import search_repeats
+from behaviours.optimizers.leaves import search_repeats, starts_near_goals
 from behaviours.optimizers.noise import AveragingSensor, perturbation_for
 from behaviours.optimizers.spsa import spsa_gains, spsa_gradient
 from behaviours.optimizers.trust_region import (
@@ -95,6 +96,7 @@ from behaviours.optimizers.trust_region import (
     box_step,
     contact_changed,
     fit_linear_model,
+    load_shares,
     predicted_decrease,
     step_bounds,
     update_radius,
@@ -467,11 +469,12 @@ class Update(py_trees.behaviour.Behaviour):
         if fresh:
             self._adapt_perturbation(state, central=False)
             memory.refresh = False
+            memory.probed = True
             points = fresh
         else:
             points = memory.points
         if fresh or memory.probed_shares is None:
-            memory.probed_shares = _load_shares(state.base_measurement)
+            memory.probed_shares = load_shares(state.base_measurement)
         if not memory.points or np.max(np.abs(memory.points[-1].q - q)) > 0.0:
             memory.points.append(memory_of.ModelPoint(q=q, r=r))
         memory.points.extend(fresh)
@@ -580,7 +583,13 @@ class Update(py_trees.behaviour.Behaviour):
                 f"trust region: accepted rho = {rho:.3g}, radius {memory.radius:.4g} "
                 f"({self._trials} trial(s))"
             )
-            shares = _load_shares(sample.measurement)
+            shares = load_shares(sample.measurement)
+            if (not memory.refine_only and memory.transferred and not memory.probed
+                    and starts_near_goals(state, opt.tr_warm_refine_mm)):
+                # a warm step whose inherited model brought it near its goals
+                # refines from here, as one that started there does
+                memory.refine_only = True
+                self.feedback_message += "; near the goals: refining"
             if memory.refine_only:
                 pass  # a warm step near its goals only refines: no fresh probes
             elif (memory.probed_shares is not None and shares is not None
@@ -779,13 +788,3 @@ class Update(py_trees.behaviour.Behaviour):
         )
         self.feedback_message = f"{kind}: {reason}"
         return Status.FAILURE
-
-
-def _load_shares(measurement: Any) -> dict[str, float] | None:
-    """Each shoe's share of the measured GRF, or None without a usable total."""
-    if measurement is None:
-        return None
-    total = float(measurement.grf_n)
-    if not np.isfinite(total) or total <= 0.0:
-        return None
-    return {str(side): float(f) / total for side, f in measurement.grf_side_n.items()}

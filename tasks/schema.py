@@ -421,8 +421,9 @@ class OptimizerSettings(_Strict):
         "start_from) that inherited its source's measured model and starts within this "
         "many mm of its CoP and foot goals only refines: it never probes afresh, and it "
         "ends where that model stops giving acceptable steps (one trial search per step). "
-        "Farther off it is searched like a cold one. Left out: a warm step may always "
-        "probe afresh",
+        "Farther off it is searched like a cold one until that model's own steps bring it "
+        "within the distance (before any fresh probe): from there it only refines. Left "
+        "out: a warm step may always probe afresh",
     )
     warm_replay_correct_mm: Positive | None = Field(
         default=None,

@@ -265,3 +265,77 @@ def test_a_warm_step_near_its_goals_ends_where_its_inherited_model_fails(refine_
     else:  # only the inherited model's trials (all rejected), then it stops
         assert not probes
         assert r2.searches == len(rows) <= 1 + opt.tr_max_trials + 1
+
+
+class SticksAfter(FakeSensor):
+    """Measures ``after`` from the ``count``-th measurement after transition
+    ``source`` is stored: the inherited model holds for the warm step's first
+    moves, then stops holding (the foot caught, say)."""
+
+    def __init__(self, driver, before, after, store, source, count):
+        super().__init__(driver, before)
+        self.after, self.store, self.source, self.count = after, store, source, count
+        self.seen = 0
+
+    def measure(self, base_side):
+        if self.source in self.store:
+            self.seen += 1
+            if self.seen >= self.count:
+                self.model = self.after
+        return super().measure(base_side)
+
+
+@pytest.mark.parametrize(("refine_mm", "probes_afresh"), [(None, True), (15.0, False)])
+def test_a_warm_step_its_model_brought_near_its_goals_only_refines(refine_mm, probes_afresh):
+    # @2 starts 20 mm off its CoP goal, beyond the refine distance; the
+    # inherited model's first step brings it within 15 mm, and then the robot
+    # stops answering.  With tr_warm_refine_mm 15 it is a refinement from
+    # there (no fresh probes), without one it probes afresh like a cold step.
+    opt = OptimizerSpec(kind="trust_region", tr_warm_refine_mm=refine_mm)
+    first = replace(roll_spec("a->b", cop_target=(0.0, -0.01)), optimizer=opt)
+    again = replace(roll_spec("a->b@2", cop_target=(0.0, -0.03), start_from="a->b"),
+                    optimizer=opt)
+    d = FakeDriver(polls_per_move=1)
+    log, store = RowLog(), TrajectoryStore()
+    tree = build_tree(roll_plan(first, again), options=MotionOptions(replay_relative=False))
+    stuck = replace(roll_model(), cop_jac=np.zeros((2, 4)), feet_jac={})
+    tree.setup(driver=d, sensor=SticksAfter(d, roll_model(), stuck, store, "a->b", 3),
+               store=store, logger=log)
+    assert run_until_done(tree, max_ticks=50_000) == Status.SUCCESS
+    rows = [r for r in log.rows if r["transition"] == "a->b@2"]
+    first_error, moved_error = rows[0]["cop_error_mm"], rows[1]["cop_error_mm"]
+    assert first_error > 15.0 > moved_error  # started far, the first step arrived
+    probes = [r for r in rows if r["kind"] == "probe"]
+    assert bool(probes) is probes_afresh
+
+
+def test_an_inherited_model_carries_the_contact_its_source_ended_in():
+    from behaviours.optimizers.warm import StoredModel, inherited_shares
+
+    src = roll_spec("a->b")
+    shares = {"left": 0.01, "right": 0.99}
+    models = {"a->b": StoredModel.of(src, np.zeros((14, 4)), None, shares=shares)}
+    again = roll_spec("a->b@2", start_from="a->b")
+    mirrored = roll_spec("b->a", start_from="a->b", mirror=True)
+    assert inherited_shares(models, again, store=None) == shares
+    assert inherited_shares(models, mirrored, store=None) == {"right": 0.01, "left": 0.99}
+    assert inherited_shares(models, src, store=None) is None  # not warm-started
+    unrecorded = {"a->b": StoredModel.of(src, np.zeros((14, 4)), None)}
+    assert inherited_shares(unrecorded, again, store=None) is None
+
+
+def test_a_solved_step_stores_the_shares_it_ended_with():
+    from fakes import bb
+
+    from behaviours.optimizers import state as memory_of
+
+    opt = OptimizerSpec(kind="trust_region")
+    first = replace(roll_spec("a->b", cop_target=(0.0, -0.01)), optimizer=opt)
+    d = FakeDriver(polls_per_move=1)
+    store = TrajectoryStore()
+    tree = build_tree(roll_plan(first))
+    tree.setup(driver=d, sensor=FakeSensor(d, roll_model()), store=store)
+    assert run_until_done(tree, max_ticks=50_000) == Status.SUCCESS
+    model = bb(memory_of.KEY_MODELS)["a->b"]
+    assert model.shares is not None
+    assert sum(model.shares.values()) == pytest.approx(1.0)

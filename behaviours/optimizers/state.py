@@ -52,8 +52,9 @@ class OptimizerState:
       trust-region model is fitted to; ``refresh``: the model asked for new
       probes; ``transferred``: the model was inherited by a warm start
       (:mod:`behaviours.optimizers.warm`) rather than probed; ``refine_only``:
-      it was, and the step started within ``tr_warm_refine_mm`` of its goals,
-      so it never probes afresh;
+      it was, and the step started (or, before any fresh probe, arrived)
+      within ``tr_warm_refine_mm`` of its goals, so it never probes afresh;
+      ``probed``: fresh probes were taken in this transition;
       ``forced``: trust-region steps taken in a row without sufficient decrease;
       ``probed_shares``: each foot's load share where the model was last
       probed (a step that takes a share across the contact threshold asks
@@ -75,6 +76,7 @@ class OptimizerState:
     refresh: bool = False
     transferred: bool = False
     refine_only: bool = False
+    probed: bool = False
     warm_checked: bool = False
     forced: int = 0
     probed_shares: dict[str, float] | None = None
