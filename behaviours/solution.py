@@ -25,7 +25,6 @@ from behaviours.convergence import REASON_COST_THRESHOLD
 from behaviours.cost import evaluate
 from behaviours.coupling import follower_path
 from behaviours.optimizers import state as memory_of
-from behaviours.optimizers.trust_region import load_shares
 from behaviours.optimizers.warm import StoredModel, inherited_jacobian, measured_motion
 from behaviours.store import StoredSolution, TrajectoryStore
 from drivers.base import Driver
@@ -160,17 +159,12 @@ class StoreSolution(py_trees.behaviour.Behaviour):
         inherited) with the motion it finally measured, for later warm starts."""
         models = read_optional(self.blackboard, memory_of.KEY_MODELS, {})
         moved = measured_motion(state)
-        shares = load_shares(state.base_measurement)
         own = models.get(state.name)
         if own is not None and own.belongs_to(self.store):
-            memory_of.store_model(
-                self.blackboard, state.name, replace(own, moved=moved, shares=shares)
-            )
+            memory_of.store_model(self.blackboard, state.name, replace(own, moved=moved))
             return
         J = inherited_jacobian(models, state.spec, rule=self.rule, store=self.store)
         if J is not None:
             memory_of.store_model(
-                self.blackboard,
-                state.name,
-                StoredModel.of(state.spec, J, self.store, moved, shares),
+                self.blackboard, state.name, StoredModel.of(state.spec, J, self.store, moved)
             )

@@ -142,9 +142,7 @@ class OptimizerSpec:
     and foot goals, or that the inherited model's accepted steps bring
     there before any fresh probe, never probes afresh from there (neither
     rule above applies to it); where that model gives no acceptable step it
-    stops.  An inherited model's contact state is the one its source ended
-    in (mirrored): a warm step moving into it has not crossed
-    ``tr_contact_refresh``.
+    stops.
     ``warm_replay_correct_mm`` (mm, or None): a warm start whose plain replay
     is predicted (from where the robot stands and what the replay did to
     its source) to land farther than this from its CoP or foot goals is

@@ -308,34 +308,3 @@ def test_a_warm_step_its_model_brought_near_its_goals_only_refines(refine_mm, pr
     probes = [r for r in rows if r["kind"] == "probe"]
     assert bool(probes) is probes_afresh
 
-
-def test_an_inherited_model_carries_the_contact_its_source_ended_in():
-    from behaviours.optimizers.warm import StoredModel, inherited_shares
-
-    src = roll_spec("a->b")
-    shares = {"left": 0.01, "right": 0.99}
-    models = {"a->b": StoredModel.of(src, np.zeros((14, 4)), None, shares=shares)}
-    again = roll_spec("a->b@2", start_from="a->b")
-    mirrored = roll_spec("b->a", start_from="a->b", mirror=True)
-    assert inherited_shares(models, again, store=None) == shares
-    assert inherited_shares(models, mirrored, store=None) == {"right": 0.01, "left": 0.99}
-    assert inherited_shares(models, src, store=None) is None  # not warm-started
-    unrecorded = {"a->b": StoredModel.of(src, np.zeros((14, 4)), None)}
-    assert inherited_shares(unrecorded, again, store=None) is None
-
-
-def test_a_solved_step_stores_the_shares_it_ended_with():
-    from fakes import bb
-
-    from behaviours.optimizers import state as memory_of
-
-    opt = OptimizerSpec(kind="trust_region")
-    first = replace(roll_spec("a->b", cop_target=(0.0, -0.01)), optimizer=opt)
-    d = FakeDriver(polls_per_move=1)
-    store = TrajectoryStore()
-    tree = build_tree(roll_plan(first))
-    tree.setup(driver=d, sensor=FakeSensor(d, roll_model()), store=store)
-    assert run_until_done(tree, max_ticks=50_000) == Status.SUCCESS
-    model = bb(memory_of.KEY_MODELS)["a->b"]
-    assert model.shares is not None
-    assert sum(model.shares.values()) == pytest.approx(1.0)

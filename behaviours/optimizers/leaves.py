@@ -43,7 +43,7 @@ from behaviours.optimizers.noise import (
     repeats_for,
     residual_noise,
 )
-from behaviours.optimizers.warm import inherited_jacobian, inherited_shares
+from behaviours.optimizers.warm import inherited_jacobian
 from behaviours.safety import FALL_TILT_RAD, MIN_SUPPORT_LOAD_N, SafetyAbort, check_measurement
 from drivers.base import Driver
 from sensing.measurement import SensingError
@@ -125,8 +125,6 @@ class NeedJacobian(py_trees.behaviour.Behaviour):
         if J is None:
             return
         memory.jacobian, memory.transferred, memory.jacobian_age = J, True, 0
-        # the inherited model describes the contact where its source ended
-        memory.probed_shares = inherited_shares(models, state.spec, store=self.store)
         memory.refine_only = starts_near_goals(state, state.spec.optimizer.tr_warm_refine_mm)
 
 

@@ -50,7 +50,6 @@ __all__ = [
     "StoredModel",
     "inherited_jacobian",
     "inherited_motion",
-    "inherited_shares",
     "measured_motion",
     "predicted_goal_errors_mm",
     "replay_correction",
@@ -76,9 +75,6 @@ class StoredModel:
     solution it belongs to is in that store), or None.  ``moved``: the
     measured change of the weighted residual over the whole stored motion
     (last base point minus where it began), or None when it is not known.
-    ``shares``: each shoe's load share where the transition ended, the
-    contact state the model last described (a warm step that moves into it
-    has not left the model's contact state), or None.
     """
 
     joints: tuple[str, ...]
@@ -86,7 +82,6 @@ class StoredModel:
     jacobian: np.ndarray
     store: weakref.ref[Any] | None = None
     moved: np.ndarray | None = None
-    shares: Mapping[str, float] | None = None
 
     @classmethod
     def of(
@@ -95,7 +90,6 @@ class StoredModel:
         jacobian: np.ndarray,
         store: object | None,
         moved: np.ndarray | None = None,
-        shares: Mapping[str, float] | None = None,
     ) -> StoredModel:
         """``spec``'s model ``jacobian`` (copied), measured in the run using ``store``."""
         return cls(
@@ -104,7 +98,6 @@ class StoredModel:
             jacobian=np.array(jacobian, dtype=float, copy=True),
             store=None if store is None else weakref.ref(store),
             moved=None if moved is None else np.array(moved, dtype=float, copy=True),
-            shares=None if shares is None else dict(shares),
         )
 
     def belongs_to(self, store: object | None) -> bool:
@@ -276,24 +269,6 @@ def inherited_jacobian(
         mirror=spec.mirror,
         rule=rule,
     )
-
-
-def inherited_shares(
-    models: Mapping[str, StoredModel], spec: TransitionSpec, *, store: object | None
-) -> dict[str, float] | None:
-    """The load shares where a warm-started ``spec``'s source ended, in its own sides.
-
-    Mirrored steps swap the shoes.  None when ``spec`` is not warm-started or
-    its source (measured in this run) did not record them.
-    """
-    if spec.start_from is None:
-        return None
-    source = models.get(spec.start_from)
-    if source is None or not source.belongs_to(store) or source.shares is None:
-        return None
-    if not spec.mirror:
-        return dict(source.shares)
-    return {str(mirror_side(side)): float(v) for side, v in source.shares.items()}
 
 
 def inherited_motion(
