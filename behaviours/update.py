@@ -47,9 +47,10 @@ Optimizers (``TransitionSpec.optimizer``):
   that started within ``tr_warm_refine_mm`` of its goals (its inherited
   model marked ``refine_only`` by NeedJacobian), or that the inherited
   model's accepted steps brought there before any fresh probe, never asks
-  for fresh probes: one trial search per step, and where the inherited model stops
-  giving acceptable steps it stops as a freshly probed one would, instead
-  of spending n probes per refresh on a posture already near its goals.
+  for fresh probes: one trial search per step, and where the inherited
+  model stops giving acceptable steps it stops as a freshly probed one
+  would, instead of spending n probes per refresh on a posture already
+  near its goals.
 
 - ``spsa``: g from the two all-joint probes (:mod:`behaviours.optimizers.spsa`),
   d = -a_k g.
@@ -96,7 +97,6 @@ from behaviours.optimizers.trust_region import (
     box_step,
     contact_changed,
     fit_linear_model,
-    load_shares,
     predicted_decrease,
     step_bounds,
     update_radius,
@@ -474,7 +474,7 @@ class Update(py_trees.behaviour.Behaviour):
         else:
             points = memory.points
         if fresh or memory.probed_shares is None:
-            memory.probed_shares = load_shares(state.base_measurement)
+            memory.probed_shares = _load_shares(state.base_measurement)
         if not memory.points or np.max(np.abs(memory.points[-1].q - q)) > 0.0:
             memory.points.append(memory_of.ModelPoint(q=q, r=r))
         memory.points.extend(fresh)
@@ -583,7 +583,7 @@ class Update(py_trees.behaviour.Behaviour):
                 f"trust region: accepted rho = {rho:.3g}, radius {memory.radius:.4g} "
                 f"({self._trials} trial(s))"
             )
-            shares = load_shares(sample.measurement)
+            shares = _load_shares(sample.measurement)
             if (not memory.refine_only and memory.transferred and not memory.probed
                     and starts_near_goals(state, opt.tr_warm_refine_mm)):
                 # a warm step whose inherited model brought it near its goals
@@ -788,3 +788,13 @@ class Update(py_trees.behaviour.Behaviour):
         )
         self.feedback_message = f"{kind}: {reason}"
         return Status.FAILURE
+
+
+def _load_shares(measurement: Any) -> dict[str, float] | None:
+    """Each shoe's share of the measured GRF, or None without a usable total."""
+    if measurement is None:
+        return None
+    total = float(measurement.grf_n)
+    if not np.isfinite(total) or total <= 0.0:
+        return None
+    return {str(side): float(f) / total for side, f in measurement.grf_side_n.items()}

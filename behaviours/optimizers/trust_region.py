@@ -25,7 +25,6 @@ pure functions the ``Update`` leaf calls once per trial:
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from typing import Any
 
 import numpy as np
 from scipy.optimize import lsq_linear
@@ -38,7 +37,6 @@ __all__ = [
     "box_step",
     "contact_changed",
     "fit_linear_model",
-    "load_shares",
     "predicted_decrease",
     "step_bounds",
     "update_radius",
@@ -199,16 +197,6 @@ def contact_changed(
         return False
     return any((before[side] < threshold) != (after[side] < threshold)
                for side in before if side in after)
-
-
-def load_shares(measurement: Any) -> dict[str, float] | None:
-    """Each shoe's share of the measured GRF, or None without a usable total."""
-    if measurement is None:
-        return None
-    total = float(measurement.grf_n)
-    if not np.isfinite(total) or total <= 0.0:
-        return None
-    return {str(side): float(f) / total for side, f in measurement.grf_side_n.items()}
 
 
 def predicted_decrease(J: np.ndarray, r: np.ndarray, d: np.ndarray) -> float:
