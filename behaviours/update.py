@@ -89,7 +89,7 @@ from behaviours.motion import (
 )
 from behaviours.optimizers import state as memory_of
 from behaviours.optimizers.broyden import broyden_update
-from behaviours.optimizers.leaves import search_repeats, starts_near_goals
+from behaviours.optimizers.leaves import near_goals, search_repeats
 from behaviours.optimizers.noise import AveragingSensor, perturbation_for
 from behaviours.optimizers.spsa import spsa_gains, spsa_gradient
 from behaviours.optimizers.trust_region import (
@@ -585,7 +585,7 @@ class Update(py_trees.behaviour.Behaviour):
             )
             shares = _load_shares(sample.measurement)
             if (not memory.refine_only and memory.transferred and not memory.probed
-                    and starts_near_goals(state, opt.tr_warm_refine_mm)):
+                    and near_goals(state, opt.tr_warm_refine_mm)):
                 # a warm step whose inherited model brought it near its goals
                 # refines from here, as one that started there does
                 memory.refine_only = True

@@ -223,17 +223,21 @@ def test_a_warm_step_that_needed_no_update_passes_its_model_on():
 
 
 class SwitchingSensor(FakeSensor):
-    """Measures ``after`` once transition ``source`` is stored: the robot
-    changed (a foot caught by friction, say), so the model the warm step
-    inherits from ``source`` no longer holds."""
+    """Measures ``after`` from the ``count``-th measurement after transition
+    ``source`` is stored: the robot changed (a foot caught by friction, say),
+    so the model the warm step inherits from ``source`` no longer holds
+    (with ``count`` > 1, it holds for the warm step's first moves)."""
 
-    def __init__(self, driver, before, after, store, source):
+    def __init__(self, driver, before, after, store, source, count=1):
         super().__init__(driver, before)
-        self.after, self.store, self.source = after, store, source
+        self.after, self.store, self.source, self.count = after, store, source, count
+        self.seen = 0
 
     def measure(self, base_side):
         if self.source in self.store:
-            self.model = self.after
+            self.seen += 1
+            if self.seen >= self.count:
+                self.model = self.after
         return super().measure(base_side)
 
 
@@ -267,24 +271,6 @@ def test_a_warm_step_near_its_goals_ends_where_its_inherited_model_fails(refine_
         assert r2.searches == len(rows) <= 1 + opt.tr_max_trials + 1
 
 
-class SticksAfter(FakeSensor):
-    """Measures ``after`` from the ``count``-th measurement after transition
-    ``source`` is stored: the inherited model holds for the warm step's first
-    moves, then stops holding (the foot caught, say)."""
-
-    def __init__(self, driver, before, after, store, source, count):
-        super().__init__(driver, before)
-        self.after, self.store, self.source, self.count = after, store, source, count
-        self.seen = 0
-
-    def measure(self, base_side):
-        if self.source in self.store:
-            self.seen += 1
-            if self.seen >= self.count:
-                self.model = self.after
-        return super().measure(base_side)
-
-
 @pytest.mark.parametrize(("refine_mm", "probes_afresh"), [(None, True), (15.0, False)])
 def test_a_warm_step_its_model_brought_near_its_goals_only_refines(refine_mm, probes_afresh):
     # @2 starts 20 mm off its CoP goal, beyond the refine distance; the
@@ -299,7 +285,7 @@ def test_a_warm_step_its_model_brought_near_its_goals_only_refines(refine_mm, pr
     log, store = RowLog(), TrajectoryStore()
     tree = build_tree(roll_plan(first, again), options=MotionOptions(replay_relative=False))
     stuck = replace(roll_model(), cop_jac=np.zeros((2, 4)), feet_jac={})
-    tree.setup(driver=d, sensor=SticksAfter(d, roll_model(), stuck, store, "a->b", 3),
+    tree.setup(driver=d, sensor=SwitchingSensor(d, roll_model(), stuck, store, "a->b", 3),
                store=store, logger=log)
     assert run_until_done(tree, max_ticks=50_000) == Status.SUCCESS
     rows = [r for r in log.rows if r["transition"] == "a->b@2"]

@@ -50,7 +50,7 @@ from sensing.measurement import SensingError
 from tasks.plan import MirrorRule, ToleranceSpec
 
 __all__ = [
-    "AveragingMeasure", "EstimateNoise", "NeedJacobian", "search_repeats", "starts_near_goals",
+    "AveragingMeasure", "EstimateNoise", "NeedJacobian", "near_goals", "search_repeats",
 ]
 
 
@@ -125,10 +125,10 @@ class NeedJacobian(py_trees.behaviour.Behaviour):
         if J is None:
             return
         memory.jacobian, memory.transferred, memory.jacobian_age = J, True, 0
-        memory.refine_only = starts_near_goals(state, state.spec.optimizer.tr_warm_refine_mm)
+        memory.refine_only = near_goals(state, state.spec.optimizer.tr_warm_refine_mm)
 
 
-def starts_near_goals(state: SearchState, within_mm: float | None) -> bool:
+def near_goals(state: SearchState, within_mm: float | None) -> bool:
     """True when the base measurement is within ``within_mm`` of every CoP and foot goal.
 
     False without a distance, a base measurement, a CoP or foot term, or when
