@@ -134,6 +134,8 @@ def _plan_dict(plan: Plan, measured: Mapping[str, float] | None = None) -> dict[
         "parameters": dict(plan.parameters),
         "planned_distance_m": plan.planned_distance_m,
         "transitions": [asdict(t) for t in plan.transitions],
+        "loadcell_averaging": (None if plan.loadcell_averaging is None
+                               else asdict(plan.loadcell_averaging)),
     }
 
 
@@ -244,7 +246,8 @@ def run_task(
                 raise RunError(f"--video needs the simulator; driver {driver_name!r} cannot film")
             driver.record_video(video_path)
         rig = driver.rig()
-        sensor = RigSensor(driver, rig, calibration=_calibration_for(rig, calibration_path))
+        sensor = RigSensor(driver, rig, calibration=_calibration_for(rig, calibration_path),
+                           averaging=nominal.loadcell_averaging)
         measured = _start_parameters(sensor, required_measurements(loaded), driver, resume_dir)
         limits = driver.joint_limits()
         plan = resolve(loaded, measured=measured, joint_names=driver.joint_names(),
@@ -333,8 +336,15 @@ def _summary(plan: Plan, driver_name: str, options: Mapping[str, str], store: Tr
         "planned_distance_m": plan.planned_distance_m,
         "abort": abort,
         "current": snap["current"] if status != Status.SUCCESS else None,
+        "loadcell_noise_n": _noise_level(sensor),
         "wall_s": time.perf_counter() - wall0,
     }
+
+
+def _noise_level(sensor: Any) -> float | None:
+    """The sensor's running load-cell noise estimate (N), where it keeps one."""
+    level = getattr(sensor, "noise_n", None)
+    return float(level) if isinstance(level, float) and np.isfinite(level) else None
 
 
 def _print_summary(summary: Mapping[str, Any], out: TextIO) -> None:
@@ -350,6 +360,10 @@ def _print_summary(summary: Mapping[str, Any], out: TextIO) -> None:
         where = (summary.get("current") or {}).get("name") or abort.get("transition") or "?"
         print(f"stopped in {where}: {abort.get('kind')}: {abort.get('reason')}. What was solved "
               f"is kept; continue with --resume.", file=out)
+    noise = summary.get("loadcell_noise_n")
+    if noise is not None:
+        print(f"load cells: {noise:.3f} N noise per reading (running median of their spread)",
+              file=out)
     touched = [t["name"] for t in summary.get("transitions", [])
                if plates_touch(t.get("shoe_gap_mm"))]
     if touched:

@@ -3,7 +3,9 @@
 :class:`RigSensor` owns the current load-cell calibration (nominal from the
 rig until self-calibration replaces it) and the noise filter: it averages a
 few load-cell readings of the settled robot, spaced in driver time, then
-takes one camera frame.  It talks to the robot only through the
+takes one camera frame.  With a :class:`~sensing.noise.LoadCellAveraging`
+it reads more samples while the cells read noisier than the task was tuned
+at (:mod:`sensing.noise`).  It talks to the robot only through the
 :class:`drivers.base.Driver` protocol, so the simulator, a real NAO and a test
 fake are interchangeable.
 """
@@ -16,6 +18,7 @@ import numpy as np
 
 from sensing.loadcells import validate_calibration
 from sensing.measurement import Measurement
+from sensing.noise import LoadCellAveraging, NoiseTracker, cell_noise_n, readings_for
 from sensing.pipeline import measure
 from sensing.rig import N_CELLS, RigLayout, Side
 
@@ -41,6 +44,7 @@ class RigSensor:
         calibration: np.ndarray | None = None,
         samples: int = DEFAULT_SAMPLES,
         sample_gap_s: float = DEFAULT_SAMPLE_GAP_S,
+        averaging: LoadCellAveraging | None = None,
     ) -> None:
         if int(samples) != samples or samples < 1:
             raise ValueError(f"samples must be an integer >= 1, got {samples!r}")
@@ -53,6 +57,8 @@ class RigSensor:
         self._calibration = validate_calibration(
             self._rig.nominal_calibration() if calibration is None else calibration
         )
+        self._averaging = averaging
+        self._noise = NoiseTracker()
 
     @property
     def rig(self) -> RigLayout:
@@ -71,10 +77,20 @@ class RigSensor:
         """Use a new calibration: ``(8, 2)`` rows ``[a, b]`` or the flat MFSC vector ``(16,)``."""
         self._calibration = validate_calibration(params)
 
-    def read_raw(self) -> np.ndarray:
-        """``(samples, 8)`` raw load-cell voltages, ``sample_gap_s`` of driver time apart."""
+    @property
+    def averaging(self) -> LoadCellAveraging | None:
+        return self._averaging
+
+    @property
+    def noise_n(self) -> float:
+        """The running median of the cells' per-reading noise (N); NaN before a measurement."""
+        return self._noise.level_n
+
+    def read_raw(self, count: int | None = None) -> np.ndarray:
+        """``(count, 8)`` raw load-cell voltages (default ``samples``), ``sample_gap_s`` apart."""
+        n = self._samples if count is None else int(count)
         rows = []
-        for i in range(self._samples):
+        for i in range(n):
             if i > 0 and self._gap_s > 0.0:
                 self._driver.wait(self._gap_s)
             raw = np.asarray(self._driver.read_load_cells().raw_v, dtype=float)
@@ -89,9 +105,29 @@ class RigSensor:
     def measure(self, base_side: Side) -> Measurement:
         """Average the load cells, take one frame, and build the measurement.
 
-        The measurement is stamped with the camera frame's driver time.
+        The measurement is stamped with the camera frame's driver time.  With
+        ``averaging``, the spread of the ``samples`` readings updates the noise
+        estimate; while that is above ``max_noise_n``, more readings follow
+        (:func:`~sensing.noise.readings_for`), and ``extra`` records this
+        measurement's spread as ``loadcell_noise_n``.
         Raises TagNotSeenError when a tag is out of view.
         """
         raw = self.read_raw()
+        spread: float | None = None
+        if self._averaging is not None and raw.shape[0] > 1:
+            spread = cell_noise_n(raw, self._calibration)
+            need = readings_for(
+                self._noise.add(spread),
+                max_noise_n=self._averaging.max_noise_n,
+                readings=self._samples,
+                max_readings=self._averaging.max_readings,
+            )
+            if need > raw.shape[0]:
+                if self._gap_s > 0.0:
+                    self._driver.wait(self._gap_s)
+                raw = np.vstack([raw, self.read_raw(need - raw.shape[0])])
         frame = self._driver.capture()
-        return measure(raw, frame.image, self._rig, self._calibration, base_side, t=frame.t)
+        m = measure(raw, frame.image, self._rig, self._calibration, base_side, t=frame.t)
+        if spread is not None:
+            m.extra["loadcell_noise_n"] = spread
+        return m

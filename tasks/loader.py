@@ -46,6 +46,7 @@ from typing import Any
 
 from pydantic import BaseModel, ValidationError
 
+from sensing.noise import LoadCellAveraging
 from sensing.rig import SIDES, RigLayout, Side
 from tasks.errors import MISSING, TaskError, format_path
 from tasks.expressions import ExpressionError, parse_expression
@@ -294,6 +295,7 @@ class _Scope:
     mirror: dict[str, Any] = field(default_factory=dict)
     mirror_at: _At | None = None
     driver_options: dict[str, dict[str, str]] = field(default_factory=dict)
+    sensing: dict[str, Any] = field(default_factory=dict)
 
     def absorb(self, other: _Scope) -> None:
         """Merge ``other`` over this scope."""
@@ -305,6 +307,7 @@ class _Scope:
         self.mirror_at = other.mirror_at or self.mirror_at
         for driver, options in other.driver_options.items():
             self.driver_options.setdefault(driver, {}).update(options)
+        self.sensing.update(other.sensing)
 
 
 def _deep_merge(base: Mapping[str, Any], over: Mapping[str, Any]) -> dict[str, Any]:
@@ -315,6 +318,14 @@ def _deep_merge(base: Mapping[str, Any], over: Mapping[str, Any]) -> dict[str, A
         else:
             out[key] = value
     return out
+
+
+def _averaging(sensing: Mapping[str, Any]) -> LoadCellAveraging | None:
+    """The task's ``sensing`` settings (includes merged) as the sensor's averaging rule."""
+    if not sensing:
+        return None
+    return LoadCellAveraging(max_noise_n=float(sensing["max_loadcell_noise_n"]),
+                             max_readings=int(sensing["max_loadcell_readings"]))
 
 
 def _convergence(raw: dict[str, Any]) -> ConvergenceSpec:
@@ -356,6 +367,8 @@ def _collect(task: LoadedTask) -> _Scope:
         own.mirror = model.mirror.model_dump(exclude_none=True)
         own.mirror_at = _At(src, ("mirror",))
     own.driver_options = {d: dict(o) for d, o in model.driver_options.items()}
+    if model.sensing is not None:
+        own.sensing = model.sensing.model_dump()
     scope.absorb(own)
     return scope
 
@@ -983,6 +996,7 @@ def _build_plan(
         planned_distance_m=float(sum(t.planned_advance_m for t in transitions)),
         description=task.model.description,
         driver_options={d: dict(o) for d, o in scope.driver_options.items()},
+        loadcell_averaging=_averaging(scope.sensing),
         measure_at=_deferred(scope),
     )
 

@@ -12,6 +12,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
+from sensing.noise import LoadCellAveraging
 from sensing.rig import Side
 
 __all__ = [
@@ -309,6 +310,8 @@ class Plan:
     description: str = ""
     #: driver name -> {KEY: VALUE} defaults; the CLI merges --driver-opt over them.
     driver_options: dict[str, dict[str, str]] = field(default_factory=dict)
+    #: the sensor's load-cell averaging (the task's ``sensing``); None: off.
+    loadcell_averaging: LoadCellAveraging | None = None
     #: transition name -> quantities measured when it starts (parameters with
     #: ``at:``); the tree measures them there and the runner resolves again.
     measure_at: dict[str, tuple[str, ...]] = field(default_factory=dict)

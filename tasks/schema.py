@@ -55,6 +55,7 @@ __all__ = [
     "NoiseSettings",
     "OptimizerSettings",
     "RepeatItem",
+    "SensingSettings",
     "SequenceItem",
     "Settings",
     "TaskFile",
@@ -767,6 +768,25 @@ RepeatItem.model_rebuild()
 # ------------------------------------------------------------------------- the file
 
 
+class SensingSettings(_Strict):
+    """How the sensor reads the robot (:mod:`sensing.noise`).
+
+    Left out: every measurement averages the sensor's 10 load-cell readings.
+    """
+
+    max_loadcell_noise_n: Positive = Field(
+        description="the load cells' per-reading noise (N, one cell's standard deviation) "
+        "this task was tuned at or below: while the readings spread more (the running "
+        "median of their spread), a measurement averages more of them, so that its mean "
+        "is as precise as 10 readings at this noise"
+    )
+    max_loadcell_readings: Annotated[int, Strict(), Field(ge=10, le=1000)] = Field(
+        default=90,
+        description="the most load-cell readings one measurement averages (the robot "
+        "stands still for them: 10 ms each on the simulator)",
+    )
+
+
 class TaskFile(_Strict):
     """A proprio task file: a motion as a sequence of posture transitions."""
 
@@ -790,6 +810,11 @@ class TaskFile(_Strict):
     driver_options: dict[str, dict[str, DriverOptionValue]] = Field(
         default_factory=dict,
         description="driver name -> {KEY: VALUE} defaults, merged under --driver-opt",
+    )
+    sensing: SensingSettings | None = Field(
+        default=None,
+        description="how the sensor reads the robot: more load-cell readings where they "
+        "are noisier than the task was tuned at (off when left out)",
     )
     sequence: list[SequenceItem] = Field(
         default_factory=list, description="the steps, in order"

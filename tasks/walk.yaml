@@ -146,6 +146,15 @@ defaults:
 
 driver_options: {}
 
+# The settings above were tuned at the simulator's default load-cell noise
+# (0.05 N per reading, 10 readings per measurement).  Where the cells read
+# noisier, each measurement averages more readings until its mean is as
+# precise as 10 at 0.075 N (1.5x the default, so that the default runs read
+# 10 as before: their running median spread is 0.045-0.052 N).  At 3x the
+# default noise the first unload crept its foot 27 mm sideways and seed 0
+# fell; averaging 32-42 readings it walks (fifteenth session in the notes).
+sensing: {max_loadcell_noise_n: 0.075, max_loadcell_readings: 90}
+
 sequence:
   # --- first half step: the left foot from beside the right one to s ahead
   #     (Table I, base on the right foot) -------------------------------------

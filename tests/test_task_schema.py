@@ -150,6 +150,7 @@ LOAD_ERRORS = [
      "got 4 values"),
     ("bad_perturbation.yaml", "defaults.perturbation_rad", "(value: 0)", "greater than 0"),
     ("bad_max_step.yaml", "sequence[0].transition.max_step_rad", "-0.05", "greater than 0"),
+    ("bad_sensing_noise.yaml", "sensing.max_loadcell_noise_n", "-0.05", "greater than 0"),
     ("bad_name.yaml", "sequence[0].transition.name", "'a_b@2'", "'@'"),
     ("bad_include_missing.yaml", "sequence[0].include.task", "'no_such_task.yaml'",
      "not found"),
