@@ -151,8 +151,9 @@ driver_options: {}
 # noisier, each measurement averages more readings until its mean is as
 # precise as 10 at 0.075 N (1.5x the default, so that the default runs read
 # 10 as before: their running median spread is 0.045-0.052 N).  At 3x the
-# default noise the first unload crept its foot 27 mm sideways and seed 0
-# fell; averaging 32-42 readings it walks (fifteenth session in the notes).
+# default noise it averages 32-42.  The walk converges on seeds 0-4 at 3x
+# noise with it and, on the fifteenth session's install, without it too;
+# five seeds do not tell the two apart (notes, fifteenth session).
 sensing: {max_loadcell_noise_n: 0.075, max_loadcell_readings: 90}
 
 sequence:
