@@ -79,6 +79,7 @@ class RigSensor:
 
     @property
     def averaging(self) -> LoadCellAveraging | None:
+        """The rule for reading more where the cells are noisy; None: always ``samples``."""
         return self._averaging
 
     @property
