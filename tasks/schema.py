@@ -33,6 +33,7 @@ from pydantic import (
     Strict,
     Tag,
     WithJsonSchema,
+    field_validator,
     model_validator,
 )
 
@@ -127,6 +128,24 @@ class _Strict(BaseModel):
     """Unknown keys are errors: a typo must never be silently ignored."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class _NoNull(_Strict):
+    """A nested setting: ``null`` is an error, not a silent "inherit".
+
+    A setting left out inherits its default (deep-merged), and one written
+    as ``null`` did the same without a word: ``cop_mm: null``, meant as "no
+    CoP tolerance", kept the inherited 3 mm.
+    """
+
+    @field_validator("*", mode="before")
+    @classmethod
+    def _no_null(cls, value: object) -> object:
+        if value is None:
+            raise ValueError(
+                "null is not a value here: leave the key out to inherit its default"
+            )
+        return value
 
 
 # --------------------------------------------------------------------------- values
@@ -279,7 +298,7 @@ class LoadTargets(_Strict):
     right: ExprValue | None = None
 
 
-class Weights(_Strict):
+class Weights(_NoNull):
     """Weights of Eq. 1 (the diagonal weighted norms)."""
 
     load: NonNegative | None = Field(
@@ -309,7 +328,7 @@ class Weights(_Strict):
     )
 
 
-class NoiseSettings(_Strict):
+class NoiseSettings(_NoNull):
     """Noise handling: repeated measurements and perturbation size from the measured noise.
 
     Left out (the default): no noise handling, one measurement per search and
@@ -341,7 +360,7 @@ class NoiseSettings(_Strict):
     )
 
 
-class OptimizerSettings(_Strict):
+class OptimizerSettings(_NoNull):
     """The update rule: how the searches of an update become a step."""
 
     kind: (
@@ -455,7 +474,7 @@ class OptimizerSettings(_Strict):
     )
 
 
-class ToleranceSettings(_Strict):
+class ToleranceSettings(_NoNull):
     """The goals in their own units (any subset); the search stops once all hold."""
 
     cop_mm: Positive | None = Field(
@@ -469,7 +488,7 @@ class ToleranceSettings(_Strict):
     )
 
 
-class ConvergenceSettings(_Strict):
+class ConvergenceSettings(_NoNull):
     """When a transition's search stops (whichever comes first)."""
 
     tolerance: ToleranceSettings | None = Field(
@@ -768,7 +787,7 @@ RepeatItem.model_rebuild()
 # ------------------------------------------------------------------------- the file
 
 
-class SensingSettings(_Strict):
+class SensingSettings(_NoNull):
     """How the sensor reads the robot (:mod:`sensing.noise`).
 
     Left out: every measurement averages the sensor's 10 load-cell readings.

@@ -151,6 +151,8 @@ LOAD_ERRORS = [
     ("bad_perturbation.yaml", "defaults.perturbation_rad", "(value: 0)", "greater than 0"),
     ("bad_max_step.yaml", "sequence[0].transition.max_step_rad", "-0.05", "greater than 0"),
     ("bad_sensing_noise.yaml", "sensing.max_loadcell_noise_n", "-0.05", "greater than 0"),
+    ("bad_null.yaml", "sequence[0].transition.warm_convergence.tolerance.cop_mm", "None",
+     "null is not a value here"),
     ("bad_name.yaml", "sequence[0].transition.name", "'a_b@2'", "'@'"),
     ("bad_include_missing.yaml", "sequence[0].include.task", "'no_such_task.yaml'",
      "not found"),
