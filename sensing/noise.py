@@ -4,11 +4,11 @@ A task's convergence settings (cost thresholds, improvement rules, the trust
 region's acceptance) are tuned at some load-cell noise.  Where the cells are
 noisier (another robot, worn cells, a noisier simulator setting), a search
 sees more noise in every finite difference and every trial than the task was
-made for: at 3x the simulator's default noise the walk's first unload crept
-its foot 27 mm sideways and the robot fell (issue 6).  Averaging more
-readings of the same settled posture brings the noise of the mean back down,
-and costs no move: load cells sample at 100 Hz while a move and its settle
-take seconds.
+made for (on one install, at 3x the simulator's default noise, the walk's
+first unload crept its foot 27 mm sideways and the robot fell; issue 6).
+Averaging more readings of the same settled posture brings the noise of the
+mean back down, and costs no move: a reading takes 10 ms on the simulator,
+while a move and its settle take seconds.
 
 The noise is estimated from the readings themselves, so no extra
 measurement is taken to find out (one would change every later reading):
@@ -18,7 +18,8 @@ measurement is taken to find out (one would change every later reading):
   voltage), the median over the eight cells;
 - :class:`NoiseTracker`: the running median of that over the last
   :data:`NOISE_WINDOW` measurements, so that one measurement taken while the
-  robot still trembled (its spread 7x the rest) does not count as noise;
+  robot still trembled (up to 0.86 N where the rest read 0.03-0.06 N)
+  does not count as noise;
 - :func:`readings_for`: readings per measurement so that the noise of their
   mean is at most what ``readings`` readings give at ``max_noise_n``
   (n = readings * (sigma / max_noise_n)^2, at most ``max_readings``).
