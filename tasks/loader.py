@@ -633,10 +633,15 @@ class _Resolver:
     def _repeat_source(self, motion: str) -> tuple[str, bool]:
         """(start_from, mirror) of a later iteration of ``motion`` (see ``warm_from``)."""
         if self.warm_from == "latest":
-            family = {motion} | self.partners.get(motion, set())
-            for earlier, name in reversed(self.instances):
-                if earlier in family:
-                    return name, earlier != motion
+            return self._latest(motion)
+        return motion, False
+
+    def _latest(self, motion: str) -> tuple[str, bool]:
+        """(name, mirrored) of the latest instance of ``motion`` or of its mirror so far."""
+        family = {motion} | self.partners.get(motion, set())
+        for earlier, name in reversed(self.instances):
+            if earlier in family:
+                return name, earlier != motion
         return motion, False
 
     # -- checks shared by transitions and mirrors
@@ -846,11 +851,18 @@ class _Resolver:
                                     self._min_gap(settings, at))
         self._check_objective(objective, at, at.child("cop"),
                               None if t.cop is None else list(t.cop))
+        start_from, mirror = t.start_from, False
         if t.start_from is not None:
             self._reference(t.start_from, at.child("start_from"), "start_from")
+            if t.warm_from == "latest":
+                start_from, mirror = self._latest(_motion_name(t.start_from))
+        elif t.warm_from != "named":
+            raise at.child("warm_from").error(
+                "warm_from says which solution start_from replays: give start_from too",
+                t.warm_from)
         spec = self._spec(
             name=name, joints=joints, objective=objective, settings=settings,
-            start_from=t.start_from, mirror=False,
+            start_from=start_from, mirror=mirror,
             advance=self._eval(t.advance_m, at.child("advance_m")),
             iterations=iterations, first_name=t.name,
             coupled=self._coupled(t.coupled, joints, at.child("coupled")),

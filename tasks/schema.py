@@ -650,6 +650,14 @@ class TransitionItem(Settings):
         description="name of an earlier transition whose final posture is replayed "
         "first (a warm start)",
     )
+    warm_from: Literal["named", "latest"] = Field(
+        default="named",
+        description="with start_from: named (default) replays exactly that transition; "
+        "latest replays the most recent solved instance of its motion or of its mirror "
+        "(mirrored when that is the other leg's), as a repeat's warm_from: latest does.  "
+        "A closing step after a repeat then replays the last cycle's solution, not the "
+        "first cycle's, which may have been solved from an unusual stance",
+    )
     coupled: dict[str, Coupling] | None = Field(
         default=None,
         description="joints that are not searched but follow a searched one, e.g. "

@@ -321,6 +321,13 @@ sequence:
       load: {right: 0.3}
       weights: *shift_weights
       start_from: onto_left      # same targets: replay that solution first
+      # ... the latest one of this motion or its mirror (onto_right@2, mirrored),
+      # not the first cycle's: a first cycle solved from a dragged stance
+      # stores that stance's corrections, and replaying them here began
+      # close_unload_right 11-44 mm off its foot goal (seeds 2, 3, 5, 7, 9).
+      # Seeds 0-9 (sixteenth session): the two closing warm steps took 5-53
+      # searches together, were 7-169 (372 in all, now 122).
+      warm_from: latest
   - transition:
       name: close_unload_right
       base: left
@@ -330,6 +337,7 @@ sequence:
       load: {right: 0.0}
       weights: {torso: [1.0e3, 100.0]}
       start_from: unload_right   # same targets: replay that solution first
+      warm_from: latest          # (unload_left@2, mirrored; see close_onto_left)
   - transition:
       name: close_right          # slide the right foot from -s to beside the left
       base: left

@@ -324,6 +324,47 @@ def test_repeat_warm_from_names_the_field_and_value_when_wrong(
     assert "bad_warm_from.yaml" in text and "warm_from" in text and "'last'" in text
 
 
+def test_transition_warm_from_latest_replays_the_last_cycle_of_its_motion(
+        tmp_path: Path, rig: RigLayout) -> None:
+    # a closing step after a repeat: "latest" replays the last solved instance of
+    # its motion or of its mirror (here the mirror's), "named" exactly start_from
+    path = write(tmp_path, "close.yaml", """\
+        name: close
+        sequence:
+          - repeat:
+              times: 2
+              warm_from: latest
+              sequence:
+                - transition: {name: go, base: left, joints: [LHipPitch], cop: [0, 0]}
+                - mirror: {of: go, name: og}
+          - transition: {name: close, base: left, joints: [LHipPitch], cop: [0, 0],
+                         start_from: go, warm_from: latest}
+          - transition: {name: close_named, base: left, joints: [LHipPitch], cop: [0, 0],
+                         start_from: go}
+        """)
+    t = {x.name: x for x in plan_of(path, rig).transitions}
+    assert (t["close"].start_from, t["close"].mirror) == ("og@2", True)
+    assert (t["close_named"].start_from, t["close_named"].mirror) == ("go", False)
+    text = ascii_tree(build_tree(plan_of(path, rig)))
+    block = text[text.index("SetObjective close\n"):text.index("StoreSolution close\n")]
+    assert "MirrorStoredTrajectory og@2\n" in block
+
+
+def test_transition_warm_from_without_start_from_is_an_error(
+        tmp_path: Path, rig: RigLayout) -> None:
+    path = write(tmp_path, "bad_transition_warm_from.yaml", """\
+        name: bad
+        sequence:
+          - transition: {name: go, base: left, joints: [LHipPitch], cop: [0, 0],
+                         warm_from: latest}
+        """)
+    with pytest.raises(TaskError) as err:
+        plan_of(path, rig)
+    text = str(err.value)
+    assert "bad_transition_warm_from.yaml" in text and "warm_from" in text
+    assert "'latest'" in text and "start_from" in text
+
+
 def test_nested_repeats_get_unique_names(tmp_path: Path, rig: RigLayout) -> None:
     path = write(tmp_path, "nested.yaml", """\
         name: nested
