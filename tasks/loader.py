@@ -25,7 +25,8 @@ Composition rules (documented in the schema too):
   transition is renamed ``NAME@k`` (``NAME@k.j`` for nested repeats) and
   warm-starts from its first occurrence (``start_from = NAME``, not mirrored),
   or with ``warm_from: latest`` from the most recent instance of NAME or of
-  its mirror partner (mirrored when it is the partner's).
+  its mirror partner (mirrored when it is the partner's).  A transition's
+  own ``start_from: NAME`` takes ``warm_from: latest`` the same way.
   Each iteration is one walking step (``TransitionSpec.step_index``).
 - ``mirror`` copies an earlier transition with left and right swapped (see
   :mod:`tasks.mirroring`) and warm-starts from its mirrored solution.
