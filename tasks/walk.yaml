@@ -325,8 +325,8 @@ sequence:
       # not the first cycle's: a first cycle solved from a dragged stance
       # stores that stance's corrections, and replaying them here began
       # close_unload_right 11-44 mm off its foot goal (seeds 2, 3, 5, 7, 9).
-      # Seeds 0-9 (sixteenth session): the two closing warm steps took 5-53
-      # searches together, were 7-169 (372 in all, now 122).
+      # Seeds 0-9 (sixteenth session): the two closing warm steps took 2-53
+      # searches together, were 2-169 (372 in all, now 122).
       warm_from: latest
   - transition:
       name: close_unload_right
