@@ -272,6 +272,11 @@ def test_repeat_unrolls_with_suffixes_warm_starts_and_steps(tmp_path: Path,
     assert kinds == ["T", "T", "T", "C"] * 1 + ["T", "T", "C"] * 2 + ["T"]
 
 
+def _subtree(text: str, name: str) -> str:
+    """The lines of transition ``name``'s subtree in an ``ascii_tree`` rendering."""
+    return text[text.index(f"SetObjective {name}\n"):text.index(f"StoreSolution {name}\n")]
+
+
 def test_repeat_warm_from_latest_starts_from_the_latest_of_a_motion_or_its_mirror(
         tmp_path: Path, rig: RigLayout) -> None:
     path = write(tmp_path, "latest.yaml", """\
@@ -298,13 +303,9 @@ def test_repeat_warm_from_latest_starts_from_the_latest_of_a_motion_or_its_mirro
     assert t[4].objective == t[1].objective and t[5].objective == t[2].objective
     # each repetition's subtree replays its source, mirrored
     text = ascii_tree(build_tree(plan))
-
-    def block(name: str) -> str:
-        return text[text.index(f"SetObjective {name}\n"):text.index(f"StoreSolution {name}\n")]
-
-    assert "MirrorStoredTrajectory og\n" in block("go@2")
-    assert "MirrorStoredTrajectory go@2\n" in block("og@2")
-    assert "MirrorStoredTrajectory" not in block("alone@2")
+    assert "MirrorStoredTrajectory og\n" in _subtree(text, "go@2")
+    assert "MirrorStoredTrajectory go@2\n" in _subtree(text, "og@2")
+    assert "MirrorStoredTrajectory" not in _subtree(text, "alone@2")
 
 
 def test_repeat_warm_from_names_the_field_and_value_when_wrong(
@@ -342,12 +343,11 @@ def test_transition_warm_from_latest_replays_the_last_cycle_of_its_motion(
           - transition: {name: close_named, base: left, joints: [LHipPitch], cop: [0, 0],
                          start_from: go}
         """)
-    t = {x.name: x for x in plan_of(path, rig).transitions}
+    plan = plan_of(path, rig)
+    t = {x.name: x for x in plan.transitions}
     assert (t["close"].start_from, t["close"].mirror) == ("og@2", True)
     assert (t["close_named"].start_from, t["close_named"].mirror) == ("go", False)
-    text = ascii_tree(build_tree(plan_of(path, rig)))
-    block = text[text.index("SetObjective close\n"):text.index("StoreSolution close\n")]
-    assert "MirrorStoredTrajectory og@2\n" in block
+    assert "MirrorStoredTrajectory og@2\n" in _subtree(ascii_tree(build_tree(plan)), "close")
 
 
 def test_transition_warm_from_without_start_from_is_an_error(
