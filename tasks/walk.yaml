@@ -48,8 +48,8 @@ parameters:
   # sits on the lift-off kink.  The paper's NAO run also chose a target
   # nearer the centre of the double-support polygon.
   d: 0.015
-  # The slides keep the shoe plates at least this far apart (m; 12 mm at
-  # the start).
+  # The unloads and the slides keep the shoe plates at least this far apart
+  # (m; 12 mm at the start).
   gap: 0.006
   # The torso's standing tilt, as the inertial unit reports it at start: the
   # searches keep the torso upright (see `torso` below).
@@ -105,21 +105,32 @@ defaults:
     # [roll, pitch], 1/rad^2: a 1 deg roll error costs 0.15.
     torso: [1.0e3, 0.0]
   # Model-based trust region on the measured residuals (issue 6): n probes
-  # build a linear model, then one search per trial step.  Fewer moves also
-  # mean less ratcheting of the feet than LM's 2n probes per update.
-  # A warm step (mirror or repetition) that starts within 10 mm of its CoP and
+  # build a linear model, then one search per trial step.
+  # The model is probed by central differences (tr_probes: central, 2n
+  # probes: + and - each joint).  Near a dragged or jammed shoe every forward
+  # probe, whichever joint it moves, shifted the shoe the same 1-2 mm (it
+  # slips into another contact state and stays there): the n forward
+  # differences then all measured that shift, not the joints, and the model's
+  # steps went nowhere (seed 2's first slide jammed 36 mm short).  A + and a
+  # - probe shift it alike, and their difference cancels it.  Seventeenth
+  # session, seeds 0-9: the first unload dragged its foot 10-13 mm on 6 of 10
+  # seeds with forward probes, on 1 of 10 with central ones (and on none with
+  # the unloads' clearance below).  The walk's table: README and notes.
+  # A warm step (mirror or repetition) that starts within 12 mm of its CoP and
   # foot goals only refines with the model it inherited: one trial search per
   # step, no fresh probes (tr_warm_refine_mm).  Farther off it is searched as
   # a cold step would be.  Twelfth session (6 mm): with warm_from below, the
   # largest warm step on seeds 0-2 fell from 13-36 searches to 6.  Thirteenth
   # (10 mm, AMD machine): seed 2's mirrored unload lands 9.3 mm off; searched
-  # as a cold step it took 75 searches, refined 8.
+  # as a cold step it took 75 searches, refined 8.  Seventeenth (12 mm, the
+  # replay correction's limit below): seed 3's mirrored unload is corrected
+  # to 10.3 mm off in one trial, and was then probed afresh.
   # A replay predicted to land more than 12 mm off its goals (from where the
   # robot stands and what the replay did to its source) is first corrected
   # with the inherited model (warm_replay_correct_mm): a mirror of a step
   # solved from a dragged stance replays that stance's corrections (seed 3's
   # mirrored unload, predicted 36.7 mm off: 80 searches, 14 corrected).
-  optimizer: {kind: trust_region, tr_norm: box, tr_warm_refine_mm: 10.0,
+  optimizer: {kind: trust_region, tr_norm: box, tr_warm_refine_mm: 12.0, tr_probes: central,
               warm_replay_correct_mm: 12.0}
   # cost 0.05 = a combined CoP + foot error of about 3 mm.  The improvement
   # rule also ends a search whose cost changes by less than 0.07 % of itself
@@ -142,7 +153,14 @@ defaults:
   # 15, 20 transitions of 24 met both 5 mm goals (were 23, 22, 16, 20).
   # (Seventh session: a warm step that needs no update now hands its
   # inherited model on; seed 4 became 680 searches, 18 of 24, max 12.)
-  warm_convergence: {tolerance: {cop_mm: 3.0, foot_mm: 3.0, load: 0.02}}
+  # A warm step also stops once an update gains less than 0.02 (cold steps:
+  # 0.005): a refinement that cannot reach its goals -- a centre step whose
+  # foot the slide before left 6 mm off -- gained 0.001-0.02 per update for
+  # its last 5-8 updates (seed 1's centre_after_left@2: 1.442 to 1.415 over
+  # five), within the cost's scatter between neighbouring trials (+-0.02).
+  # Seventeenth session, seeds 0-4: the largest warm step 4, 10, 4, 5, 7
+  # (were 4, 12, 6, 7, 7); notes.
+  warm_convergence: {tolerance: {cop_mm: 3.0, foot_mm: 3.0, load: 0.02}, min_improvement: 0.02}
 
 driver_options: {}
 
@@ -187,7 +205,14 @@ sequence:
       # that follows is then probed with the foot already free (its probes see
       # what moves it), not while friction holds it (they would see nothing).
       load: {left: 0.0}
-      weights: {torso: [1.0e3, 100.0]}   # pitch joints searched: keep the pitch too
+      # pitch joints searched: keep the pitch too.  And the plates apart, as
+      # in the slides: a foot that still carries 10-30 % slips a little with
+      # each probe, and on some seeds the unload dragged it 10-17 mm inwards
+      # against the other shoe, and every step after it began from that
+      # stance (its mirrors replay it).  The gap starts at 12 mm, so the term
+      # only acts once the foot has slipped 6 mm towards the other shoe.
+      weights: {torso: [1.0e3, 100.0], clearance: 1.0e6}
+      min_shoe_gap: gap
   - transition:               # b -> d: slide the left foot forward by s
       name: b_d
       base: right
@@ -281,7 +306,8 @@ sequence:
             cop: [0, -d]
             feet: {right: [-s, -W, 0], left: [0, 0, 0]}
             load: {right: 0.0}
-            weights: {torso: [1.0e3, 100.0]}
+            weights: {torso: [1.0e3, 100.0], clearance: 1.0e6}
+            min_shoe_gap: gap        # as in b_unload
         - transition:
             name: right_forward      # slide the right foot from -s to +s
             base: left
@@ -335,7 +361,8 @@ sequence:
       cop: [0, -d]
       feet: {right: [-s, -W, 0], left: [0, 0, 0]}
       load: {right: 0.0}
-      weights: {torso: [1.0e3, 100.0]}
+      weights: {torso: [1.0e3, 100.0], clearance: 1.0e6}
+      min_shoe_gap: gap
       start_from: unload_right   # same targets: replay that solution first
       warm_from: latest          # (unload_left@2, mirrored; see close_onto_left)
   - transition:
