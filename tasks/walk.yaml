@@ -114,8 +114,10 @@ defaults:
   # steps went nowhere (seed 2's first slide jammed 36 mm short).  A + and a
   # - probe shift it alike, and their difference cancels it.  Seventeenth
   # session, seeds 0-9: the first unload dragged its foot 10-13 mm on 6 of 10
-  # seeds with forward probes, on 1 of 10 with central ones (and on none with
-  # the unloads' clearance below).  The walk's table: README and notes.
+  # seeds with forward probes, on 1 of 10 with central ones (17 mm; that
+  # walk fell).  With the unloads' clearance below too, the foot slipped
+  # 8-10 mm on 3 of 10 and stopped there, the plates 3-4 mm apart, and those
+  # walks met 22-23 of their 24 goals.  The walk's table: README and notes.
   # A warm step (mirror or repetition) that starts within 12 mm of its CoP and
   # foot goals only refines with the model it inherited: one trial search per
   # step, no fresh probes (tr_warm_refine_mm).  Farther off it is searched as
@@ -210,7 +212,8 @@ sequence:
       # each probe, and on some seeds the unload dragged it 10-17 mm inwards
       # against the other shoe, and every step after it began from that
       # stance (its mirrors replay it).  The gap starts at 12 mm, so the term
-      # only acts once the foot has slipped 6 mm towards the other shoe.
+      # only acts once the foot has slipped 6 mm towards the other shoe; with
+      # it the foot stops 8-10 mm in where it slips (seeds 2, 3 and 8).
       weights: {torso: [1.0e3, 100.0], clearance: 1.0e6}
       min_shoe_gap: gap
   - transition:               # b -> d: slide the left foot forward by s
