@@ -30,8 +30,8 @@
 # `advance_m` is the planned forward advance of the midpoint between the
 # shoes: s/2 for a half step, s for a full step (planned distance 5 s).
 # STATUS (simulator, default world, seeds 0-9): the README's status and
-# docs/notes/walk-tuning.md (twelfth session; thirteenth for an AMD machine,
-# where seed 9 falls); `python benchmarks/walk.py
+# docs/notes/walk-tuning.md (seventeenth session, AMD machine: no fall, 212
+# of 240 transitions within both 5 mm goals); `python benchmarks/walk.py
 # --json --seeds 0 1 2 3 4 5 6 7 8 9` runs the same seeds.
 name: walk
 description: >-
@@ -160,8 +160,9 @@ defaults:
   # foot the slide before left 6 mm off -- gained 0.001-0.02 per update for
   # its last 5-8 updates (seed 1's centre_after_left@2: 1.442 to 1.415 over
   # five), within the cost's scatter between neighbouring trials (+-0.02).
-  # Seventeenth session, seeds 0-4: the largest warm step 4, 10, 4, 5, 7
-  # (were 4, 12, 6, 7, 7); notes.
+  # Seventeenth session, seeds 0-9: the largest warm step 4, 10, 4, 5, 7,
+  # 5, 3, 127, 3, 326 (without it: 4, 12, 6, 7, 7, 5, 3, 9, 5, and seed 9
+  # fell); notes.
   warm_convergence: {tolerance: {cop_mm: 3.0, foot_mm: 3.0, load: 0.02}, min_improvement: 0.02}
 
 driver_options: {}
