@@ -104,7 +104,7 @@ defaults:
     load: 300.0
     # [roll, pitch], 1/rad^2: a 1 deg roll error costs 0.15.
     torso: [1.0e3, 0.0]
-  # Model-based trust region on the measured residuals (issue 6): n probes
+  # Model-based trust region on the measured residuals (issue 6): probes
   # build a linear model, then one search per trial step.
   # The model is probed by central differences (tr_probes: central, 2n
   # probes: + and - each joint).  Near a dragged or jammed shoe every forward
@@ -126,7 +126,8 @@ defaults:
   # (10 mm, AMD machine): seed 2's mirrored unload lands 9.3 mm off; searched
   # as a cold step it took 75 searches, refined 8.  Seventeenth (12 mm, the
   # replay correction's limit below): seed 3's mirrored unload is corrected
-  # to 10.3 mm off in one trial, and was then probed afresh.
+  # to 10.3 mm off in one trial; at 10 mm it was then probed afresh (14
+  # searches).
   # A replay predicted to land more than 12 mm off its goals (from where the
   # robot stands and what the replay did to its source) is first corrected
   # with the inherited model (warm_replay_correct_mm): a mirror of a step
@@ -157,9 +158,9 @@ defaults:
   # inherited model on; seed 4 became 680 searches, 18 of 24, max 12.)
   # A warm step also stops once an update gains less than 0.02 (cold steps:
   # 0.005): a refinement that cannot reach its goals -- a centre step whose
-  # foot the slide before left 6 mm off -- gained 0.001-0.02 per update for
-  # its last 5-8 updates (seed 1's centre_after_left@2: 1.442 to 1.415 over
-  # five), within the cost's scatter between neighbouring trials (+-0.02).
+  # foot the slide before left 6 mm off -- gained 0.008-0.02 per update for
+  # its last five updates (seed 1's centre_after_left@2: 1.462 to 1.403),
+  # within the cost's scatter between neighbouring trials (+-0.02).
   # Seventeenth session, seeds 0-9: the largest warm step 4, 10, 4, 5, 7,
   # 5, 3, 127, 3, 326 (without it: 4, 12, 6, 7, 7, 5, 3, 9, 5, and seed 9
   # fell); notes.
