@@ -41,13 +41,6 @@ BEHAVIOURS_DIR = Path(__file__).resolve().parents[1] / "behaviours"
 N_ROLL = len(ROLL_JOINTS)
 
 
-@pytest.fixture(autouse=True)
-def _clean_blackboard():
-    reset_blackboard()
-    yield
-    reset_blackboard()
-
-
 def run(plan, *, driver=None, store=None, logger=None, **build_kw):
     d = driver or FakeDriver(polls_per_move=1)
     s = FakeSensor(d, roll_model())

@@ -3,20 +3,13 @@
 from __future__ import annotations
 
 import pytest
-from fakes import FakeDriver, bb, reset_blackboard, roll_spec, start_search
+from fakes import FakeDriver, bb, roll_spec, start_search
 from py_trees.common import Status
 
 from behaviours.convergence import CheckConvergence, convergence_reason
 from tasks.plan import ConvergenceSpec
 
 SPEC = ConvergenceSpec(cost_threshold=0.01, min_improvement=1e-3, max_updates=5)
-
-
-@pytest.fixture(autouse=True)
-def _clean_blackboard():
-    reset_blackboard()
-    yield
-    reset_blackboard()
 
 
 @pytest.mark.parametrize(

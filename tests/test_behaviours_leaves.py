@@ -12,7 +12,6 @@ from fakes import (
     FakeSensor,
     bb,
     make_measurement,
-    reset_blackboard,
     roll_model,
     roll_spec,
     start_search,
@@ -30,13 +29,6 @@ from behaviours.solution import StoreSolution
 from behaviours.store import TRAJECTORY_FILE, StoredSolution, TrajectoryStore
 
 R, F, S = Status.RUNNING, Status.FAILURE, Status.SUCCESS
-
-
-@pytest.fixture(autouse=True)
-def _clean_blackboard():
-    reset_blackboard()
-    yield
-    reset_blackboard()
 
 
 # --- SetObjective -----------------------------------------------------------

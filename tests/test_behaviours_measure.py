@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import pytest
-from fakes import FakeDriver, FakeSensor, bb, reset_blackboard, roll_model, roll_spec, start_search
+from fakes import FakeDriver, FakeSensor, bb, roll_model, roll_spec, start_search
 from py_trees.common import Status
 
 from behaviours.cost import cost
@@ -11,13 +11,6 @@ from behaviours.measure import Measure
 from behaviours.perturb import Perturb
 from behaviours.store import SearchLog
 from sensing.measurement import TagNotSeenError, UndefinedCopError
-
-
-@pytest.fixture(autouse=True)
-def _clean_blackboard():
-    reset_blackboard()
-    yield
-    reset_blackboard()
 
 
 class ListLog:

@@ -7,7 +7,6 @@ from fakes import (
     NAO_LEG_LIMITS,
     FakeDriver,
     bb,
-    reset_blackboard,
     roll_spec,
     start_search,
     tick_statuses,
@@ -18,13 +17,6 @@ from behaviours.perturb import Perturb
 from drivers.base import Driver, JointLimitError
 
 R, F, S = Status.RUNNING, Status.FAILURE, Status.SUCCESS
-
-
-@pytest.fixture(autouse=True)
-def _clean_blackboard():
-    reset_blackboard()
-    yield
-    reset_blackboard()
 
 
 def perturb(driver: FakeDriver, joint: str, sign: int) -> Perturb:

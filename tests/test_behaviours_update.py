@@ -46,13 +46,6 @@ def quad_grad(q: np.ndarray) -> np.ndarray:
     return A @ (q - Q_STAR)
 
 
-@pytest.fixture(autouse=True)
-def _clean_blackboard():
-    reset_blackboard()
-    yield
-    reset_blackboard()
-
-
 def probes_for(f, base: np.ndarray, h_plus: list[float], h_minus: list[float]) -> list[Probe]:
     out = []
     for i, j in enumerate(ROLL_JOINTS):

@@ -48,13 +48,6 @@ LAT, SAG = "LHipRoll", "LAnklePitch"
 WEIGHT_N = 54.0
 
 
-@pytest.fixture(autouse=True)
-def _clean_blackboard():
-    reset_blackboard()
-    yield
-    reset_blackboard()
-
-
 # --------------------------------------------------------------------------- fakes
 
 

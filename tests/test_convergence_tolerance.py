@@ -30,13 +30,6 @@ from tasks.plan import ConvergenceSpec, Objective, ToleranceSpec
 TOL = ToleranceSpec(cop_mm=3.0, foot_mm=3.0, load=0.01)
 
 
-@pytest.fixture(autouse=True)
-def _clean_blackboard():
-    reset_blackboard()
-    yield
-    reset_blackboard()
-
-
 def _objective(**kw: object) -> Objective:
     args: dict = dict(
         base_side="right", cop_target_m=(0.0, 0.0),

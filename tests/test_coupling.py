@@ -8,7 +8,7 @@ from pathlib import Path
 
 import py_trees
 import pytest
-from fakes import FakeDriver, bb, reset_blackboard, roll_spec, start_search, tick_statuses
+from fakes import FakeDriver, bb, roll_spec, start_search, tick_statuses
 from py_trees.common import Status
 
 from behaviours.blackboard import KEY_COMMANDED, absolute_key
@@ -23,13 +23,6 @@ from tasks import TaskError, load_task, resolve
 #: The NAO's lateral sway, searched with LHipRoll alone.
 SWAY = (("LAnkleRoll", "LHipRoll", -1.0), ("RHipRoll", "LHipRoll", 1.0),
         ("RAnkleRoll", "LHipRoll", -1.0))
-
-
-@pytest.fixture(autouse=True)
-def _clean_blackboard():
-    reset_blackboard()
-    yield
-    reset_blackboard()
 
 
 def limits(**ranges: tuple[float, float]) -> dict[str, JointLimit]:

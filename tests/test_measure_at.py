@@ -15,7 +15,6 @@ from fakes import (
     FakeDriver,
     FakeSensor,
     bb,
-    reset_blackboard,
     resolve_text,
     roll_model,
     roll_plan,
@@ -69,13 +68,6 @@ sequence:
       cop: [0.005, cw]
       feet: {left: [0, CW, 0], right: [0, 0, 0]}
 """
-
-
-@pytest.fixture(autouse=True)
-def _clean_blackboard():
-    reset_blackboard()
-    yield
-    reset_blackboard()
 
 
 def _resolve(path: Path, measured: dict[str, float] | None = None) -> Plan:

@@ -16,13 +16,6 @@ from behaviours.optimizers.leaves import NeedJacobian
 from tasks.plan import OptimizerSpec
 
 
-@pytest.fixture(autouse=True)
-def _clean_blackboard():
-    reset_blackboard()
-    yield
-    reset_blackboard()
-
-
 class RowLog:
     def __init__(self):
         self.rows = []

@@ -11,7 +11,6 @@ from fakes import (
     FakeDriver,
     FakeSensor,
     make_measurement,
-    reset_blackboard,
     roll_model,
     roll_plan,
     roll_spec,
@@ -29,14 +28,6 @@ from behaviours.optimizers.noise import (
 )
 from tasks.plan import NoiseSpec, OptimizerSpec
 from tasks.schema import BUILTIN_SETTINGS, OptimizerSettings
-
-
-@pytest.fixture(autouse=True)
-def _clean_blackboard():
-    reset_blackboard()
-    yield
-    reset_blackboard()
-
 
 # --- pure functions -----------------------------------------------------------
 

@@ -5,21 +5,13 @@ from __future__ import annotations
 from dataclasses import replace
 
 import pytest
-from fakes import reset_blackboard, roll_plan, roll_spec
+from fakes import roll_plan, roll_spec
 
 from behaviours import PlanBuildError, build_tree
 from drivers.nao_joints import NAO_JOINT_LIMITS
 from sensing.rig import default_rig
 from tasks import load_task, resolve
 from tasks.plan import NoiseSpec, OptimizerSpec
-
-
-@pytest.fixture(autouse=True)
-def _clean_blackboard():
-    reset_blackboard()
-    yield
-    reset_blackboard()
-
 
 TASK = """\
 name: t

@@ -12,7 +12,6 @@ from fakes import (
     FakeDriver,
     FakeSensor,
     bb,
-    reset_blackboard,
     roll_model,
     roll_plan,
     roll_spec,
@@ -25,13 +24,6 @@ from behaviours import TrajectoryStore, ascii_tree, build_tree, run_until_done
 from behaviours.optimizers.spsa import spsa_directions, spsa_gains, spsa_gradient
 from behaviours.perturb import PerturbAll
 from tasks.plan import OptimizerSpec
-
-
-@pytest.fixture(autouse=True)
-def _clean_blackboard():
-    reset_blackboard()
-    yield
-    reset_blackboard()
 
 
 def spsa_spec(step=0.01, **kw):

@@ -15,7 +15,6 @@ from fakes import (
     FakeDriver,
     FakeSensor,
     bb,
-    reset_blackboard,
     roll_model,
     roll_plan,
     roll_spec,
@@ -41,13 +40,6 @@ from behaviours.optimizers.trust_region import (
 )
 from behaviours.update import Update
 from tasks.plan import OptimizerSpec
-
-
-@pytest.fixture(autouse=True)
-def _clean_blackboard():
-    reset_blackboard()
-    yield
-    reset_blackboard()
 
 
 class RowLog:

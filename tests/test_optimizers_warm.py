@@ -10,7 +10,6 @@ from fakes import (
     ROLL_JOINTS,
     FakeDriver,
     FakeSensor,
-    reset_blackboard,
     roll_model,
     roll_plan,
     roll_spec,
@@ -26,13 +25,6 @@ from tasks.mirroring import mirror_objective
 from tasks.plan import MirrorRule, OptimizerSpec
 
 RULE = MirrorRule()
-
-
-@pytest.fixture(autouse=True)
-def _clean_blackboard():
-    reset_blackboard()
-    yield
-    reset_blackboard()
 
 
 def test_layout_follows_the_cost_order():

@@ -33,13 +33,6 @@ from tasks.loader import load_task, resolve
 from tasks.plan import MirrorRule, Objective
 
 
-@pytest.fixture(autouse=True)
-def _clean_blackboard():
-    reset_blackboard()
-    yield
-    reset_blackboard()
-
-
 def _objective(**kw: object) -> Objective:
     args: dict = dict(
         base_side="right", cop_target_m=None, feet_targets={}, w_c=(1e4, 1e4),

@@ -11,7 +11,6 @@ from fakes import (
     FakeDriver,
     FakeSensor,
     make_measurement,
-    reset_blackboard,
     roll_model,
     roll_plan,
     roll_spec,
@@ -33,13 +32,6 @@ from tasks.mirroring import mirror_objective
 from tasks.plan import MirrorRule, OptimizerSpec
 
 RULE = MirrorRule()
-
-
-@pytest.fixture(autouse=True)
-def _clean_blackboard():
-    reset_blackboard()
-    yield
-    reset_blackboard()
 
 
 def test_a_motion_transfers_as_the_jacobian_does():
