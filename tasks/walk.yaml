@@ -216,7 +216,7 @@ sequence:
       # stance (its mirrors replay it).  The gap starts at 12 mm, so the term
       # only acts once the foot has slipped 6 mm towards the other shoe; with
       # it the foot stops 8-10 mm in where it slips (seeds 2, 3 and 8).
-      weights: {torso: [1.0e3, 100.0], clearance: 1.0e6}
+      weights: &unload_weights {torso: [1.0e3, 100.0], clearance: 1.0e6}
       min_shoe_gap: gap
   - transition:               # b -> d: slide the left foot forward by s
       name: b_d
@@ -311,8 +311,8 @@ sequence:
             cop: [0, -d]
             feet: {right: [-s, -W, 0], left: [0, 0, 0]}
             load: {right: 0.0}
-            weights: {torso: [1.0e3, 100.0], clearance: 1.0e6}
-            min_shoe_gap: gap        # as in b_unload
+            weights: *unload_weights   # as in b_unload
+            min_shoe_gap: gap
         - transition:
             name: right_forward      # slide the right foot from -s to +s
             base: left
@@ -366,7 +366,7 @@ sequence:
       cop: [0, -d]
       feet: {right: [-s, -W, 0], left: [0, 0, 0]}
       load: {right: 0.0}
-      weights: {torso: [1.0e3, 100.0], clearance: 1.0e6}
+      weights: *unload_weights
       min_shoe_gap: gap
       start_from: unload_right   # same targets: replay that solution first
       warm_from: latest          # (unload_left@2, mirrored; see close_onto_left)

@@ -560,16 +560,14 @@ def test_walk_makes_at_least_four_steps_and_ends_with_feet_together(rig: RigLayo
     # the plates apart
     for slide in footsteps:
         assert slide.objective.w_p[3:5] == slide.objective.w_p[:2], slide.name
-        assert slide.objective.min_shoe_gap_m == pytest.approx(plan.parameters["gap"])
-        assert slide.objective.w_clearance > 0.0
     # every unload (a shoe's share to 0 where it stands) keeps the plates
     # apart too: a shoe that still carries some weight slips with the probes
     unloads = [x for x in t if x.planned_advance_m == 0.0
                and set(x.objective.load_targets.values()) == {0.0}]
     assert len(unloads) >= 6
-    for unload in unloads:
-        assert unload.objective.min_shoe_gap_m == pytest.approx(plan.parameters["gap"])
-        assert unload.objective.w_clearance > 0.0, unload.name
+    for x in footsteps + unloads:
+        assert x.objective.min_shoe_gap_m == pytest.approx(plan.parameters["gap"]), x.name
+        assert x.objective.w_clearance > 0.0, x.name
     assert plan.planned_distance_m == pytest.approx(sum(x.planned_advance_m for x in t))
     assert any(x.mirror for x in t)
     last = t[-1].objective
