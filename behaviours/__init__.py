@@ -5,10 +5,10 @@ model, never MuJoCo.  Build it from a plan with :func:`build_tree`, hand it
 its collaborators with ``tree.setup(driver=..., sensor=..., store=...,
 logger=...)`` and tick it (:func:`run_until_done`).  Shared state lives on
 the blackboard under ``/proprio`` (keys documented in
-:mod:`behaviours.blackboard`).
+:mod:`proprio.behaviours.blackboard`).
 """
 
-from behaviours.blackboard import (
+from proprio.behaviours.blackboard import (
     KEY_ABORT,
     KEY_COMMANDED,
     KEY_RESULTS,
@@ -21,7 +21,7 @@ from behaviours.blackboard import (
     TransitionResult,
     snapshot,
 )
-from behaviours.builder import (
+from proprio.behaviours.builder import (
     MotionOptions,
     PlanBuildError,
     UnsupportedStepError,
@@ -30,10 +30,10 @@ from behaviours.builder import (
     build_tree,
     resume_skip,
 )
-from behaviours.collaborators import MissingCollaboratorError, SearchLogger, Sensor
-from behaviours.convergence import CheckConvergence, convergence_reason
-from behaviours.cost import CostBreakdown, CostUndefinedError, cost, evaluate, residual
-from behaviours.display import (
+from proprio.behaviours.collaborators import MissingCollaboratorError, SearchLogger, Sensor
+from proprio.behaviours.convergence import CheckConvergence, convergence_reason
+from proprio.behaviours.cost import CostBreakdown, CostUndefinedError, cost, evaluate, residual
+from proprio.behaviours.display import (
     ascii_tree,
     dot_source,
     dot_tree,
@@ -41,16 +41,16 @@ from behaviours.display import (
     unicode_tree,
     write_dot,
 )
-from behaviours.hardware import HardwareChange
-from behaviours.measure import Measure, take_measurement
-from behaviours.mirror import mirror_joint_name, mirror_posture, mirror_side
-from behaviours.motion import MoveToPosture, MoveWatchdogError, PostureCommand, WaypointMove
-from behaviours.objective import SetObjective
-from behaviours.parameters import MeasureParameters, Replanner, measure_quantities
-from behaviours.perturb import Perturb
-from behaviours.replay import MirrorStoredTrajectory, ReplayStored
-from behaviours.run import InitRun, TickBudgetExceededError, run_until_done
-from behaviours.safety import (
+from proprio.behaviours.hardware import HardwareChange
+from proprio.behaviours.measure import Measure, take_measurement
+from proprio.behaviours.mirror import mirror_joint_name, mirror_posture, mirror_side
+from proprio.behaviours.motion import MoveToPosture, MoveWatchdogError, PostureCommand, WaypointMove
+from proprio.behaviours.objective import SetObjective
+from proprio.behaviours.parameters import MeasureParameters, Replanner, measure_quantities
+from proprio.behaviours.perturb import Perturb
+from proprio.behaviours.replay import MirrorStoredTrajectory, ReplayStored
+from proprio.behaviours.run import InitRun, TickBudgetExceededError, run_until_done
+from proprio.behaviours.safety import (
     FALL_TILT_RAD,
     MIN_SUPPORT_LOAD_N,
     SafetyAbort,
@@ -58,15 +58,15 @@ from behaviours.safety import (
     clamp_to_limits,
     safe_targets,
 )
-from behaviours.solution import StoreSolution, summarise
-from behaviours.store import (
+from proprio.behaviours.solution import StoreSolution, summarise
+from proprio.behaviours.store import (
     SearchLog,
     StoredSolution,
     StoreFormatError,
     TrajectoryStore,
     measurement_to_dict,
 )
-from behaviours.update import (
+from proprio.behaviours.update import (
     GradientError,
     Update,
     armijo_sufficient_decrease,

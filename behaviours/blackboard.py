@@ -38,7 +38,7 @@ shows who changed it.  ``/proprio/commanded`` is the last target sent to each
 joint during this run; a joint absent from it was never commanded by the tree.
 
 ``/proprio/results`` holds the transitions solved *in this run*;
-:meth:`behaviours.store.TrajectoryStore.results` also holds those loaded for
+:meth:`proprio.behaviours.store.TrajectoryStore.results` also holds those loaded for
 ``--resume``.
 """
 
@@ -51,9 +51,8 @@ from typing import Any, Literal
 
 import numpy as np
 import py_trees
-
-from sensing.measurement import Measurement
-from tasks.plan import TransitionSpec
+from proprio.sensing.measurement import Measurement
+from proprio.tasks.plan import TransitionSpec
 
 __all__ = [
     "KEY_ABORT",
@@ -312,9 +311,9 @@ class TransitionResult:
     ``reached_threshold`` when the cost went below the threshold.
     ``searches`` counts every measurement (probes, trials, base points).
     ``shoe_gap_mm`` is the gap between the two shoe plates at the last base
-    point (:mod:`sensing.clearance`; 0 when they touch), None when the
+    point (:mod:`proprio.sensing.clearance`; 0 when they touch), None when the
     measurement did not report it.  ``replay_predicted_mm``: for a warm start
-    whose replay was corrected (:mod:`behaviours.replay`), the goal error the
+    whose replay was corrected (:mod:`proprio.behaviours.replay`), the goal error the
     plain replay was predicted to land at; None when it was not corrected.
     """
 

@@ -53,7 +53,7 @@ The update sequence depends on the optimizer kind:
 
 In a warm-started transition (``start_from``) NeedJacobian first inherits
 the source's measured Jacobian (mirrored for a mirror step,
-:mod:`behaviours.optimizers.warm`), so a warm step that only refines never
+:mod:`proprio.behaviours.optimizers.warm`), so a warm step that only refines never
 probes.
 
 With ``optimizer.noise`` every Measure is an AveragingMeasure (the mean of
@@ -80,7 +80,7 @@ re-resolved transitions to the SetObjective leaves that follow.
 
 Collaborators are handed over with
 ``tree.setup(driver=..., sensor=..., store=..., logger=...)``, plus ``replan=``
-(:data:`behaviours.parameters.Replanner`) when the plan measures parameters
+(:data:`proprio.behaviours.parameters.Replanner`) when the plan measures parameters
 during the run.
 """
 
@@ -91,23 +91,22 @@ from dataclasses import dataclass
 from typing import get_args
 
 import py_trees
-
-from behaviours.convergence import CheckConvergence
-from behaviours.hardware import HardwareChange
-from behaviours.measure import Measure
-from behaviours.motion import MoveToPosture
-from behaviours.objective import SetObjective
-from behaviours.optimizers.leaves import AveragingMeasure, EstimateNoise, NeedJacobian
-from behaviours.parameters import MeasureParameters
-from behaviours.perturb import Perturb, PerturbAll
-from behaviours.replay import ReplayPath, ReplayStored
-from behaviours.run import InitRun
-from behaviours.safety import FALL_TILT_RAD, MIN_SUPPORT_LOAD_N
-from behaviours.solution import StoreSolution, TransitionCallback
-from behaviours.store import TrajectoryStore
-from behaviours.update import Update
-from drivers.base import DEFAULT_MAX_SPEED_RAD_S, DEFAULT_SETTLE_TIMEOUT_S
-from tasks.plan import (
+from proprio.behaviours.convergence import CheckConvergence
+from proprio.behaviours.hardware import HardwareChange
+from proprio.behaviours.measure import Measure
+from proprio.behaviours.motion import MoveToPosture
+from proprio.behaviours.objective import SetObjective
+from proprio.behaviours.optimizers.leaves import AveragingMeasure, EstimateNoise, NeedJacobian
+from proprio.behaviours.parameters import MeasureParameters
+from proprio.behaviours.perturb import Perturb, PerturbAll
+from proprio.behaviours.replay import ReplayPath, ReplayStored
+from proprio.behaviours.run import InitRun
+from proprio.behaviours.safety import FALL_TILT_RAD, MIN_SUPPORT_LOAD_N
+from proprio.behaviours.solution import StoreSolution, TransitionCallback
+from proprio.behaviours.store import TrajectoryStore
+from proprio.behaviours.update import Update
+from proprio.drivers.base import DEFAULT_MAX_SPEED_RAD_S, DEFAULT_SETTLE_TIMEOUT_S
+from proprio.tasks.plan import (
     CalibrationSpec,
     MirrorRule,
     OptimizerKind,
@@ -149,7 +148,7 @@ class MotionOptions:
     max_tilt_rad: float = FALL_TILT_RAD
     min_support_load_n: float = MIN_SUPPORT_LOAD_N
     #: Warm starts replay the stored change from where the robot is (True) or
-    #: the stored absolute angles (False); see :mod:`behaviours.replay`.
+    #: the stored absolute angles (False); see :mod:`proprio.behaviours.replay`.
     replay_relative: bool = True
 
     def moves(self) -> dict[str, float]:
@@ -192,7 +191,7 @@ def _validate(spec: TransitionSpec) -> None:
 
 
 def _optimizer_problems(spec: TransitionSpec) -> list[str]:
-    """Settings of the optimizers in :mod:`behaviours.optimizers` that cannot work."""
+    """Settings of the optimizers in :mod:`proprio.behaviours.optimizers` that cannot work."""
     opt, problems = spec.optimizer, []
     if opt.jacobian_refresh < 1:
         problems.append(f"jacobian_refresh must be >= 1, got {opt.jacobian_refresh}")
@@ -208,7 +207,8 @@ def _optimizer_problems(spec: TransitionSpec) -> list[str]:
             "tr_min_radius > 0 and tr_forced_steps >= 0"
         )
     if opt.warm_replay_correct_mm is not None and opt.kind not in (
-        "trust_region", "levenberg_marquardt"
+        "trust_region",
+        "levenberg_marquardt",
     ):
         problems.append(
             f"warm_replay_correct_mm needs a measured model to correct with (kind "
@@ -218,7 +218,9 @@ def _optimizer_problems(spec: TransitionSpec) -> list[str]:
         problems.append("spsa needs spsa_alpha > 0 and spsa_stability >= 0")
     noise = opt.noise_handling
     if noise is not None and not (
-        noise.samples >= 2 and noise.max_repeats >= 1 and noise.k > 0.0
+        noise.samples >= 2
+        and noise.max_repeats >= 1
+        and noise.k > 0.0
         and 0.0 < noise.cost_fraction < 1.0
     ):
         problems.append(
@@ -278,8 +280,11 @@ def _update_sequence(
                         measure("probe", name=f"Measure {j} {mark}", **opts.checks())
                     )
             else:
-                model_probes.append(Perturb(j, 1, flip_at_limit=True,
-                                            name=_perturb_name(spec, j, "+"), **opts.moves()))
+                model_probes.append(
+                    Perturb(
+                        j, 1, flip_at_limit=True, name=_perturb_name(spec, j, "+"), **opts.moves()
+                    )
+                )
                 model_probes.append(measure("probe", name=f"Measure {j}", **opts.checks()))
         update_seq.add_child(
             _guarded_probes(
@@ -404,7 +409,7 @@ def build_root(
 
     Transitions become :func:`build_transition` subtrees (after a
     MeasureParameters leaf where ``plan.measure_at`` says so), hardware-change
-    steps :class:`~behaviours.hardware.HardwareChange` leaves, calibration
+    steps :class:`~proprio.behaviours.hardware.HardwareChange` leaves, calibration
     steps whatever ``calibration_factory(spec)`` returns (UnsupportedStepError
     without one).
     """
@@ -431,8 +436,7 @@ def build_root(
         root.add_child(MoveToPosture("Start posture", plan.start_posture, **opts.moves()))
     for step in plan.steps[skip:]:
         if step.transition is not None and step.transition.name in plan.measure_at:
-            measure = MeasureParameters(step.transition.name,
-                                        plan.measure_at[step.transition.name])
+            measure = MeasureParameters(step.transition.name, plan.measure_at[step.transition.name])
             measure.expect(plan.transitions)
             root.add_child(measure)
         root.add_child(
@@ -466,7 +470,7 @@ def build_tree(
 
     Then ``tree.setup(driver=..., sensor=..., store=..., logger=None)`` (and
     ``replan=`` when ``plan.measure_at`` is not empty) and
-    tick (:func:`behaviours.run.run_until_done`).
+    tick (:func:`proprio.behaviours.run.run_until_done`).
     """
     root = build_root(
         plan,

@@ -27,7 +27,7 @@ ended, so both walks follow the same path and meet the same (possibly
 slipping) contacts.
 
 Samples.  At each settled posture the leaf averages ``samples_per_posture``
-load-cell readings (a :class:`sensing.sensor.RigSensor` is asked for exactly
+load-cell readings (a :class:`proprio.sensing.sensor.RigSensor` is asked for exactly
 that many; another sensor gives what its ``measure`` gives) and takes one
 camera frame.  The cells are placed by the measured shoe poses in the
 floating base of the right shoe (:data:`FIT_FRAME_SIDE`: its frame with roll
@@ -45,12 +45,12 @@ Shared state.  ``/proprio/calibration`` holds a :class:`CalibrationRecord`
 fit leaves its data behind for diagnosis and ``proprio plot`` can draw it.
 
 Files.  ``Fit`` writes ``DIR/calibration.json`` (:data:`CALIBRATION_FILE`)
-through :func:`sensing.calibration.commit_calibration` -- atomic, and refused
+through :func:`proprio.sensing.calibration.commit_calibration` -- atomic, and refused
 (the file left untouched) when the optimiser failed or the fit does worse
 than the shared initial guess on the held-out samples -- and then adds the
 report (``train``/``test`` with ``initial``/``calibrated`` MAEs, ``n_train``,
 ``n_test``, ``initial_guess``, ``weights``, ``fit``) at the top level of the
-same file, again atomically.  :func:`sensing.calibration.load_calibration`
+same file, again atomically.  :func:`proprio.sensing.calibration.load_calibration`
 (``proprio probe --calibration``, ``proprio run --calibration``) reads it.
 A rejected report goes to ``DIR/calibration_rejected.json`` instead.
 
@@ -76,39 +76,37 @@ from typing import Any
 
 import numpy as np
 import py_trees
-from py_trees.common import Status
-
-from behaviours.blackboard import (
+from proprio.behaviours.blackboard import (
     KEY_ABORT,
     KEY_COMMANDED,
     attach_client,
     read_optional,
     write_abort,
 )
-from behaviours.builder import PlanBuildError
-from behaviours.collaborators import Sensor, require
-from behaviours.coupling import follower_path
-from behaviours.motion import (
+from proprio.behaviours.builder import PlanBuildError
+from proprio.behaviours.collaborators import Sensor, require
+from proprio.behaviours.coupling import follower_path
+from proprio.behaviours.motion import (
     FALLEN_REASON,
     MoveWatchdogError,
     PostureCommand,
     start_posture_command,
 )
-from behaviours.safety import FALL_TILT_RAD, SafetyAbort, UnknownJointError, check_tilt
-from behaviours.safety import clamp_to_limits as _clamp
-from behaviours.store import (
+from proprio.behaviours.safety import FALL_TILT_RAD, SafetyAbort, UnknownJointError, check_tilt
+from proprio.behaviours.safety import clamp_to_limits as _clamp
+from proprio.behaviours.store import (
     StoredSolutionMissingError,
     TrajectoryStore,
     to_jsonable,
     write_json_atomic,
 )
-from drivers.base import (
+from proprio.drivers.base import (
     DEFAULT_MAX_SPEED_RAD_S,
     DEFAULT_SETTLE_TIMEOUT_S,
     Driver,
     JointLimitError,
 )
-from sensing.calibration import (
+from proprio.sensing.calibration import (
     MIN_REFERENCE_GRF_N,
     CalibrationDataError,
     CalibrationDataset,
@@ -120,12 +118,13 @@ from sensing.calibration import (
     commit_calibration,
     split_indices,
 )
-from sensing.measurement import SensingError
-from sensing.pipeline import cells_in_frame
-from sensing.rig import N_CELLS, RigLayout, Side
-from sensing.sensor import RigSensor
-from sensing.vision import floating_base
-from tasks.plan import CalibrationSpec, Plan
+from proprio.sensing.measurement import SensingError
+from proprio.sensing.pipeline import cells_in_frame
+from proprio.sensing.rig import N_CELLS, RigLayout, Side
+from proprio.sensing.sensor import RigSensor
+from proprio.sensing.vision import floating_base
+from proprio.tasks.plan import CalibrationSpec, Plan
+from py_trees.common import Status
 
 __all__ = [
     "CALIBRATION_FILE",
@@ -165,7 +164,7 @@ REJECTED_FILE = "calibration_rejected.json"
 #: ``format`` tag of :data:`DATA_FILE`.
 DATA_FORMAT = "proprio-calibration-data/1"
 #: Held-out test samples: one contiguous block of the trajectory (see
-#: :func:`sensing.calibration.split_indices`), its start drawn from this seed.
+#: :func:`proprio.sensing.calibration.split_indices`), its start drawn from this seed.
 SPLIT_MODE = "block"
 SPLIT_SEED = 0
 #: The fit's frame: the floating base of this shoe (its frame with roll and
@@ -310,10 +309,12 @@ def load_data_file(path: str | Path) -> CalibrationRecord:
 def replay_shifts_m(record: CalibrationRecord) -> np.ndarray:
     """Per sample, how far (m) the camera saw any load cell move between the
     reference and the replay (the largest coordinate difference in the fit's frame)."""
-    return np.array([
-        float(np.max(np.abs(np.asarray(a.positions_m) - np.asarray(b.positions_m))))
-        for a, b in zip(record.reference, record.replay, strict=True)
-    ])
+    return np.array(
+        [
+            float(np.max(np.abs(np.asarray(a.positions_m) - np.asarray(b.positions_m))))
+            for a, b in zip(record.reference, record.replay, strict=True)
+        ]
+    )
 
 
 def usable_samples(
@@ -465,7 +466,7 @@ class _PostureWalk(py_trees.behaviour.Behaviour):
 
     Subclasses give the postures (:meth:`postures`), take each sample
     (:meth:`take`) and finish (:meth:`finish`).  Moves use
-    :class:`~behaviours.motion.PostureCommand` (non-blocking, driver-time
+    :class:`~proprio.behaviours.motion.PostureCommand` (non-blocking, driver-time
     watchdog), each posture clipped to the joint limits; a settle timeout is
     tolerated and recorded in the sample (``settled=False``).
 
@@ -775,13 +776,13 @@ def write_report_file(
 ) -> Path:
     """``commit_calibration`` then the report at the top level of the same file.
 
-    The first write is :func:`sensing.calibration.commit_calibration` (the
+    The first write is :func:`proprio.sensing.calibration.commit_calibration` (the
     gate: a failed or worse-than-initial fit raises CalibrationRejectedError
     and nothing is written; atomic replace otherwise), which nests the report
     under ``meta``.  The second atomic replace lifts it to the top level
     (``train``, ``test``, ``n_train``, ``n_test``, ...), the layout of
     ``calibration.json``; a crash between the two leaves a valid calibration
-    file.  :func:`sensing.calibration.load_calibration` reads either.
+    file.  :func:`proprio.sensing.calibration.load_calibration` reads either.
     """
     path = Path(path)
     commit_calibration(path, report, meta=meta)
@@ -818,12 +819,12 @@ class Fit(py_trees.behaviour.Behaviour):
       calibration is replaced on success).
     - ``initialise()``: nothing.
     - ``update()``: one tick.  Builds the
-      :class:`~sensing.calibration.CalibrationDataset` from
+      :class:`~proprio.sensing.calibration.CalibrationDataset` from
       ``/proprio/calibration`` (phase-2 raw voltages and cell positions,
       phase-1 GRF, CoP and cell forces), leaves out the replayed postures
       whose shoes stood elsewhere (:data:`MAX_REPLAY_SHIFT_M`, listed under
       ``meta.excluded``), holds out ``test_fraction`` of the rest as one
-      block, fits (:func:`sensing.calibration.calibrate`),
+      block, fits (:func:`proprio.sensing.calibration.calibrate`),
       writes ``DIR/calibration.json`` (:func:`write_report_file`) and sets
       the sensor's calibration to the result: SUCCESS.  FAILURE with
       ``/proprio/abort``, leaving any existing calibration.json and the
@@ -875,8 +876,11 @@ class Fit(py_trees.behaviour.Behaviour):
             n = dataset.n_samples
             train, test = split_indices(n, self.test_fraction, SPLIT_SEED, SPLIT_MODE)
             # indices into the recorded samples (the plots draw them all)
-            record.split = {"train": kept[train].tolist(), "test": kept[test].tolist(),
-                            "excluded": excluded.tolist()}
+            record.split = {
+                "train": kept[train].tolist(),
+                "test": kept[test].tolist(),
+                "excluded": excluded.tolist(),
+            }
             _save_data(self.out_dir, record)
             report = calibrate(
                 dataset, self.weights, self.test_fraction, SPLIT_SEED, mode=SPLIT_MODE
@@ -1044,7 +1048,7 @@ def calibration_factory(
 
 
 def _check_fit_weights(weights: tuple[float, ...]) -> None:
-    """The weight checks of :func:`sensing.calibration.fit`, before anything moves."""
+    """The weight checks of :func:`proprio.sensing.calibration.fit`, before anything moves."""
     if any(w < 0.0 for w in weights):
         raise ValueError(f"weights must be >= 0, got {list(weights)}")
     if weights[0] == 0.0 and weights[2] == 0.0:

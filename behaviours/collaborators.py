@@ -5,13 +5,13 @@ keyword arguments to every behaviour's ``setup(**kwargs)`` (the py_trees
 idiom); each leaf takes what it needs with :func:`require` (or
 ``kwargs.get`` for optional ones) and ignores the rest.
 
-- ``driver``: a :class:`drivers.base.Driver` (joint names, limits, moves, IMU,
+- ``driver``: a :class:`proprio.drivers.base.Driver` (joint names, limits, moves, IMU,
   driver time).
 - ``sensor``: a :class:`Sensor`, anything with ``measure(base_side)``
-  (``sensing.sensor.RigSensor`` on a rig, a fake in tests).
-- ``store``: a :class:`behaviours.store.TrajectoryStore`.
-- ``logger``: a :class:`SearchLogger` (``behaviours.store.SearchLog``) or None.
-- ``replan``: a :data:`behaviours.parameters.Replanner` (resolves the task
+  (``proprio.sensing.sensor.RigSensor`` on a rig, a fake in tests).
+- ``store``: a :class:`proprio.behaviours.store.TrajectoryStore`.
+- ``logger``: a :class:`SearchLogger` (``proprio.behaviours.store.SearchLog``) or None.
+- ``replan``: a :data:`proprio.behaviours.parameters.Replanner` (resolves the task
   again with values measured during the run); only plans that measure
   parameters at a transition need it.
 """
@@ -21,8 +21,8 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any, Protocol, runtime_checkable
 
-from sensing.measurement import Measurement
-from sensing.rig import Side
+from proprio.sensing.measurement import Measurement
+from proprio.sensing.rig import Side
 
 __all__ = ["MissingCollaboratorError", "SearchLogger", "Sensor", "require"]
 

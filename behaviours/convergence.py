@@ -27,11 +27,10 @@ from collections.abc import Sequence
 from typing import Literal
 
 import py_trees
+from proprio.behaviours.blackboard import KEY_SEARCH, SearchState, attach_client
+from proprio.behaviours.cost import CostBreakdown, CostUndefinedError, evaluate
+from proprio.tasks.plan import ConvergenceSpec, ToleranceSpec
 from py_trees.common import Status
-
-from behaviours.blackboard import KEY_SEARCH, SearchState, attach_client
-from behaviours.cost import CostBreakdown, CostUndefinedError, evaluate
-from tasks.plan import ConvergenceSpec, ToleranceSpec
 
 __all__ = [
     "CONVERGED_REASONS",
@@ -46,9 +45,7 @@ __all__ = [
     "within_tolerance",
 ]
 
-ConvergenceReason = Literal[
-    "cost_threshold", "within_tolerance", "min_improvement", "max_updates"
-]
+ConvergenceReason = Literal["cost_threshold", "within_tolerance", "min_improvement", "max_updates"]
 REASON_COST_THRESHOLD: ConvergenceReason = "cost_threshold"
 REASON_WITHIN_TOLERANCE: ConvergenceReason = "within_tolerance"
 REASON_MIN_IMPROVEMENT: ConvergenceReason = "min_improvement"
@@ -106,8 +103,11 @@ def convergence_reason(
         return REASON_COST_THRESHOLD
     if goals_met:
         return REASON_WITHIN_TOLERANCE
-    if (not recheck and len(history) >= 2
-            and abs(history[-1] - history[-2]) < improvement_threshold(history[-1], spec)):
+    if (
+        not recheck
+        and len(history) >= 2
+        and abs(history[-1] - history[-2]) < improvement_threshold(history[-1], spec)
+    ):
         return REASON_MIN_IMPROVEMENT
     if updates >= spec.max_updates:
         return REASON_MAX_UPDATES
@@ -140,8 +140,13 @@ class CheckConvergence(py_trees.behaviour.Behaviour):
 
     def update(self) -> Status:
         state: SearchState = self.blackboard.get(KEY_SEARCH)
-        reason = convergence_reason(state.history, state.updates, state.spec.convergence,
-                                    recheck=state.recheck, goals_met=self._goals_met(state))
+        reason = convergence_reason(
+            state.history,
+            state.updates,
+            state.spec.convergence,
+            recheck=state.recheck,
+            goals_met=self._goals_met(state),
+        )
         if reason is None:
             f = state.history[-1] if state.history else float("nan")
             self.feedback_message = f"not yet: f = {f:.6g} after {state.updates} update(s)"

@@ -23,10 +23,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-
-from sensing.measurement import Measurement
-from sensing.rig import SIDES, Side
-from tasks.plan import Objective
+from proprio.sensing.measurement import Measurement
+from proprio.sensing.rig import SIDES, Side
+from proprio.tasks.plan import Objective
 
 __all__ = [
     "M_TO_MM",
@@ -165,8 +164,11 @@ def evaluate(measurement: Measurement, objective: Objective) -> CostBreakdown:
             )
         assert joints is not None
         sqrt_wq = float(np.sqrt(max(objective.w_posture, 0.0)))
-        parts.append(np.array([sqrt_wq * (float(joints[j]) - q)
-                               for j, q in objective.posture_targets.items()]))
+        parts.append(
+            np.array(
+                [sqrt_wq * (float(joints[j]) - q) for j, q in objective.posture_targets.items()]
+            )
+        )
     if objective.min_shoe_gap_m is not None:
         gap = measurement.extra.get("shoe_gap_m")
         if gap is None:
@@ -177,8 +179,12 @@ def evaluate(measurement: Measurement, objective: Objective) -> CostBreakdown:
         parts.append(np.array([sqrt_wg * max(0.0, objective.min_shoe_gap_m - float(gap))]))
     r = np.concatenate(parts) if parts else np.zeros(0)
     return CostBreakdown(
-        cost=float(0.5 * r @ r), residual=r, cop_error_m=cop_error, foot_errors=foot_errors,
-        torso_error_rad=torso_error, load_errors=load_errors,
+        cost=float(0.5 * r @ r),
+        residual=r,
+        cop_error_m=cop_error,
+        foot_errors=foot_errors,
+        torso_error_rad=torso_error,
+        load_errors=load_errors,
     )
 
 

@@ -1,7 +1,7 @@
 """Render a tree: ASCII for terminals and logs, DOT for graphviz.
 
 Every function takes a :class:`py_trees.trees.BehaviourTree`, a root
-behaviour, or a :class:`tasks.plan.Plan` (built with :func:`tree_for_display`,
+behaviour, or a :class:`proprio.tasks.plan.Plan` (built with :func:`tree_for_display`,
 calibration steps shown as a placeholder leaf).
 """
 
@@ -10,9 +10,8 @@ from __future__ import annotations
 from pathlib import Path
 
 import py_trees
-
-from behaviours.builder import build_root
-from tasks.plan import CalibrationSpec, Plan
+from proprio.behaviours.builder import build_root
+from proprio.tasks.plan import CalibrationSpec, Plan
 
 __all__ = ["ascii_tree", "dot_source", "dot_tree", "tree_for_display", "unicode_tree", "write_dot"]
 

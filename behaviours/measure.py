@@ -1,8 +1,8 @@
 """Measure: one search's measurement, its cost and the safety checks.
 
 A measurement is taken with ``sensor.measure(objective.base_side)`` and the
-IMU; it is checked (:func:`behaviours.safety.check_measurement`), costed
-(Eq. 1, :mod:`behaviours.cost`), counted as a search and logged (one row per
+IMU; it is checked (:func:`proprio.behaviours.safety.check_measurement`), costed
+(Eq. 1, :mod:`proprio.behaviours.cost`), counted as a search and logged (one row per
 search through the ``logger`` given at setup).  A *base* measurement appends
 f(q_k) to the history; a *probe* measurement is stored with the label of the
 probe the preceding Perturb commanded.
@@ -15,9 +15,7 @@ from typing import Any, Literal
 
 import numpy as np
 import py_trees
-from py_trees.common import Status
-
-from behaviours.blackboard import (
+from proprio.behaviours.blackboard import (
     KEY_ABORT,
     KEY_SEARCH,
     PendingCommand,
@@ -27,18 +25,19 @@ from behaviours.blackboard import (
     attach_client,
     write_abort,
 )
-from behaviours.collaborators import SearchLogger, Sensor, require
-from behaviours.cost import CostBreakdown, CostUndefinedError, evaluate
-from behaviours.safety import (
+from proprio.behaviours.collaborators import SearchLogger, Sensor, require
+from proprio.behaviours.cost import CostBreakdown, CostUndefinedError, evaluate
+from proprio.behaviours.safety import (
     FALL_TILT_RAD,
     MIN_SUPPORT_LOAD_N,
     SafetyAbort,
     check_measurement,
 )
-from behaviours.store import measurement_to_dict
-from drivers.base import Driver, ImuSample
-from sensing.measurement import Measurement, SensingError, UndefinedCopError
-from tasks.plan import Objective
+from proprio.behaviours.store import measurement_to_dict
+from proprio.drivers.base import Driver, ImuSample
+from proprio.sensing.measurement import Measurement, SensingError, UndefinedCopError
+from proprio.tasks.plan import Objective
+from py_trees.common import Status
 
 __all__ = [
     "Measure",
@@ -120,7 +119,7 @@ def take_measurement(
     (probes); ``t`` (driver time, s); ``q_commanded`` (searched joints) and
     ``q_measured`` (all joints), rad; ``imu`` (roll/pitch, rad); ``cost``,
     ``residual`` (Eq. 1), ``cop_error_mm``, ``foot_error_mm``; and
-    ``measurement`` (:func:`behaviours.store.measurement_to_dict`).
+    ``measurement`` (:func:`proprio.behaviours.store.measurement_to_dict`).
 
     Raises :class:`MeasureError` (kind "fallen", "cop_undefined",
     "support_unloaded", "sensing" or "cost") when the search must stop.

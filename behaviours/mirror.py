@@ -1,6 +1,6 @@
 """Left/right mirroring of postures ("the other leg mirrors the stored trajectory").
 
-With a :class:`tasks.plan.MirrorRule`, a joint ``left_prefix + X`` becomes
+With a :class:`proprio.tasks.plan.MirrorRule`, a joint ``left_prefix + X`` becomes
 ``right_prefix + X`` and back; a joint without a side prefix (``HeadYaw``)
 keeps its name.  Values change sign when the suffix X (the whole name for an
 unprefixed joint) is in ``rule.negate``: roll and yaw joints turn the other
@@ -11,8 +11,8 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 
-from sensing.rig import Side
-from tasks.plan import MirrorRule
+from proprio.sensing.rig import Side
+from proprio.tasks.plan import MirrorRule
 
 __all__ = ["mirror_joint_name", "mirror_joints", "mirror_posture", "mirror_side", "mirror_sign"]
 

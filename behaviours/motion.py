@@ -8,7 +8,7 @@ wall-clock and must not be used for this.
 
 :class:`WaypointMove` is the base of leaves that move through a list of
 postures (:class:`MoveToPosture` here, ``ReplayStored`` in
-:mod:`behaviours.replay`).
+:mod:`proprio.behaviours.replay`).
 """
 
 from __future__ import annotations
@@ -17,9 +17,7 @@ from collections.abc import Mapping
 from typing import Any
 
 import py_trees
-from py_trees.common import Status
-
-from behaviours.blackboard import (
+from proprio.behaviours.blackboard import (
     KEY_ABORT,
     KEY_COMMANDED,
     KEY_SEARCH,
@@ -27,10 +25,10 @@ from behaviours.blackboard import (
     fail_leaf,
     read_optional,
 )
-from behaviours.collaborators import require
-from behaviours.coupling import Coupling, expand_coupled
-from behaviours.safety import clamp_to_limits
-from drivers.base import (
+from proprio.behaviours.collaborators import require
+from proprio.behaviours.coupling import Coupling, expand_coupled
+from proprio.behaviours.safety import clamp_to_limits
+from proprio.drivers.base import (
     DEFAULT_MAX_SPEED_RAD_S,
     DEFAULT_SETTLE_TIMEOUT_S,
     Driver,
@@ -38,6 +36,7 @@ from drivers.base import (
     Move,
     SettleReport,
 )
+from py_trees.common import Status
 
 __all__ = [
     "FALLEN_REASON",
@@ -129,10 +128,10 @@ def start_posture_command(
     Every leaf that moves the robot goes through here, so the commanded
     posture on the blackboard (what a safe stop holds, what the next probe
     starts from) is always the last one sent.  Raises
-    :class:`~drivers.base.JointLimitError` before anything moves, as
+    :class:`~proprio.drivers.base.JointLimitError` before anything moves, as
     PostureCommand does; ``blackboard`` is the leaf's client, which must have
     write access to ``/proprio/commanded``.  ``coupled`` (the transition's
-    coupled joints, :mod:`behaviours.coupling`) adds a target for each
+    coupled joints, :mod:`proprio.behaviours.coupling`) adds a target for each
     follower of a joint in ``targets``, from where it was last commanded.
     """
     commanded = dict(read_optional(blackboard, KEY_COMMANDED, {}))
@@ -141,8 +140,7 @@ def start_posture_command(
         # commanded posture (normally the whole legs, from the start posture)
         # lacks a joint the coupling needs
         needed = {j for f, leader, _ in coupled if leader in targets for j in (f, leader)}
-        current = (commanded if needed.issubset(commanded)
-                   else {**driver.read_joints(), **commanded})
+        current = commanded if needed.issubset(commanded) else {**driver.read_joints(), **commanded}
         targets = expand_coupled(targets, coupled, current, driver.joint_limits())
     command = PostureCommand(driver, targets, max_speed_rad_s=max_speed_rad_s, timeout_s=timeout_s)
     commanded.update(targets)
@@ -198,7 +196,10 @@ class WaypointMove(py_trees.behaviour.Behaviour):
         """Called after the last waypoint settled."""
 
     def coupled(self) -> tuple[Coupling, ...]:
-        """Joints that follow the waypoints' joints (:mod:`behaviours.coupling`); none here."""
+        """Joints that follow the waypoints' joints (:mod:`proprio.behaviours.coupling`).
+
+        None here.
+        """
         return ()
 
     # --- lifecycle -------------------------------------------------------

@@ -1,6 +1,6 @@
 """SetObjective: start a transition.
 
-Writes a fresh :class:`~behaviours.blackboard.SearchState` for the
+Writes a fresh :class:`~proprio.behaviours.blackboard.SearchState` for the
 transition: its spec (objective, joints, perturbation, optimizer, stopping
 rules), the base point q_0 and empty history/probes/counters.
 """
@@ -8,9 +8,7 @@ rules), the base point q_0 and empty history/probes/counters.
 from __future__ import annotations
 
 import py_trees
-from py_trees.common import Status
-
-from behaviours.blackboard import (
+from proprio.behaviours.blackboard import (
     KEY_ABORT,
     KEY_COMMANDED,
     KEY_REPLANNED,
@@ -20,11 +18,12 @@ from behaviours.blackboard import (
     read_optional,
     write_abort,
 )
-from behaviours.collaborators import require
-from behaviours.safety import clamp_to_limits
-from drivers.base import Driver
-from sensing.measurement import Measurement
-from tasks.plan import TransitionSpec
+from proprio.behaviours.collaborators import require
+from proprio.behaviours.safety import clamp_to_limits
+from proprio.drivers.base import Driver
+from proprio.sensing.measurement import Measurement
+from proprio.tasks.plan import TransitionSpec
+from py_trees.common import Status
 
 __all__ = ["SetObjective"]
 
@@ -94,8 +93,7 @@ class SetObjective(py_trees.behaviour.Behaviour):
         entry = self._entry_measurement(spec, commanded)
         self.blackboard.set(
             KEY_SEARCH,
-            SearchState(spec=spec, base_q=base, t_start=self.driver.now(),
-                        entry_measurement=entry),
+            SearchState(spec=spec, base_q=base, t_start=self.driver.now(), entry_measurement=entry),
             overwrite=True,
         )
         self.feedback_message = f"q0 = {base}"
@@ -113,6 +111,8 @@ class SetObjective(py_trees.behaviour.Behaviour):
         previous: SearchState | None = read_optional(self.blackboard, KEY_SEARCH, None)
         if previous is None or previous.name == spec.name or previous.base_measurement is None:
             return None
-        still = all(j in commanded and abs(commanded[j] - q) <= _SAME_POSTURE_RAD
-                    for j, q in previous.base_q.items())
+        still = all(
+            j in commanded and abs(commanded[j] - q) <= _SAME_POSTURE_RAD
+            for j, q in previous.base_q.items()
+        )
         return previous.base_measurement if still else None

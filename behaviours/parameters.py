@@ -11,9 +11,9 @@ spacing, left one load cell almost unloaded and the fit refused the data.
 The data flow stays one-way: the sensor and the driver's inertial unit give
 the quantities (:func:`measure_quantities`, also what the runner measures
 at start), the ``replan`` collaborator resolves the task again with them
-(the runner's: :func:`tasks.loader.resolve`, every value check included),
+(the runner's: :func:`proprio.tasks.loader.resolve`, every value check included),
 and the re-resolved transitions go to ``/proprio/replanned``, where
-:class:`~behaviours.objective.SetObjective` takes its spec from.
+:class:`~proprio.behaviours.objective.SetObjective` takes its spec from.
 """
 
 from __future__ import annotations
@@ -22,14 +22,13 @@ from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import py_trees
+from proprio.behaviours.blackboard import KEY_ABORT, KEY_REPLANNED, attach_client, write_abort
+from proprio.behaviours.collaborators import require
+from proprio.sensing.measurement import SensingError
+from proprio.tasks.errors import TaskError
+from proprio.tasks.loader import measured_key
+from proprio.tasks.plan import Plan, TransitionSpec
 from py_trees.common import Status
-
-from behaviours.blackboard import KEY_ABORT, KEY_REPLANNED, attach_client, write_abort
-from behaviours.collaborators import require
-from sensing.measurement import SensingError
-from tasks.errors import TaskError
-from tasks.loader import measured_key
-from tasks.plan import Plan, TransitionSpec
 
 __all__ = [
     "MeasureParameters",
@@ -78,9 +77,18 @@ def measure_quantities(
 def structure_of(spec: TransitionSpec) -> tuple[object, ...]:
     """What the subtree of ``spec`` was built from: it may not change on replanning."""
     opt = spec.optimizer
-    return (spec.name, spec.joints, spec.coupled, spec.start_from, spec.mirror,
-            spec.warm_start, opt.kind, opt.tr_probes, opt.jacobian_refresh > 1,
-            opt.noise_handling is not None)
+    return (
+        spec.name,
+        spec.joints,
+        spec.coupled,
+        spec.start_from,
+        spec.mirror,
+        spec.warm_start,
+        opt.kind,
+        opt.tr_probes,
+        opt.jacobian_refresh > 1,
+        opt.noise_handling is not None,
+    )
 
 
 class MeasureParameters(py_trees.behaviour.Behaviour):
@@ -128,8 +136,11 @@ class MeasureParameters(py_trees.behaviour.Behaviour):
             measured = {measured_key(q, self.at): v for q, v in values.items()}
             plan = self.replan(measured)
             specs = {t.name: t for t in plan.transitions}
-            changed = [n for n, shape in self._built.items()
-                       if n in specs and structure_of(specs[n]) != shape]
+            changed = [
+                n
+                for n, shape in self._built.items()
+                if n in specs and structure_of(specs[n]) != shape
+            ]
             if changed:
                 raise ReplanError(
                     f"with the values measured at {self.at!r} the transitions {changed} "
@@ -137,8 +148,14 @@ class MeasureParameters(py_trees.behaviour.Behaviour):
                     "depend on a parameter measured during the run"
                 )
         except (SensingError, TaskError, ReplanError) as e:
-            write_abort(self.blackboard, kind="parameters", reason=str(e), leaf=self.name,
-                        transition=self.at, t=self.driver.now())
+            write_abort(
+                self.blackboard,
+                kind="parameters",
+                reason=str(e),
+                leaf=self.name,
+                transition=self.at,
+                t=self.driver.now(),
+            )
             self.feedback_message = str(e)
             return Status.FAILURE
         self.blackboard.set(KEY_REPLANNED, specs, overwrite=True)

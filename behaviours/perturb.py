@@ -13,15 +13,13 @@ have been raised above ``perturbation_rad`` against the measured noise
 
 :class:`PerturbAll` is SPSA's probe: every searched joint at once, offset by
 ``sign * c_k * Delta_j`` with Delta random signs drawn once per update
-(:mod:`behaviours.optimizers.spsa`).
+(:mod:`proprio.behaviours.optimizers.spsa`).
 """
 
 from __future__ import annotations
 
 import py_trees
-from py_trees.common import Status
-
-from behaviours.blackboard import (
+from proprio.behaviours.blackboard import (
     KEY_ABORT,
     KEY_COMMANDED,
     KEY_SEARCH,
@@ -31,22 +29,23 @@ from behaviours.blackboard import (
     fail_leaf,
     record_timeout,
 )
-from behaviours.collaborators import require
-from behaviours.motion import (
+from proprio.behaviours.collaborators import require
+from proprio.behaviours.motion import (
     FALLEN_REASON,
     MoveWatchdogError,
     PostureCommand,
     start_posture_command,
 )
-from behaviours.optimizers import state as memory_of
-from behaviours.optimizers.spsa import spsa_directions, spsa_gains
-from behaviours.safety import safe_targets
-from drivers.base import (
+from proprio.behaviours.optimizers import state as memory_of
+from proprio.behaviours.optimizers.spsa import spsa_directions, spsa_gains
+from proprio.behaviours.safety import safe_targets
+from proprio.drivers.base import (
     DEFAULT_MAX_SPEED_RAD_S,
     DEFAULT_SETTLE_TIMEOUT_S,
     Driver,
     JointLimitError,
 )
+from py_trees.common import Status
 
 __all__ = ["MIN_PROBE_RAD", "Perturb", "PerturbAll", "perturbation_of"]
 

@@ -2,7 +2,7 @@
 
 "The other leg mirrors the stored configuration trajectories": the base
 points of a solved transition (its searched joints) are replayed one after
-another -- mirrored left/right with :mod:`behaviours.mirror` when asked --
+another -- mirrored left/right with :mod:`proprio.behaviours.mirror` when asked --
 and the transition being started then refines from where the replay ended.
 ``path="final"`` moves straight to the solved posture instead.
 
@@ -23,7 +23,7 @@ the replay predicts where it will land -- the residual where the robot
 stands (the previous step's last measurement, ``entry_measurement``) plus
 what the replay changed for its source (``StoredModel.moved``, mirrored) --
 and when that is farther from the CoP or foot goals than the limit, adds the
-correction of :func:`~behaviours.optimizers.warm.replay_correction` (from the
+correction of :func:`~proprio.behaviours.optimizers.warm.replay_correction` (from the
 inherited model) to the path, growing along it to all of it at the end.  No
 search is spent on it: every number comes from measurements already taken.
 """
@@ -34,22 +34,21 @@ from typing import Any, Literal
 
 import numpy as np
 import py_trees
-
-from behaviours.blackboard import KEY_COMMANDED, KEY_SEARCH, SearchState, read_optional
-from behaviours.collaborators import require
-from behaviours.cost import CostUndefinedError, evaluate
-from behaviours.coupling import Coupling
-from behaviours.mirror import mirror_posture
-from behaviours.motion import WaypointMove
-from behaviours.optimizers.state import KEY_MODELS
-from behaviours.optimizers.warm import (
+from proprio.behaviours.blackboard import KEY_COMMANDED, KEY_SEARCH, SearchState, read_optional
+from proprio.behaviours.collaborators import require
+from proprio.behaviours.cost import CostUndefinedError, evaluate
+from proprio.behaviours.coupling import Coupling
+from proprio.behaviours.mirror import mirror_posture
+from proprio.behaviours.motion import WaypointMove
+from proprio.behaviours.optimizers.state import KEY_MODELS
+from proprio.behaviours.optimizers.warm import (
     inherited_motion,
     predicted_goal_errors_mm,
     replay_correction,
 )
-from behaviours.store import StoredSolutionMissingError, TrajectoryStore
-from drivers.base import DEFAULT_MAX_SPEED_RAD_S, DEFAULT_SETTLE_TIMEOUT_S
-from tasks.plan import MirrorRule
+from proprio.behaviours.store import StoredSolutionMissingError, TrajectoryStore
+from proprio.drivers.base import DEFAULT_MAX_SPEED_RAD_S, DEFAULT_SETTLE_TIMEOUT_S
+from proprio.tasks.plan import MirrorRule
 
 __all__ = ["MirrorStoredTrajectory", "ReplayPath", "ReplayStored"]
 
@@ -59,7 +58,7 @@ ReplayPath = Literal["trajectory", "final"]
 class ReplayStored(WaypointMove):
     """Move through the stored solution of transition ``source``.
 
-    Lifecycle (moves as :class:`~behaviours.motion.WaypointMove`):
+    Lifecycle (moves as :class:`~proprio.behaviours.motion.WaypointMove`):
 
     - ``setup(driver=..., store=...)``: keeps the driver and the store.
     - ``initialise()``: looks ``source`` up in the store (FAILURE, abort kind
@@ -125,8 +124,9 @@ class ReplayStored(WaypointMove):
             start = mirror_posture(start, self.rule)
         now = self._current(start)
         self._path_start = now
-        relative = [{j: now[j] + q - start[j] if j in start else q for j, q in p.items()}
-                    for p in points]
+        relative = [
+            {j: now[j] + q - start[j] if j in start else q for j, q in p.items()} for p in points
+        ]
         return self._corrected(relative, now)
 
     def _corrected(
@@ -152,11 +152,18 @@ class ReplayStored(WaypointMove):
         except CostUndefinedError:
             return points
         end = points[-1]
-        displacement = np.array([end[j] - start[j] if j in end and j in start else 0.0
-                                 for j in spec.joints])
+        displacement = np.array(
+            [end[j] - start[j] if j in end and j in start else 0.0 for j in spec.joints]
+        )
         r_predicted = np.asarray(r_entry) + moved
-        c = replay_correction(J, r_predicted, spec.objective, displacement,
-                              limit_mm=limit_mm, slack_rad=spec.max_step_rad)
+        c = replay_correction(
+            J,
+            r_predicted,
+            spec.objective,
+            displacement,
+            limit_mm=limit_mm,
+            slack_rad=spec.max_step_rad,
+        )
         if c is None:
             return points
         self.correction = {j: float(x) for j, x in zip(spec.joints, c, strict=True)}
@@ -164,8 +171,10 @@ class ReplayStored(WaypointMove):
         self.blackboard.set(KEY_SEARCH, state, overwrite=True)
         # none of it at the path's start, all of it at its end
         last = len(points) - 1
-        return [{j: q + (k / last if last else 1.0) * self.correction.get(j, 0.0)
-                 for j, q in p.items()} for k, p in enumerate(points)]
+        return [
+            {j: q + (k / last if last else 1.0) * self.correction.get(j, 0.0) for j, q in p.items()}
+            for k, p in enumerate(points)
+        ]
 
     def _current(self, joints: dict[str, float]) -> dict[str, float]:
         """Where each joint is now: last commanded by this run, else measured."""
@@ -196,8 +205,10 @@ class ReplayStored(WaypointMove):
             if j in commanded:
                 state.base_q[j] = float(commanded[j])
         joints = set(state.spec.joints)
-        state.replayed = [{j: float(q) for j, q in p.items() if j in joints}
-                          for p in [self._path_start, *self.planned]]
+        state.replayed = [
+            {j: float(q) for j, q in p.items() if j in joints}
+            for p in [self._path_start, *self.planned]
+        ]
         self.blackboard.set(KEY_SEARCH, state, overwrite=True)
 
 

@@ -5,15 +5,14 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import py_trees
-from py_trees.common import Status
-
-from behaviours.blackboard import (
+from proprio.behaviours.blackboard import (
     KEY_ABORT,
     KEY_COMMANDED,
     KEY_REPLANNED,
     KEY_RESULTS,
     attach_client,
 )
+from py_trees.common import Status
 
 __all__ = ["DEFAULT_MAX_TICKS", "InitRun", "TickBudgetExceededError", "run_until_done"]
 

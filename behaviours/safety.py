@@ -17,9 +17,9 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 
-from drivers.base import ImuSample, JointLimit
-from sensing.measurement import Measurement
-from sensing.rig import Side
+from proprio.drivers.base import ImuSample, JointLimit
+from proprio.sensing.measurement import Measurement
+from proprio.sensing.rig import Side
 
 __all__ = [
     "FALL_TILT_RAD",

@@ -7,9 +7,7 @@ from dataclasses import replace
 from typing import Any
 
 import py_trees
-from py_trees.common import Status
-
-from behaviours.blackboard import (
+from proprio.behaviours.blackboard import (
     KEY_ABORT,
     KEY_COMMANDED,
     KEY_RESULTS,
@@ -20,15 +18,16 @@ from behaviours.blackboard import (
     read_optional,
     write_abort,
 )
-from behaviours.collaborators import require
-from behaviours.convergence import REASON_COST_THRESHOLD
-from behaviours.cost import evaluate
-from behaviours.coupling import follower_path
-from behaviours.optimizers import state as memory_of
-from behaviours.optimizers.warm import StoredModel, inherited_jacobian, measured_motion
-from behaviours.store import StoredSolution, TrajectoryStore
-from drivers.base import Driver
-from tasks.plan import MirrorRule
+from proprio.behaviours.collaborators import require
+from proprio.behaviours.convergence import REASON_COST_THRESHOLD
+from proprio.behaviours.cost import evaluate
+from proprio.behaviours.coupling import follower_path
+from proprio.behaviours.optimizers import state as memory_of
+from proprio.behaviours.optimizers.warm import StoredModel, inherited_jacobian, measured_motion
+from proprio.behaviours.store import StoredSolution, TrajectoryStore
+from proprio.drivers.base import Driver
+from proprio.tasks.plan import MirrorRule
+from py_trees.common import Status
 
 __all__ = ["StoreSolution", "TransitionCallback", "summarise"]
 
@@ -73,7 +72,7 @@ class StoreSolution(py_trees.behaviour.Behaviour):
     - ``setup(driver=..., store=...)``: keeps the collaborators.
     - ``initialise()``: nothing.
     - ``update()``: one tick. Builds the result (:func:`summarise`), adds a
-      :class:`~behaviours.store.StoredSolution` to the store (which persists
+      :class:`~proprio.behaviours.store.StoredSolution` to the store (which persists
       it atomically), appends the result to ``/proprio/results``, calls
       ``on_done(result)``; SUCCESS.  FAILURE (abort kind "store") when the
       store cannot be written.  A warm-started transition that ended

@@ -24,9 +24,8 @@ from types import TracebackType
 from typing import Any
 
 import numpy as np
-
-from behaviours.blackboard import TransitionResult
-from sensing.measurement import Measurement
+from proprio.behaviours.blackboard import TransitionResult
+from proprio.sensing.measurement import Measurement
 
 __all__ = [
     "SEARCH_LOG_FILE",
@@ -119,7 +118,7 @@ class StoredSolution:
       path a mirrored replay follows.
     - ``coupled``: the transition's ``(follower, leader, ratio)`` couplings;
       the followers moved with the base points too
-      (:func:`behaviours.coupling.follower_path`), and a walk of the base
+      (:func:`proprio.behaviours.coupling.follower_path`), and a walk of the base
       points that leaves them where they ended strains the closed chain.
     """
 
@@ -155,9 +154,7 @@ class StoredSolution:
                     {str(k): float(v) for k, v in p.items()} for p in d.get("trajectory", [])
                 ),
                 result=TransitionResult.from_dict(result) if result is not None else None,
-                coupled=tuple(
-                    (str(f), str(lead), float(r)) for f, lead, r in d.get("coupled", [])
-                ),
+                coupled=tuple((str(f), str(lead), float(r)) for f, lead, r in d.get("coupled", [])),
             )
         except (KeyError, TypeError, ValueError, AttributeError) as e:
             raise StoreFormatError(f"bad stored solution {d!r:.200}: {e}") from e

@@ -26,12 +26,12 @@ Optimizers (``TransitionSpec.optimizer``):
   d = -(J^T J + lambda diag(J^T J))^-1 J^T r(q).  lambda adapts between
   updates (x4 after f rose, /3 after it fell), kept in ``SearchState.lm_lambda``.
   With ``jacobian_refresh`` N > 1 an update without probes (the builder
-  skips them, :class:`~behaviours.optimizers.leaves.NeedJacobian`) takes J
+  skips them, :class:`~proprio.behaviours.optimizers.leaves.NeedJacobian`) takes J
   from the last one by a Broyden rank-1 update with the last step and the
-  measured residual change (:mod:`behaviours.optimizers.broyden`).
+  measured residual change (:mod:`proprio.behaviours.optimizers.broyden`).
 
 - ``trust_region``: a linear model of r fitted to the points measured so
-  far (:mod:`behaviours.optimizers.trust_region`); the step minimises the
+  far (:mod:`proprio.behaviours.optimizers.trust_region`); the step minimises the
   model inside the trust radius (Euclidean, ``tr_norm: ball``, or per joint,
   ``tr_norm: box``), the step bound and the joint limits; each trial is a
   search (moved to, settled, measured) and is accepted when the ratio of
@@ -52,7 +52,7 @@ Optimizers (``TransitionSpec.optimizer``):
   would, instead of spending n probes per refresh on a posture already
   near its goals.
 
-- ``spsa``: g from the two all-joint probes (:mod:`behaviours.optimizers.spsa`),
+- ``spsa``: g from the two all-joint probes (:mod:`proprio.behaviours.optimizers.spsa`),
   d = -a_k g.
 
 Every step is scaled so that no joint moves more than ``max_step_rad``
@@ -66,9 +66,7 @@ from typing import Any
 
 import numpy as np
 import py_trees
-from py_trees.common import Status
-
-from behaviours.blackboard import (
+from proprio.behaviours.blackboard import (
     KEY_ABORT,
     KEY_COMMANDED,
     KEY_SEARCH,
@@ -78,21 +76,21 @@ from behaviours.blackboard import (
     read_optional,
     write_abort,
 )
-from behaviours.collaborators import SearchLogger, Sensor, require
-from behaviours.cost import evaluate
-from behaviours.measure import MeasureError, SearchSample, take_measurement
-from behaviours.motion import (
+from proprio.behaviours.collaborators import SearchLogger, Sensor, require
+from proprio.behaviours.cost import evaluate
+from proprio.behaviours.measure import MeasureError, SearchSample, take_measurement
+from proprio.behaviours.motion import (
     FALLEN_REASON,
     MoveWatchdogError,
     PostureCommand,
     start_posture_command,
 )
-from behaviours.optimizers import state as memory_of
-from behaviours.optimizers.broyden import broyden_update
-from behaviours.optimizers.leaves import near_goals, search_repeats
-from behaviours.optimizers.noise import AveragingSensor, perturbation_for
-from behaviours.optimizers.spsa import spsa_gains, spsa_gradient
-from behaviours.optimizers.trust_region import (
+from proprio.behaviours.optimizers import state as memory_of
+from proprio.behaviours.optimizers.broyden import broyden_update
+from proprio.behaviours.optimizers.leaves import near_goals, search_repeats
+from proprio.behaviours.optimizers.noise import AveragingSensor, perturbation_for
+from proprio.behaviours.optimizers.spsa import spsa_gains, spsa_gradient
+from proprio.behaviours.optimizers.trust_region import (
     ball_step,
     box_step,
     contact_changed,
@@ -101,15 +99,16 @@ from behaviours.optimizers.trust_region import (
     step_bounds,
     update_radius,
 )
-from behaviours.optimizers.warm import StoredModel
-from behaviours.perturb import perturbation_of
-from behaviours.safety import FALL_TILT_RAD, MIN_SUPPORT_LOAD_N, safe_targets
-from drivers.base import (
+from proprio.behaviours.optimizers.warm import StoredModel
+from proprio.behaviours.perturb import perturbation_of
+from proprio.behaviours.safety import FALL_TILT_RAD, MIN_SUPPORT_LOAD_N, safe_targets
+from proprio.drivers.base import (
     DEFAULT_MAX_SPEED_RAD_S,
     DEFAULT_SETTLE_TIMEOUT_S,
     Driver,
     JointLimitError,
 )
+from py_trees.common import Status
 
 __all__ = [
     "MIN_DIFFERENCE_SPAN_RAD",
@@ -249,7 +248,11 @@ class Update(py_trees.behaviour.Behaviour):
         self.blackboard = attach_client(
             self,
             write=(
-                KEY_SEARCH, KEY_COMMANDED, KEY_ABORT, memory_of.KEY_OPTIMIZER, memory_of.KEY_MODELS
+                KEY_SEARCH,
+                KEY_COMMANDED,
+                KEY_ABORT,
+                memory_of.KEY_OPTIMIZER,
+                memory_of.KEY_MODELS,
             ),
         )
         self.driver: Driver | None = None
@@ -421,9 +424,13 @@ class Update(py_trees.behaviour.Behaviour):
         free = np.ones(len(spec.joints), dtype=bool)
         for _ in range(len(spec.joints)):
             blocked = [
-                i for i, j in enumerate(spec.joints)
-                if free[i] and ((d[i] > 0 and q[i] >= limits[j].upper_rad - LIMIT_MARGIN_RAD)
-                                or (d[i] < 0 and q[i] <= limits[j].lower_rad + LIMIT_MARGIN_RAD))
+                i
+                for i, j in enumerate(spec.joints)
+                if free[i]
+                and (
+                    (d[i] > 0 and q[i] >= limits[j].upper_rad - LIMIT_MARGIN_RAD)
+                    or (d[i] < 0 and q[i] <= limits[j].lower_rad + LIMIT_MARGIN_RAD)
+                )
             ]
             if not blocked:
                 break
@@ -524,8 +531,9 @@ class Update(py_trees.behaviour.Behaviour):
         stop = self._fresh or memory.refine_only
         if not stop:
             memory.refresh = True
-            memory.radius = max(memory.radius, min(state.spec.perturbation_rad,
-                                                   state.spec.max_step_rad))
+            memory.radius = max(
+                memory.radius, min(state.spec.perturbation_rad, state.spec.max_step_rad)
+            )
         memory_of.store(self.blackboard, memory)
         if stop:
             self._phase = "return"
@@ -584,24 +592,33 @@ class Update(py_trees.behaviour.Behaviour):
                 f"({self._trials} trial(s))"
             )
             shares = _load_shares(sample.measurement)
-            if (not memory.refine_only and memory.transferred and not memory.probed
-                    and near_goals(state, opt.tr_warm_refine_mm)):
+            if (
+                not memory.refine_only
+                and memory.transferred
+                and not memory.probed
+                and near_goals(state, opt.tr_warm_refine_mm)
+            ):
                 # a warm step whose inherited model brought it near its goals
                 # refines from here, as one that started there does
                 memory.refine_only = True
                 self.feedback_message += "; near the goals: refining"
             if memory.refine_only:
                 pass  # a warm step near its goals only refines: no fresh probes
-            elif (memory.probed_shares is not None and shares is not None
-                    and contact_changed(memory.probed_shares, shares, opt.tr_contact_refresh)):
+            elif (
+                memory.probed_shares is not None
+                and shares is not None
+                and contact_changed(memory.probed_shares, shares, opt.tr_contact_refresh)
+            ):
                 # the old points describe another contact state: probe here afresh
                 memory.refresh = True
                 memory.points = [memory_of.ModelPoint(q=qt, r=rt)]
                 self.feedback_message += "; contact changed: new probes next"
-            elif (not self._fresh and len(state.history) >= 2
-                  and abs(state.history[-2] - state.history[-1])
-                  < spec.convergence.min_improvement
-                  and state.history[-1] > RECHECK_ABOVE * spec.convergence.cost_threshold):
+            elif (
+                not self._fresh
+                and len(state.history) >= 2
+                and abs(state.history[-2] - state.history[-1]) < spec.convergence.min_improvement
+                and state.history[-1] > RECHECK_ABOVE * spec.convergence.cost_threshold
+            ):
                 # little gained from an old model, still far from the goal: fresh
                 # probes before the improvement rule stops the search
                 memory.refresh = True
@@ -613,9 +630,7 @@ class Update(py_trees.behaviour.Behaviour):
             self.blackboard.set(KEY_SEARCH, state, overwrite=True)
             return Status.SUCCESS
         # rejected: the trial is a new point of the model; refit and try a shorter step
-        self._J = fit_linear_model(
-            q0, self._r0, memory.points, scale=memory.radius, prior=self._J
-        )
+        self._J = fit_linear_model(q0, self._r0, memory.points, scale=memory.radius, prior=self._J)
         memory.jacobian = self._J
         self._remember(state, memory)
         if (
@@ -634,8 +649,9 @@ class Update(py_trees.behaviour.Behaviour):
             memory.forced += 1
             memory.refresh = True
             state.recheck = True
-            memory.radius = max(memory.radius, min(state.spec.perturbation_rad,
-                                                   state.spec.max_step_rad))
+            memory.radius = max(
+                memory.radius, min(state.spec.perturbation_rad, state.spec.max_step_rad)
+            )
             self._advance(state, self._target)
             state.record_base(sample.cost, sample.measurement)
             self._remember(state, memory)
@@ -680,7 +696,11 @@ class Update(py_trees.behaviour.Behaviour):
                 continue
             signal = float(np.linalg.norm(diff)) * full / abs(span)
             memory.perturbation[j] = perturbation_for(
-                h, signal, sigma=memory.sigma, repeats=memory.repeats, k=noise.k,
+                h,
+                signal,
+                sigma=memory.sigma,
+                repeats=memory.repeats,
+                k=noise.k,
                 h_max=state.spec.max_step_rad,
             )
         memory_of.store(self.blackboard, memory)

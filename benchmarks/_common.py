@@ -45,12 +45,18 @@ def run_quietly(
 
 
 def machine() -> dict[str, Any]:
-    return {"cpus": os.cpu_count(), "python": sys.version.split()[0],
-            "mujoco_gl": os.environ.get("MUJOCO_GL")}
+    return {
+        "cpus": os.cpu_count(),
+        "python": sys.version.split()[0],
+        "mujoco_gl": os.environ.get("MUJOCO_GL"),
+    }
 
 
-def bench_main(description: str, run: Callable[[argparse.Namespace], dict[str, Any]],
-               add_args: Callable[[argparse.ArgumentParser], None] | None = None) -> None:
+def bench_main(
+    description: str,
+    run: Callable[[argparse.Namespace], dict[str, Any]],
+    add_args: Callable[[argparse.ArgumentParser], None] | None = None,
+) -> None:
     parser = argparse.ArgumentParser(description=description)
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
     if add_args:

@@ -9,14 +9,14 @@ level and seed, the two phases are read the way the simulator reads them:
 
 - drift: ``a = a_nom (1 + d u)``, ``b = b_nom + d v DRIFT_REFERENCE_LOAD_N``
   with ``u, v ~ U(-1, 1)`` from ``default_rng([seed, DRIFT_STREAM])`` (the sim's
-  documented draw, :mod:`drivers.sim.options`);
+  documented draw, :mod:`proprio.drivers.sim.options`);
 - noise: each cell reading has Gaussian noise of std ``sigma``; a posture
   averages ``n`` readings (``samples_per_posture``), so its mean carries
   ``sigma / sqrt(n)``, drawn independently for the reference and the replay;
 - reference: forces with the accurate (nominal) cells, GRF and CoP by Eq. 2
   with the reference positions; replay: raw volts ``(f + noise - b) / a``.
 
-Each is fitted exactly as the Fit leaf does (:func:`sensing.calibration.calibrate`
+Each is fitted exactly as the Fit leaf does (:func:`proprio.sensing.calibration.calibrate`
 with the task's fit weights and test fraction, block split).  The noise
 floor is the MAE the *true* drifted parameters score on the same noisy data:
 noise on the reference and the replay, plus whatever the replay did not
@@ -45,18 +45,22 @@ from typing import Any
 
 import numpy as np
 from _common import bench_main, stats
-from py_trees.common import Status
-
-from behaviours.calibration import DATA_FILE, CalibrationRecord, load_data_file, usable_samples
-from drivers.sim.options import DRIFT_REFERENCE_LOAD_N, DRIFT_STREAM
-from sensing.calibration import (
+from proprio.behaviours.calibration import (
+    DATA_FILE,
+    CalibrationRecord,
+    load_data_file,
+    usable_samples,
+)
+from proprio.drivers.sim.options import DRIFT_REFERENCE_LOAD_N, DRIFT_STREAM
+from proprio.sensing.calibration import (
     DEFAULT_TEST_FRACTION,
     CalibrationDataset,
     calibrate,
     evaluate,
     split_train_test,
 )
-from sensing.rig import default_rig
+from proprio.sensing.rig import default_rig
+from py_trees.common import Status
 
 TASK = "calibrate_shoes"
 #: The task's defaults: the sim's drift and noise (see tasks/calibrate_shoes.yaml).
@@ -67,24 +71,28 @@ SIM_DEFAULT_NOISE_N = 0.05
 
 def record(keep: Path | None) -> tuple[CalibrationRecord, dict[str, Any]]:
     """Run the task's CoP path, reference and replay (no fit) in the noise-free sim."""
-    from behaviours.blackboard import snapshot
-    from behaviours.builder import build_tree
-    from behaviours.calibration import calibration_factory
-    from behaviours.run import run_until_done
-    from behaviours.store import TrajectoryStore
-    from drivers.sim.driver import SimDriver
+    from proprio.behaviours.blackboard import snapshot
+    from proprio.behaviours.builder import build_tree
+    from proprio.behaviours.calibration import calibration_factory
+    from proprio.behaviours.run import run_until_done
+    from proprio.behaviours.store import TrajectoryStore
+    from proprio.drivers.sim.driver import SimDriver
+    from proprio.sensing.sensor import RigSensor
+    from proprio.tasks.loader import load_task, required_measurements, resolve
+    from proprio.tasks.plan import Plan
+    from proprio.tasks.registry import find_task
+
     from proprio.runner import measure_start_parameters
-    from sensing.sensor import RigSensor
-    from tasks.loader import load_task, required_measurements, resolve
-    from tasks.plan import Plan
-    from tasks.registry import find_task
 
     out = Path(tempfile.mkdtemp(prefix="bench_calibration_"))
     t0 = time.perf_counter()
     loaded = load_task(find_task(TASK))
     driver = SimDriver(
-        payload_kg=0.3, payload_at="start", hardware_change="on_request",
-        loadcell_noise_n=0.0, loadcell_drift=0.0,
+        payload_kg=0.3,
+        payload_at="start",
+        hardware_change="on_request",
+        loadcell_noise_n=0.0,
+        loadcell_drift=0.0,
     )
     try:
         sensor = RigSensor(driver, driver.rig())
@@ -92,15 +100,19 @@ def record(keep: Path | None) -> tuple[CalibrationRecord, dict[str, Any]]:
 
         def plan_with(values: dict[str, float]) -> Plan:
             """The task without its fit step (the fit happens here, per noise level)."""
-            full = resolve(loaded, measured={**measured, **values},
-                           joint_names=driver.joint_names(),
-                           joint_limits=driver.joint_limits(), rig=driver.rig())
-            steps = tuple(s for s in full.steps
-                          if not (s.calibration and s.calibration.kind == "fit"))
+            full = resolve(
+                loaded,
+                measured={**measured, **values},
+                joint_names=driver.joint_names(),
+                joint_limits=driver.joint_limits(),
+                rig=driver.rig(),
+            )
+            steps = tuple(
+                s for s in full.steps if not (s.calibration and s.calibration.kind == "fit")
+            )
             return replace(full, steps=steps)
 
-        tree = build_tree(plan_with({}),
-                          calibration_factory=lambda s: calibration_factory(s, out))
+        tree = build_tree(plan_with({}), calibration_factory=lambda s: calibration_factory(s, out))
         # the task measures its stance as cal_start begins (tasks/calibrate_shoes.yaml)
         tree.setup(driver=driver, sensor=sensor, store=TrajectoryStore(), replan=plan_with)
         status = run_until_done(tree)
@@ -129,12 +141,14 @@ def task_fit_settings() -> tuple[tuple[float, float, float], float]:
 def _drifted(seed: int, d: float, nominal: np.ndarray) -> np.ndarray:
     rng = np.random.default_rng([seed, DRIFT_STREAM])
     u, v = rng.uniform(-1.0, 1.0, 8), rng.uniform(-1.0, 1.0, 8)
-    return np.column_stack([nominal[:, 0] * (1 + d * u), nominal[:, 1] + d * v *
-                            DRIFT_REFERENCE_LOAD_N])
+    return np.column_stack(
+        [nominal[:, 0] * (1 + d * u), nominal[:, 1] + d * v * DRIFT_REFERENCE_LOAD_N]
+    )
 
 
-def synthesize(rec: CalibrationRecord, sigma: float, seed: int, d: float,
-               nominal: np.ndarray) -> tuple[CalibrationDataset, np.ndarray]:
+def synthesize(
+    rec: CalibrationRecord, sigma: float, seed: int, d: float, nominal: np.ndarray
+) -> tuple[CalibrationDataset, np.ndarray]:
     """The data set the sim would give at noise ``sigma`` and drift seed ``seed``."""
     f_ref = np.array([s.forces_n for s in rec.reference])
     f_rep = np.array([s.raw_v for s in rec.replay]) * nominal[:, 0] + nominal[:, 1]
@@ -148,8 +162,9 @@ def synthesize(rec: CalibrationRecord, sigma: float, seed: int, d: float,
     raw = (f_rep + rng.normal(0.0, per_posture, f_rep.shape) - true[:, 1]) / true[:, 0]
     grf = fr.sum(axis=1)
     cop = np.einsum("ki,kid->kd", fr, p_ref) / grf[:, None]
-    ds = CalibrationDataset(raw_v=raw, positions_m=p_rep, grf_ref_n=grf, cop_ref_m=cop,
-                            forces_ref_n=fr)
+    ds = CalibrationDataset(
+        raw_v=raw, positions_m=p_rep, grf_ref_n=grf, cop_ref_m=cop, forces_ref_n=fr
+    )
     return ds, true
 
 
@@ -160,8 +175,9 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         rec, meta = record(Path(args.keep) if args.keep else None)
     # leave out what the Fit leaf leaves out: replayed postures whose shoes moved
     kept, excluded = usable_samples(rec)
-    rec = replace(rec, reference=[rec.reference[k] for k in kept],
-                  replay=[rec.replay[k] for k in kept])
+    rec = replace(
+        rec, reference=[rec.reference[k] for k in kept], replay=[rec.replay[k] for k in kept]
+    )
     nominal = default_rig().nominal_calibration()
     weights, test_fraction = task_fit_settings()
     levels = []
@@ -192,8 +208,10 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         level.update({k: stats(v) for k, v in rows.items()})
         g, gf = np.median(rows["test_grf_calibrated_n"]), np.median(rows["test_grf_floor_n"])
         c, cf = np.median(rows["test_cop_calibrated_mm"]), np.median(rows["test_cop_floor_mm"])
-        level["median_ratio_to_floor"] = {"grf": float(g / gf) if gf > 0 else None,
-                                          "cop": float(c / cf) if cf > 0 else None}
+        level["median_ratio_to_floor"] = {
+            "grf": float(g / gf) if gf > 0 else None,
+            "cop": float(c / cf) if cf > 0 else None,
+        }
         levels.append(level)
     return {
         "benchmark": "calibration",
@@ -212,8 +230,13 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
 
 def add_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seeds", type=int, default=5, help="drift/noise draws per level")
-    p.add_argument("--noise", type=float, nargs="+", default=list(DEFAULT_NOISE_LEVELS),
-                   help="load-cell noise std per reading (N)")
+    p.add_argument(
+        "--noise",
+        type=float,
+        nargs="+",
+        default=list(DEFAULT_NOISE_LEVELS),
+        help="load-cell noise std per reading (N)",
+    )
     p.add_argument("--drift", type=float, default=DEFAULT_DRIFT, help="loadcell_drift d")
     p.add_argument("--data", type=Path, help="noise-free calibration_data.json to reuse")
     p.add_argument("--keep", type=Path, help="directory to keep the recording in")

@@ -2,7 +2,7 @@
 
 For every search of one transition of a finished run (``searches.jsonl``),
 this puts the logged joint angles through the simulator's kinematics
-(:meth:`drivers.sim.driver.SimDriver.simulator_shoe_offset`, ground truth the
+(:meth:`proprio.drivers.sim.driver.SimDriver.simulator_shoe_offset`, ground truth the
 controller never sees) and prints, in the support shoe's frame (mm):
 
 - ``vision``: where the camera saw the free shoe (the controller's measurement);
@@ -32,8 +32,7 @@ from typing import Any
 
 import _common  # noqa: F401  (sys.path, MUJOCO_GL)
 import numpy as np
-
-from drivers.sim.driver import SimDriver
+from proprio.drivers.sim.driver import SimDriver
 
 #: m -> mm.
 MM_PER_M = 1000.0
@@ -55,19 +54,22 @@ def drag_rows(run_dir: Path, transition: str, driver: SimDriver) -> list[dict[st
             grf = m["grf_side_n"]
             total = grf["left"] + grf["right"]
             vision = m["feet_base"].get(free)
-            rows.append({
-                "search": r["search"],
-                "update": r["update"],
-                "kind": r["kind"],
-                "joint": r["joint"],
-                "share": grf[free] / total if total > 0 else None,
-                "vision": None if vision is None
-                else [MM_PER_M * float(v) for v in vision[:3]],
-                "fk_measured": (MM_PER_M * driver.simulator_shoe_offset(measured, base=base))
-                .tolist(),
-                "fk_commanded": (MM_PER_M * driver.simulator_shoe_offset(commanded, base=base))
-                .tolist(),
-            })
+            rows.append(
+                {
+                    "search": r["search"],
+                    "update": r["update"],
+                    "kind": r["kind"],
+                    "joint": r["joint"],
+                    "share": grf[free] / total if total > 0 else None,
+                    "vision": None if vision is None else [MM_PER_M * float(v) for v in vision[:3]],
+                    "fk_measured": (
+                        MM_PER_M * driver.simulator_shoe_offset(measured, base=base)
+                    ).tolist(),
+                    "fk_commanded": (
+                        MM_PER_M * driver.simulator_shoe_offset(commanded, base=base)
+                    ).tolist(),
+                }
+            )
     if not rows:
         raise SystemExit(f"{run_dir / 'searches.jsonl'}: no search of transition {transition!r}")
     return rows
@@ -83,8 +85,7 @@ def summarise(rows: list[dict[str, Any]]) -> dict[str, Any]:
             return None
         return (np.asarray(r[key]) - np.asarray(start[key])).round(2).tolist()
 
-    gaps = [float(np.linalg.norm(np.subtract(r["fk_commanded"], r["fk_measured"])))
-            for r in rows]
+    gaps = [float(np.linalg.norm(np.subtract(r["fk_commanded"], r["fk_measured"]))) for r in rows]
     out: dict[str, Any] = {
         "searches": len(rows),
         "max_commanded_minus_measured_mm": round(max(gaps), 2),
@@ -112,19 +113,24 @@ def main() -> None:
     summary = json.loads((args.run_dir / "summary.json").read_text())
     with SimDriver(**summary.get("driver_options", {})) as driver:
         rows = drag_rows(args.run_dir, args.transition, driver)
-    result: dict[str, Any] = {"run": str(args.run_dir), "transition": args.transition,
-                              "summary": summarise(rows)}
+    result: dict[str, Any] = {
+        "run": str(args.run_dir),
+        "transition": args.transition,
+        "summary": summarise(rows),
+    }
     if args.rows:
         result["rows"] = rows
     if args.json:
         print(json.dumps(result, indent=2))
     else:
         for r in rows:
-            print(f"{r['search']:4d} {r['kind']:5s} {str(r['joint']):12s} share "
-                  f"{r['share'] if r['share'] is not None else float('nan'):6.3f}  vision "
-                  f"{np.round(r['vision'], 1) if r['vision'] else None}  fk(measured) "
-                  f"{np.round(r['fk_measured'], 1)}  fk(commanded) "
-                  f"{np.round(r['fk_commanded'], 1)}")
+            print(
+                f"{r['search']:4d} {r['kind']:5s} {str(r['joint']):12s} share "
+                f"{r['share'] if r['share'] is not None else float('nan'):6.3f}  vision "
+                f"{np.round(r['vision'], 1) if r['vision'] else None}  fk(measured) "
+                f"{np.round(r['fk_measured'], 1)}  fk(commanded) "
+                f"{np.round(r['fk_commanded'], 1)}"
+            )
         print(json.dumps(result["summary"], indent=2))
 
 

@@ -13,15 +13,15 @@ the simulator's default world options, this prints per search:
   sample period of driver time pass) -- ``physics_s`` is the two together;
 - ``rendering_s``: ``driver.capture()`` (offscreen EGL render, read-back and
   pixel noise);
-- ``detection_s``: ``sensing.vision.foot_poses`` (tag detection, edge corner
+- ``detection_s``: ``proprio.sensing.vision.foot_poses`` (tag detection, edge corner
   refinement, three PnP poses);
 - ``sensing_s``: load cells + capture + the whole measurement (detection
   included), i.e. ``RigSensor.measure``;
 - ``search_s``: all of it; and ``sim_s``, the driver time one search takes.
 
-The sensing steps are those of :meth:`sensing.sensor.RigSensor.measure`,
+The sensing steps are those of :meth:`proprio.sensing.sensor.RigSensor.measure`,
 called one by one so each can be timed; detection is timed by wrapping the
-``foot_poses`` that :func:`sensing.pipeline.measure` calls.  The first
+``foot_poses`` that :func:`proprio.sensing.pipeline.measure` calls.  The first
 ``--warmup`` searches (renderer creation, detector set-up) are not counted.
 
     python benchmarks/search_cost.py --json [--n 30] [--warmup 2] [--seed 0]
@@ -35,11 +35,10 @@ from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from typing import Any
 
+import proprio.sensing.pipeline as pipeline
 from _common import bench_main, stats
-
-import sensing.pipeline as pipeline
-from drivers.sim.driver import SimDriver
-from sensing.sensor import RigSensor
+from proprio.drivers.sim.driver import SimDriver
+from proprio.sensing.sensor import RigSensor
 
 __all__ = ["PERTURBATION_RAD", "PROBE_JOINTS", "run"]
 
@@ -50,13 +49,21 @@ PROBE_JOINTS = ("LHipRoll", "LAnkleRoll", "RHipRoll", "RAnkleRoll")
 #: The floating-base foot of the measurements (shift_cop's).
 BASE_SIDE = "right"
 #: Parts reported per search (seconds), in the order printed.
-PARTS = ("physics_move_s", "loadcells_s", "physics_s", "rendering_s", "detection_s",
-         "sensing_s", "search_s", "sim_s")
+PARTS = (
+    "physics_move_s",
+    "loadcells_s",
+    "physics_s",
+    "rendering_s",
+    "detection_s",
+    "sensing_s",
+    "search_s",
+    "sim_s",
+)
 
 
 @contextmanager
 def _timed_detection(sink: list[float]) -> Iterator[None]:
-    """Time every ``foot_poses`` call :func:`sensing.pipeline.measure` makes."""
+    """Time every ``foot_poses`` call :func:`proprio.sensing.pipeline.measure` makes."""
     original: Callable[..., Any] = pipeline.foot_poses
 
     def timed(*args: Any, **kwargs: Any) -> Any:
@@ -73,8 +80,9 @@ def _timed_detection(sink: list[float]) -> Iterator[None]:
         pipeline.foot_poses = original  # type: ignore[assignment]
 
 
-def _one_search(driver: SimDriver, sensor: RigSensor, targets: dict[str, float],
-                detection: list[float]) -> dict[str, float]:
+def _one_search(
+    driver: SimDriver, sensor: RigSensor, targets: dict[str, float], detection: list[float]
+) -> dict[str, float]:
     """Command ``targets``, settle, measure; the seconds each part took."""
     sim0 = driver.now()
     t0 = time.perf_counter()
@@ -92,8 +100,10 @@ def _one_search(driver: SimDriver, sensor: RigSensor, targets: dict[str, float],
     pipeline.measure(raw, frame.image, sensor.rig, sensor.calibration, BASE_SIDE, t=frame.t)
     t4 = time.perf_counter()
     if len(detection) != n_before + 1:
-        raise RuntimeError("sensing.pipeline.measure no longer calls foot_poses once; "
-                           "update the detection timing of this benchmark")
+        raise RuntimeError(
+            "proprio.sensing.pipeline.measure no longer calls foot_poses once; "
+            "update the detection timing of this benchmark"
+        )
     return {
         "physics_move_s": t1 - t0,
         "loadcells_s": t2 - t1,
@@ -152,9 +162,12 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     result["gl_renderer"] = gl_renderer
     result["driver_open_s"] = open_s
     result["wall_s"] = time.perf_counter() - t0
-    result["options"] = {"seed": args.seed, "world": "defaults",
-                         "perturbation_rad": PERTURBATION_RAD,
-                         "loadcell_samples": sensor.samples}
+    result["options"] = {
+        "seed": args.seed,
+        "world": "defaults",
+        "perturbation_rad": PERTURBATION_RAD,
+        "loadcell_samples": sensor.samples,
+    }
     return result
 
 

@@ -46,8 +46,7 @@ from typing import Any
 
 import yaml
 from _common import bench_main, run_quietly
-
-from drivers.sim.options import SimOptions
+from proprio.drivers.sim.options import SimOptions
 
 ROOT = Path(__file__).resolve().parents[1]
 A_B_TASK = ROOT / "tasks" / "shift_cop.yaml"
@@ -146,8 +145,9 @@ def run_once(
 ) -> dict[str, Any]:
     """One simulated run of ``task`` with ``optimizer`` (or its cached result)."""
     key = hashlib.sha1(
-        json.dumps([task_text(task), dict(optimizer), seed, noise_n, source_digest()],
-                   sort_keys=True).encode()
+        json.dumps(
+            [task_text(task), dict(optimizer), seed, noise_n, source_digest()], sort_keys=True
+        ).encode()
     ).hexdigest()[:16]
     cached = None if CACHE_DIR is None else CACHE_DIR / f"{task.stem}-{seed}-{key}.json"
     if cached is not None and cached.is_file():
@@ -170,8 +170,19 @@ def _simulate(
         summary, plan, wall = run_quietly(path, options, Path(tmp) / "run")
     warm = {t["name"] for t in plan["transitions"] if t.get("start_from")}
     transitions = [
-        {k: r[k] for k in ("name", "updates", "searches", "initial_cost", "final_cost",
-                           "converged", "reason")} | {"warm": r["name"] in warm}
+        {
+            k: r[k]
+            for k in (
+                "name",
+                "updates",
+                "searches",
+                "initial_cost",
+                "final_cost",
+                "converged",
+                "reason",
+            )
+        }
+        | {"warm": r["name"] in warm}
         for r in summary["transitions"]
     ]
     return {
@@ -237,9 +248,18 @@ def aggregate(runs: list[dict[str, Any]], *, walk: bool) -> dict[str, Any]:
 
 def not_run(why: str) -> dict[str, Any]:
     """The entry of a scope an optimizer was not run on (the medians are None)."""
-    return {"not_run": why, "seeds": [], "completed": 0, "all_converged": 0, "fell": 0,
-            "searches_median": None, "updates_median": None, "final_cost_median": None,
-            "warm_step_searches_max": None, "transitions": {}}
+    return {
+        "not_run": why,
+        "seeds": [],
+        "completed": 0,
+        "all_converged": 0,
+        "fell": 0,
+        "searches_median": None,
+        "updates_median": None,
+        "final_cost_median": None,
+        "warm_step_searches_max": None,
+        "transitions": {},
+    }
 
 
 def _log(msg: str) -> None:
@@ -253,10 +273,20 @@ def choose_eta(etas: list[float], seeds: list[int]) -> tuple[float, dict[str, An
     for eta in etas:
         runs = [run_once(A_B_TASK, {"kind": BASELINE, "step": eta}, s) for s in seeds]
         agg = aggregate(runs, walk=False)
-        sweep[f"{eta:g}"] = {k: agg[k] for k in ("searches_median", "final_cost_median", "fell",
-                                                 "completed", "final_cost_per_seed")}
-        _log(f"eta {eta:g}: final cost {agg['final_cost_median']}, "
-             f"searches {agg['searches_median']}, fell {agg['fell']}")
+        sweep[f"{eta:g}"] = {
+            k: agg[k]
+            for k in (
+                "searches_median",
+                "final_cost_median",
+                "fell",
+                "completed",
+                "final_cost_per_seed",
+            )
+        }
+        _log(
+            f"eta {eta:g}: final cost {agg['final_cost_median']}, "
+            f"searches {agg['searches_median']}, fell {agg['fell']}"
+        )
         if agg["fell"] or agg["final_cost_median"] is None:
             continue
         key = (agg["final_cost_median"], agg["searches_median"], eta)
@@ -314,8 +344,9 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         eta, sweep = choose_eta([float(e) for e in args.etas.split(",")], seeds[:2])
     _log(f"baseline eta = {eta:g}")
     walk = not args.quick
-    on_walk = ([n.strip() for n in args.walk_optimizers.split(",")]
-               if args.walk_optimizers else names)
+    on_walk = (
+        [n.strip() for n in args.walk_optimizers.split(",")] if args.walk_optimizers else names
+    )
     results: dict[str, Any] = {}
     for name in names:
         opt = settings_for(name, eta)
@@ -330,8 +361,10 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             for s in seeds:
                 runs.append(run_once(task, opt, s))
                 r = runs[-1]
-                _log(f"{name} {scope} seed {s}: {r['searches']} searches, final cost "
-                     f"{r['final_cost']:.4g}, completed {r['completed']}, {r['wall_s']:.0f} s")
+                _log(
+                    f"{name} {scope} seed {s}: {r['searches']} searches, final cost "
+                    f"{r['final_cost']:.4g}, completed {r['completed']}, {r['wall_s']:.0f} s"
+                )
             entry[scope] = aggregate(runs, walk=scope == "walk")
         results[name] = entry
     best = pick_best(results, walk=walk)
@@ -345,12 +378,22 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
                 continue
             runs = [run_once(task, opt, s, noise_n=noise_n) for s in seeds]
             agg = aggregate(runs, walk=scope == "walk")
-            noise[scope] = {k: agg[k] for k in ("searches_median", "final_cost_median",
-                                                "completed", "all_converged",
-                                                "searches_per_seed", "final_cost_per_seed")}
+            noise[scope] = {
+                k: agg[k]
+                for k in (
+                    "searches_median",
+                    "final_cost_median",
+                    "completed",
+                    "all_converged",
+                    "searches_per_seed",
+                    "final_cost_per_seed",
+                )
+            }
             noise[scope]["converged_every_seed"] = agg["all_converged"] == len(seeds)
-            _log(f"noise x{NOISE_FACTOR:g} {best} {scope}: converged on "
-                 f"{agg['all_converged']}/{len(seeds)} seeds")
+            _log(
+                f"noise x{NOISE_FACTOR:g} {best} {scope}: converged on "
+                f"{agg['all_converged']}/{len(seeds)} seeds"
+            )
     base = results[BASELINE]
     ratios = {}
     if best is not None:
@@ -387,8 +430,10 @@ def table(result: Mapping[str, Any]) -> str:
         label = f"{name} (baseline, η = {result['baseline_eta']:g})" if name == BASELINE else name
         if name == result.get("best"):
             label = f"**{label}**"
-        row = (f"| {label} | {a['searches_median']:.0f} | {a['updates_median']:.0f} | "
-               f"{a['final_cost_median']:.3g} |")
+        row = (
+            f"| {label} | {a['searches_median']:.0f} | {a['updates_median']:.0f} | "
+            f"{a['final_cost_median']:.3g} |"
+        )
         if walk:
             w = res["walk"]
             fc = "—" if w["final_cost_median"] is None else f"{w['final_cost_median']:.3g}"
@@ -404,21 +449,35 @@ def table(result: Mapping[str, Any]) -> str:
 def _args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--quick", action="store_true", help="a -> b only, 2 seeds")
     p.add_argument("--seeds", type=int, default=5, help="number of seeds (0..N-1)")
-    p.add_argument("--optimizers", default="",
-                   help=f"comma-separated subset of {', '.join(OPTIMIZERS)}")
-    p.add_argument("--walk-optimizers", default="",
-                   help="run only these on the walk (comma-separated; default: all). "
-                   "The baseline's fixed-step walk takes hours per seed; the others "
-                   "are reported as not run")
+    p.add_argument(
+        "--optimizers", default="", help=f"comma-separated subset of {', '.join(OPTIMIZERS)}"
+    )
+    p.add_argument(
+        "--walk-optimizers",
+        default="",
+        help="run only these on the walk (comma-separated; default: all). "
+        "The baseline's fixed-step walk takes hours per seed; the others "
+        "are reported as not run",
+    )
     p.add_argument("--eta", type=float, default=None, help="baseline eta (skips the sweep)")
-    p.add_argument("--etas", default=",".join(f"{e:g}" for e in DEFAULT_ETAS),
-                   help="candidate baseline etas for the sweep")
-    p.add_argument("--no-noise-check", action="store_true",
-                   help="skip the 3x load-cell noise runs of the best optimizer")
+    p.add_argument(
+        "--etas",
+        default=",".join(f"{e:g}" for e in DEFAULT_ETAS),
+        help="candidate baseline etas for the sweep",
+    )
+    p.add_argument(
+        "--no-noise-check",
+        action="store_true",
+        help="skip the 3x load-cell noise runs of the best optimizer",
+    )
     p.add_argument("--out", type=Path, default=None, help="also write the JSON here")
-    p.add_argument("--cache", type=Path, default=None,
-                   help="keep each finished run here and reuse it when the task file, "
-                   "optimizer, seed and noise are unchanged (resumes an interrupted benchmark)")
+    p.add_argument(
+        "--cache",
+        type=Path,
+        default=None,
+        help="keep each finished run here and reuse it when the task file, "
+        "optimizer, seed and noise are unchanged (resumes an interrupted benchmark)",
+    )
     p.add_argument("--table", action="store_true", help="also print the README table")
 
 

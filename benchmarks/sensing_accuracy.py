@@ -21,9 +21,8 @@ from typing import Any
 
 import numpy as np
 from _common import bench_main, stats
-
-from drivers.sim.driver import SimDriver
-from sensing.sensor import RigSensor
+from proprio.drivers.sim.driver import SimDriver
+from proprio.sensing.sensor import RigSensor
 
 STAND = {"HipPitch": -0.45, "KneePitch": 0.70, "AnklePitch": -0.35}
 #: Posture ranges (rad): lateral sway, forward lean, crouch.

@@ -36,13 +36,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import proprio.drivers.registry
 from _common import bench_main, run_quietly
-
-import drivers.registry
-from behaviours.blackboard import KEY_SEARCH, absolute_key
-from drivers.base import SettleReport
-from drivers.sim.driver import SimDriver, SimMove
-from drivers.sim.model import LEG_JOINTS
+from proprio.behaviours.blackboard import KEY_SEARCH, absolute_key
+from proprio.drivers.base import SettleReport
+from proprio.drivers.sim.driver import SimDriver, SimMove
+from proprio.drivers.sim.model import LEG_JOINTS
 
 ROOT = Path(__file__).resolve().parents[1]
 TASK = ROOT / "tasks" / "walk_single_support.yaml"
@@ -75,8 +74,11 @@ class _Peaks:
     measurements: int = 0
 
     def to_dict(self, threshold: float) -> dict[str, Any]:
-        over = {j: round(r, 3) for j, r in sorted(self.applied.items(), key=lambda kv: -kv[1])
-                if r >= threshold}
+        over = {
+            j: round(r, 3)
+            for j, r in sorted(self.applied.items(), key=lambda kv: -kv[1])
+            if r >= threshold
+        }
         return {
             "samples": self.samples,
             "measurements": self.measurements,
@@ -144,10 +146,13 @@ class TorqueRecorder:
             # the truth at this transition's latest measurement: is the foot in the air?
             p.last_measured = {
                 "t": gt.t,
-                "shoe_lift_mm": {side: round(1000.0 * (z - self._shoe_z0[side]), 2)
-                                 for side, z in shoe_z.items()},
-                "shoe_grf_n": {"left": round(float(gt.cell_forces_n[:N_CELLS_PER_SHOE].sum()), 2),
-                               "right": round(float(gt.cell_forces_n[N_CELLS_PER_SHOE:].sum()), 2)},
+                "shoe_lift_mm": {
+                    side: round(1000.0 * (z - self._shoe_z0[side]), 2) for side, z in shoe_z.items()
+                },
+                "shoe_grf_n": {
+                    "left": round(float(gt.cell_forces_n[:N_CELLS_PER_SHOE].sum()), 2),
+                    "right": round(float(gt.cell_forces_n[N_CELLS_PER_SHOE:].sum()), 2),
+                },
                 "torque_nm": {j: round(gt.joint_torques_nm[j], 3) for j in LEG_MOTORS},
             }
             for j in LEG_JOINTS:
@@ -211,18 +216,23 @@ _ACTIVE = _Active()
 @contextlib.contextmanager
 def recording_sim() -> Iterator[TorqueRecorder]:
     """Make ``--driver sim`` build a :class:`TorqueRecordingSimDriver` for the block."""
-    saved = drivers.registry.DRIVERS["sim"]
+    saved = proprio.drivers.registry.DRIVERS["sim"]
     _ACTIVE.recorder = TorqueRecorder()
-    drivers.registry.DRIVERS["sim"] = (__name__, TorqueRecordingSimDriver.__name__, saved[2])
+    proprio.drivers.registry.DRIVERS["sim"] = (
+        __name__,
+        TorqueRecordingSimDriver.__name__,
+        saved[2],
+    )
     try:
         yield _ACTIVE.recorder
     finally:
-        drivers.registry.DRIVERS["sim"] = saved
+        proprio.drivers.registry.DRIVERS["sim"] = saved
         _ACTIVE.recorder = None
 
 
-def run_once(task: Path, seed: int, options: dict[str, str], keep: Path | None,
-             threshold: float) -> dict[str, Any]:
+def run_once(
+    task: Path, seed: int, options: dict[str, str], keep: Path | None, threshold: float
+) -> dict[str, Any]:
     """One run of ``task``; the run directory is kept under ``keep`` when given."""
     with tempfile.TemporaryDirectory(prefix="proprio-ss-") as tmp:
         out = (keep / f"seed{seed}") if keep is not None else Path(tmp) / "run"
@@ -234,19 +244,38 @@ def run_once(task: Path, seed: int, options: dict[str, str], keep: Path | None,
         row: dict[str, Any] = {"name": name}
         t = done.get(name)
         if t is not None:
-            row.update({k: t.get(k) for k in ("searches", "updates", "reason", "cop_error_mm",
-                                               "foot_error_mm", "final_cost")})
+            row.update(
+                {
+                    k: t.get(k)
+                    for k in (
+                        "searches",
+                        "updates",
+                        "reason",
+                        "cop_error_mm",
+                        "foot_error_mm",
+                        "final_cost",
+                    )
+                }
+            )
         elif name != BEFORE_FIRST:
             row["in_progress_when_stopped"] = True
             cur = summary.get("current") or {}
             if cur.get("name") == name:
-                row.update({"searches": cur.get("searches"), "updates": cur.get("updates"),
-                            "cost_history": [round(c, 4) for c in cur.get("history", [])]})
+                row.update(
+                    {
+                        "searches": cur.get("searches"),
+                        "updates": cur.get("updates"),
+                        "cost_history": [round(c, 4) for c in cur.get("history", [])],
+                    }
+                )
         row["torques"] = rec.peaks[name].to_dict(threshold)
         rows.append(row)
-    over = [r["name"] for r in rows if "cop_error_mm" in r
-            and ((r["cop_error_mm"] or 0.0) > GOAL_COP_MM
-                 or (r["foot_error_mm"] or 0.0) > GOAL_FOOT_MM)]
+    over = [
+        r["name"]
+        for r in rows
+        if "cop_error_mm" in r
+        and ((r["cop_error_mm"] or 0.0) > GOAL_COP_MM or (r["foot_error_mm"] or 0.0) > GOAL_FOOT_MM)
+    ]
     return {
         "seed": seed,
         "completed": bool(summary.get("completed")),
@@ -269,8 +298,7 @@ def run_once(task: Path, seed: int, options: dict[str, str], keep: Path | None,
 def run(args: argparse.Namespace) -> dict[str, Any]:
     options = dict(kv.split("=", 1) for kv in args.driver_opt)
     keep = Path(args.keep) if args.keep else None
-    runs = [run_once(Path(args.task), seed, options, keep, args.threshold)
-            for seed in args.seeds]
+    runs = [run_once(Path(args.task), seed, options, keep, args.threshold) for seed in args.seeds]
     return {
         "task": str(args.task),
         "driver_options": options,
@@ -285,10 +313,19 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
 def _args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--task", default=str(TASK), help="task file (default walk_single_support)")
     p.add_argument("--seeds", type=int, nargs="+", default=[0], help="simulator seeds")
-    p.add_argument("--driver-opt", action="append", default=[], metavar="KEY=VALUE",
-                   help="world option for every run, repeatable")
-    p.add_argument("--threshold", type=float, default=DEFAULT_THRESHOLD,
-                   help="report motors above this share of their torque limit")
+    p.add_argument(
+        "--driver-opt",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="world option for every run, repeatable",
+    )
+    p.add_argument(
+        "--threshold",
+        type=float,
+        default=DEFAULT_THRESHOLD,
+        help="report motors above this share of their torque limit",
+    )
     p.add_argument("--keep", help="keep each run's directory under this one")
 
 

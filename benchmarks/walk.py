@@ -11,7 +11,7 @@ runner on the embedded simulator, once per seed, and reports per run:
 - ``completed``, ``fell``, ``steps_completed``, ``distance_m`` against
   ``planned_distance_m``, and the transitions that ended over the 5 mm goals;
 - ``shoes_touched``: the transitions that ended with the shoe plates
-  touching (``sensing.clearance.plates_touch``), where a slide cannot move the foot.
+  touching (``proprio.sensing.clearance.plates_touch``), where a slide cannot move the foot.
 
     python benchmarks/walk.py --json                        # walk.yaml, seed 0
     python benchmarks/walk.py --json --seeds 0 1 2 --driver-opt payload_kg=0.3
@@ -26,8 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from _common import bench_main, run_quietly, stats
-
-from sensing.clearance import plates_touch
+from proprio.sensing.clearance import plates_touch
 
 ROOT = Path(__file__).resolve().parents[1]
 WALK_TASK = ROOT / "tasks" / "walk.yaml"
@@ -46,12 +45,26 @@ def run_once(task: Path, seed: int, options: dict[str, str], keep: Path | None) 
     rows = []
     for t in summary["transitions"]:
         per_step[step_of.get(t["name"], -1)] += int(t["searches"])
-        rows.append({k: t.get(k) for k in ("name", "searches", "updates", "reason",
-                                           "cop_error_mm", "foot_error_mm", "final_cost",
-                                           "shoe_gap_mm")})
-    over = [r["name"] for r in rows
-            if (r["cop_error_mm"] or 0.0) > GOAL_COP_MM
-            or (r["foot_error_mm"] or 0.0) > GOAL_FOOT_MM]
+        rows.append(
+            {
+                k: t.get(k)
+                for k in (
+                    "name",
+                    "searches",
+                    "updates",
+                    "reason",
+                    "cop_error_mm",
+                    "foot_error_mm",
+                    "final_cost",
+                    "shoe_gap_mm",
+                )
+            }
+        )
+    over = [
+        r["name"]
+        for r in rows
+        if (r["cop_error_mm"] or 0.0) > GOAL_COP_MM or (r["foot_error_mm"] or 0.0) > GOAL_FOOT_MM
+    ]
     touched = [r["name"] for r in rows if plates_touch(r["shoe_gap_mm"])]
     total = int(summary["total_searches"])
     return {
@@ -96,8 +109,13 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
 def _args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--task", default=str(WALK_TASK), help="task file (default tasks/walk.yaml)")
     p.add_argument("--seeds", type=int, nargs="+", default=[0], help="simulator seeds")
-    p.add_argument("--driver-opt", action="append", default=[], metavar="KEY=VALUE",
-                   help="world option for every run, repeatable")
+    p.add_argument(
+        "--driver-opt",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="world option for every run, repeatable",
+    )
     p.add_argument("--keep", help="keep each run's directory under this one")
 
 

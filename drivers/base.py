@@ -19,8 +19,7 @@ from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
 
 import numpy as np
-
-from sensing.rig import RigLayout
+from proprio.sensing.rig import RigLayout
 
 __all__ = [
     "CameraFrame",

@@ -9,14 +9,18 @@ from __future__ import annotations
 import importlib
 from collections.abc import Callable, Mapping
 
-from drivers.base import Driver, DriverError
+from proprio.drivers.base import Driver, DriverError
 
 __all__ = ["DRIVERS", "UnknownDriverError", "make_driver", "driver_options_help"]
 
 #: name -> (module, factory attribute, one-line description)
 DRIVERS: dict[str, tuple[str, str, str]] = {
-    "sim": ("drivers.sim.driver", "SimDriver", "MuJoCo simulation of a NAO V6 on the rig"),
-    "nao": ("drivers.nao.driver", "NaoDriver", "a real NAO over libqi (needs the 'nao' extra)"),
+    "sim": ("proprio.drivers.sim.driver", "SimDriver", "MuJoCo simulation of a NAO V6 on the rig"),
+    "nao": (
+        "proprio.drivers.nao.driver",
+        "NaoDriver",
+        "a real NAO over libqi (needs the 'nao' extra)",
+    ),
 }
 
 

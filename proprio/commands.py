@@ -28,7 +28,7 @@ __all__ = [
 
 def open_driver(name: str, options: dict[str, str], url: str | None = None) -> Any:
     """Build a driver; ``--url`` is passed to drivers that take one."""
-    from drivers.registry import make_driver
+    from proprio.drivers.registry import make_driver
 
     if url is not None:
         if name == "sim":
@@ -40,7 +40,7 @@ def open_driver(name: str, options: dict[str, str], url: str | None = None) -> A
 def _calibration_for(rig: Any, path: Path | None) -> np.ndarray:
     if path is None:
         return rig.nominal_calibration()
-    from sensing.calibration import load_calibration
+    from proprio.sensing.calibration import load_calibration
 
     return load_calibration(path)
 
@@ -74,8 +74,9 @@ def cmd_probe(args: argparse.Namespace) -> int:
     for name, q in snap["joints"].items():
         print(f"  {name:16s} {q:+.4f}")
     print("load cells:    raw (V)   force (N)")
-    for i, (s, f) in enumerate(zip(snap["load_cells"]["raw"], snap["load_cells"]["force_n"],
-                                   strict=True)):
+    for i, (s, f) in enumerate(
+        zip(snap["load_cells"]["raw"], snap["load_cells"]["force_n"], strict=True)
+    ):
         print(f"  cell {i} ({'LR'[i // 4]})  {s:8.4f}  {f:8.3f}")
     print(f"GRF: {_fmt(snap['grf_n'], 3)} N    CoP (m, world tag): {_fmt(snap['cop_m'])}")
     if snap.get("cop_undefined_reason"):
@@ -94,9 +95,9 @@ def cmd_probe(args: argparse.Namespace) -> int:
 
 def cmd_validate(args: argparse.Namespace) -> int:
     """Validate task files against the joint names and the rig, without a robot."""
-    from drivers.nao_joints import NAO_JOINT_LIMITS
-    from sensing.rig import default_rig, load_rig
-    from tasks.loader import TaskError, validate_file
+    from proprio.drivers.nao_joints import NAO_JOINT_LIMITS
+    from proprio.sensing.rig import default_rig, load_rig
+    from proprio.tasks.loader import TaskError, validate_file
 
     rig = load_rig(args.rig) if args.rig else default_rig()
     failed = 0
@@ -112,13 +113,15 @@ def cmd_validate(args: argparse.Namespace) -> int:
             failed += 1
             print(f"FAIL {exc}")
             continue
-        print(f"ok   {f}: {len(plan.transitions)} transitions, "
-              f"planned distance {plan.planned_distance_m:.3f} m")
+        print(
+            f"ok   {f}: {len(plan.transitions)} transitions, "
+            f"planned distance {plan.planned_distance_m:.3f} m"
+        )
     return 2 if failed else 0
 
 
 def cmd_schema(args: argparse.Namespace) -> int:
-    from tasks.loader import json_schema
+    from proprio.tasks.loader import json_schema
 
     json.dump(json_schema(), sys.stdout, indent=2)
     print()
@@ -126,7 +129,7 @@ def cmd_schema(args: argparse.Namespace) -> int:
 
 
 def cmd_tasks(args: argparse.Namespace) -> int:
-    from tasks.registry import shipped_tasks
+    from proprio.tasks.registry import shipped_tasks
 
     for name, path in sorted(shipped_tasks().items()):
         print(f"{name:24s} {path}")
@@ -134,7 +137,7 @@ def cmd_tasks(args: argparse.Namespace) -> int:
 
 
 def cmd_drivers(args: argparse.Namespace) -> int:
-    from drivers.registry import DRIVERS, driver_options_help
+    from proprio.drivers.registry import DRIVERS, driver_options_help
 
     names = [args.name] if args.name else sorted(DRIVERS)
     for name in names:
@@ -157,7 +160,7 @@ def cmd_render(args: argparse.Namespace) -> int:
 
 
 def cmd_show(args: argparse.Namespace) -> int:
-    from behaviours.display import ascii_tree, dot_tree
+    from proprio.behaviours.display import ascii_tree, dot_tree
     from proprio.runner import plan_for_display
 
     plan = plan_for_display(args.task)
@@ -191,6 +194,6 @@ def cmd_plot(args: argparse.Namespace) -> int:
 
 
 def cmd_naoqi_emulator(args: argparse.Namespace) -> int:
-    from drivers.nao.emulator import serve
+    from proprio.drivers.nao.emulator import serve
 
     return serve(args.listen, parse_driver_options(args.driver_opt))

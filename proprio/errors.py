@@ -10,20 +10,20 @@ def user_errors() -> tuple[type[BaseException], ...]:
 
     Collected lazily so the CLI does not import every package up front.
     """
-    from drivers.base import DriverError
-    from sensing.measurement import SensingError
-    from sensing.rig import RigError
+    from proprio.drivers.base import DriverError
+    from proprio.sensing.measurement import SensingError
+    from proprio.sensing.rig import RigError
 
     found: list[type[BaseException]] = [DriverError, SensingError, RigError]
     for module, name in (
-        ("tasks.loader", "TaskError"),
-        ("sensing.calibration", "CalibrationFileError"),
-        ("sensing.calibration", "CalibrationDataError"),
-        ("behaviours.safety", "SafetyAbort"),
+        ("proprio.tasks.loader", "TaskError"),
+        ("proprio.sensing.calibration", "CalibrationFileError"),
+        ("proprio.sensing.calibration", "CalibrationDataError"),
+        ("proprio.behaviours.safety", "SafetyAbort"),
         ("proprio.runner", "RunError"),
         ("proprio.plotting", "PlotError"),
-        ("behaviours.builder", "PlanBuildError"),
-        ("behaviours.store", "StoreFormatError"),
+        ("proprio.behaviours.builder", "PlanBuildError"),
+        ("proprio.behaviours.store", "StoreFormatError"),
     ):
         try:
             mod = __import__(module, fromlist=[name])

@@ -12,8 +12,8 @@ from typing import Any
 
 import numpy as np
 
-from sensing.rig import SIDES
-from sensing.transforms import pose_vector
+from proprio.sensing.rig import SIDES
+from proprio.sensing.transforms import pose_vector
 
 __all__ = ["ground_truth_dict", "probe_snapshot"]
 
@@ -45,7 +45,7 @@ def probe_snapshot(
     image_path: Path | None = None,
 ) -> dict[str, Any]:
     """Measure once and return the probe's JSON structure."""
-    from sensing.sensor import RigSensor
+    from proprio.sensing.sensor import RigSensor
 
     sensor = RigSensor(driver, driver.rig(), calibration=calibration)
     m = sensor.measure(base_side)  # type: ignore[arg-type]
@@ -73,14 +73,17 @@ def save_annotated_frame(driver: Any, path: Path) -> None:
     """Save the camera frame with the detected tags outlined and their axes drawn."""
     import cv2
 
-    from sensing.vision import detect_tags, tag_pose
+    from proprio.sensing.vision import detect_tags, tag_pose
 
     rig = driver.rig()
     frame = driver.capture().image
     bgr = cv2.cvtColor(frame, cv2.COLOR_RGB2BGR)
     K, dist = rig.camera.matrix(), np.asarray(rig.camera.dist, dtype=float)
-    sizes = {rig.world_tag.id: rig.world_tag.size_m, rig.left.tag.id: rig.left.tag.size_m,
-             rig.right.tag.id: rig.right.tag.size_m}
+    sizes = {
+        rig.world_tag.id: rig.world_tag.size_m,
+        rig.left.tag.id: rig.left.tag.size_m,
+        rig.right.tag.id: rig.right.tag.size_m,
+    }
     for tag_id, corners in detect_tags(frame).items():
         pts = np.asarray(corners, dtype=np.float32).reshape(1, 4, 2)
         cv2.aruco.drawDetectedMarkers(bgr, [pts], np.array([[tag_id]]))

@@ -20,7 +20,7 @@ Run directory: ``summary.json``, ``trajectory.json`` (solved postures, for
 ``--resume``), ``searches.jsonl`` (one row per search: joints, measurement,
 cost), ``plan.json`` (the resolved targets, for plots); a calibration task
 also leaves ``calibration.json`` and ``calibration_data.json``
-(:mod:`behaviours.calibration`).
+(:mod:`proprio.behaviours.calibration`).
 """
 
 from __future__ import annotations
@@ -38,19 +38,19 @@ import numpy as np
 import py_trees
 from py_trees.common import Status
 
-from behaviours import (
+from proprio.behaviours import (
     SearchState,
     build_tree,
     run_until_done,
     snapshot,
 )
-from behaviours.blackboard import KEY_SEARCH, absolute_key
-from behaviours.parameters import measure_quantities
-from behaviours.store import SearchLog, TrajectoryStore, write_json_atomic
-from sensing.clearance import plates_touch
-from tasks.loader import load_task, required_measurements, resolve
-from tasks.plan import Plan
-from tasks.registry import find_task
+from proprio.behaviours.blackboard import KEY_SEARCH, absolute_key
+from proprio.behaviours.parameters import measure_quantities
+from proprio.behaviours.store import SearchLog, TrajectoryStore, write_json_atomic
+from proprio.sensing.clearance import plates_touch
+from proprio.tasks.loader import load_task, required_measurements, resolve
+from proprio.tasks.plan import Plan
+from proprio.tasks.registry import find_task
 
 __all__ = [
     "TOUCH_WARNING",
@@ -85,19 +85,23 @@ class RunError(RuntimeError):
 
 def plan_for_display(task: str) -> Plan:
     """The plan of a task with nominal measured values (for ``proprio show``)."""
-    from drivers.nao_joints import NAO_JOINT_LIMITS
-    from sensing.rig import default_rig
+    from proprio.drivers.nao_joints import NAO_JOINT_LIMITS
+    from proprio.sensing.rig import default_rig
 
-    return resolve(load_task(find_task(task)), measured=None,
-                   joint_names=tuple(NAO_JOINT_LIMITS), joint_limits=NAO_JOINT_LIMITS,
-                   rig=default_rig())
+    return resolve(
+        load_task(find_task(task)),
+        measured=None,
+        joint_names=tuple(NAO_JOINT_LIMITS),
+        joint_limits=NAO_JOINT_LIMITS,
+        rig=default_rig(),
+    )
 
 
 def measure_start_parameters(
     sensor: Any, quantities: frozenset[str], driver: Any | None = None
 ) -> dict[str, float]:
     """Measure, standing still, the quantities a task asks for at start
-    (:func:`behaviours.parameters.measure_quantities`)."""
+    (:func:`proprio.behaviours.parameters.measure_quantities`)."""
     return measure_quantities(sensor, quantities, driver)
 
 
@@ -134,8 +138,9 @@ def _plan_dict(plan: Plan, measured: Mapping[str, float] | None = None) -> dict[
         "parameters": dict(plan.parameters),
         "planned_distance_m": plan.planned_distance_m,
         "transitions": [asdict(t) for t in plan.transitions],
-        "loadcell_averaging": (None if plan.loadcell_averaging is None
-                               else asdict(plan.loadcell_averaging)),
+        "loadcell_averaging": (
+            None if plan.loadcell_averaging is None else asdict(plan.loadcell_averaging)
+        ),
     }
 
 
@@ -162,8 +167,12 @@ class _Progress:
             )
             predicted = getattr(result, "replay_predicted_mm", None)
             if predicted is not None:
-                print(f"  ({result.name}'s replay was corrected: as stored it was predicted "
-                      f"to land {predicted:.1f} mm off its goals)", file=self.stream, flush=True)
+                print(
+                    f"  ({result.name}'s replay was corrected: as stored it was predicted "
+                    f"to land {predicted:.1f} mm off its goals)",
+                    file=self.stream,
+                    flush=True,
+                )
             if shoes_touch(result):
                 print(f"  warning: {TOUCH_WARNING}", file=self.stream, flush=True)
 
@@ -217,9 +226,9 @@ def run_task(
     stream: TextIO | None = None,
 ) -> dict[str, Any]:
     """Run ``task`` and return the summary (also written to ``out_dir/summary.json``)."""
-    from behaviours.calibration import calibration_factory
+    from proprio.behaviours.calibration import calibration_factory
     from proprio.commands import _calibration_for, open_driver
-    from sensing.sensor import RigSensor
+    from proprio.sensing.sensor import RigSensor
 
     wall0 = time.perf_counter()
     out = None if quiet else (stream or sys.stdout)
@@ -227,11 +236,16 @@ def run_task(
     loaded = load_task(path)
     # A first resolve with nominal values: catches value errors before the
     # driver opens, and yields the task's driver defaults (includes merged).
-    from drivers.nao_joints import NAO_JOINT_LIMITS
-    from sensing.rig import default_rig
+    from proprio.drivers.nao_joints import NAO_JOINT_LIMITS
+    from proprio.sensing.rig import default_rig
 
-    nominal = resolve(loaded, measured=None, joint_names=tuple(NAO_JOINT_LIMITS),
-                      joint_limits=None, rig=default_rig())
+    nominal = resolve(
+        loaded,
+        measured=None,
+        joint_names=tuple(NAO_JOINT_LIMITS),
+        joint_limits=None,
+        rig=default_rig(),
+    )
     task_options = {k: str(v) for k, v in nominal.driver_options.get(driver_name, {}).items()}
     options = {**task_options, **dict(driver_options or {})}
     store = _prepare_out_dir(Path(out_dir), resume_dir)
@@ -246,29 +260,48 @@ def run_task(
                 raise RunError(f"--video needs the simulator; driver {driver_name!r} cannot film")
             driver.record_video(video_path)
         rig = driver.rig()
-        sensor = RigSensor(driver, rig, calibration=_calibration_for(rig, calibration_path),
-                           averaging=nominal.loadcell_averaging)
+        sensor = RigSensor(
+            driver,
+            rig,
+            calibration=_calibration_for(rig, calibration_path),
+            averaging=nominal.loadcell_averaging,
+        )
         measured = _start_parameters(sensor, required_measurements(loaded), driver, resume_dir)
         limits = driver.joint_limits()
-        plan = resolve(loaded, measured=measured, joint_names=driver.joint_names(),
-                       joint_limits=limits, rig=rig)
+        plan = resolve(
+            loaded,
+            measured=measured,
+            joint_names=driver.joint_names(),
+            joint_limits=limits,
+            rig=rig,
+        )
         write_json_atomic(Path(out_dir) / PLAN_FILE, _plan_dict(plan, measured))
         start_mid = _feet_midpoint(sensor)
         if out:
-            print(f"proprio run {plan.name} on {driver_name}: {len(plan.transitions)} transitions,"
-                  f" planned distance {plan.planned_distance_m:.3f} m -> {out_dir}", file=out)
+            print(
+                f"proprio run {plan.name} on {driver_name}: {len(plan.transitions)} transitions,"
+                f" planned distance {plan.planned_distance_m:.3f} m -> {out_dir}",
+                file=out,
+            )
         progress = _Progress(out, sum(r.searches for r in store.results()))
-        tree = build_tree(plan, resume=store if len(store) else None,
-                          on_transition_done=progress.transition_done,
-                          calibration_factory=lambda spec: calibration_factory(
-                              spec, Path(out_dir), plan=plan))
+        tree = build_tree(
+            plan,
+            resume=store if len(store) else None,
+            on_transition_done=progress.transition_done,
+            calibration_factory=lambda spec: calibration_factory(spec, Path(out_dir), plan=plan),
+        )
         latest = [plan]
 
         def replan(new: Mapping[str, float]) -> Plan:
             """Resolve again with values measured during the run (MeasureParameters)."""
             values = {**measured, **new}
-            replanned = resolve(loaded, measured=values, joint_names=driver.joint_names(),
-                                joint_limits=limits, rig=rig)
+            replanned = resolve(
+                loaded,
+                measured=values,
+                joint_names=driver.joint_names(),
+                joint_limits=limits,
+                rig=rig,
+            )
             measured.update(new)
             latest.append(replanned)
             write_json_atomic(Path(out_dir) / PLAN_FILE, _plan_dict(replanned, measured))
@@ -284,16 +317,21 @@ def run_task(
             except KeyboardInterrupt:
                 interrupted = True
                 tree.interrupt()
-        summary = _summary(latest[-1], driver_name, options, store, status, interrupted,
-                           sensor, start_mid, wall0)
+        summary = _summary(
+            latest[-1], driver_name, options, store, status, interrupted, sensor, start_mid, wall0
+        )
     finally:
         try:
             if not summary:
                 # the snapshot first: its own "abort" (None) must not hide the error's
-                summary = {**snapshot(), "task": str(path), "driver": driver_name,
-                           "completed": False,
-                           "abort": {"kind": "error", "reason": str(sys.exc_info()[1])},
-                           "wall_s": time.perf_counter() - wall0}
+                summary = {
+                    **snapshot(),
+                    "task": str(path),
+                    "driver": driver_name,
+                    "completed": False,
+                    "abort": {"kind": "error", "reason": str(sys.exc_info()[1])},
+                    "wall_s": time.perf_counter() - wall0,
+                }
             write_json_atomic(Path(out_dir) / SUMMARY_FILE, summary)
         finally:
             driver.close()
@@ -302,9 +340,17 @@ def run_task(
     return summary
 
 
-def _summary(plan: Plan, driver_name: str, options: Mapping[str, str], store: TrajectoryStore,
-             status: Status, interrupted: bool, sensor: Any, start_mid: np.ndarray,
-             wall0: float) -> dict[str, Any]:
+def _summary(
+    plan: Plan,
+    driver_name: str,
+    options: Mapping[str, str],
+    store: TrajectoryStore,
+    status: Status,
+    interrupted: bool,
+    sensor: Any,
+    start_mid: np.ndarray,
+    wall0: float,
+) -> dict[str, Any]:
     snap = snapshot()
     results = [r.to_dict() for r in store.results()]
     done = {r["name"] for r in results}
@@ -350,23 +396,34 @@ def _noise_level(sensor: Any) -> float | None:
 def _print_summary(summary: Mapping[str, Any], out: TextIO) -> None:
     if summary.get("completed"):
         d = summary.get("distance_m")
-        print(f"done: {len(summary.get('transitions', []))} transitions, "
-              f"{summary.get('total_searches')} searches, {summary.get('steps_completed')} steps, "
-              f"distance {d if d is None else round(d, 4)} m "
-              f"(planned {summary.get('planned_distance_m', 0):.3f}), "
-              f"{summary.get('wall_s', 0):.0f} s", file=out)
+        print(
+            f"done: {len(summary.get('transitions', []))} transitions, "
+            f"{summary.get('total_searches')} searches, {summary.get('steps_completed')} steps, "
+            f"distance {d if d is None else round(d, 4)} m "
+            f"(planned {summary.get('planned_distance_m', 0):.3f}), "
+            f"{summary.get('wall_s', 0):.0f} s",
+            file=out,
+        )
     else:
         abort = summary.get("abort") or {}
         where = (summary.get("current") or {}).get("name") or abort.get("transition") or "?"
-        print(f"stopped in {where}: {abort.get('kind')}: {abort.get('reason')}. What was solved "
-              f"is kept; continue with --resume.", file=out)
+        print(
+            f"stopped in {where}: {abort.get('kind')}: {abort.get('reason')}. What was solved "
+            f"is kept; continue with --resume.",
+            file=out,
+        )
     noise = summary.get("loadcell_noise_n")
     if noise is not None:
-        print(f"load cells: {noise:.3f} N noise per reading (running median of their spread)",
-              file=out)
-    touched = [t["name"] for t in summary.get("transitions", [])
-               if plates_touch(t.get("shoe_gap_mm"))]
+        print(
+            f"load cells: {noise:.3f} N noise per reading (running median of their spread)",
+            file=out,
+        )
+    touched = [
+        t["name"] for t in summary.get("transitions", []) if plates_touch(t.get("shoe_gap_mm"))
+    ]
     if touched:
-        print(f"warning: the shoes touched at the end of {', '.join(touched)}: "
-              f"{TOUCH_WARNING}", file=out)
+        print(
+            f"warning: the shoes touched at the end of {', '.join(touched)}: {TOUCH_WARNING}",
+            file=out,
+        )
     json.dumps(summary)  # the summary must stay JSON-able

@@ -1,10 +1,10 @@
 """Sensing: raw load-cell voltages, camera images and the rig layout -> measurements.
 
 This package never imports MuJoCo or a simulator module and never uses a
-robot model; from ``drivers`` it uses only the types in ``drivers.base``.
+robot model; from ``drivers`` it uses only the types in ``proprio.drivers.base``.
 """
 
-from sensing.loadcells import (
+from proprio.sensing.loadcells import (
     MIN_LOAD_N,
     UNLOADED_FOOT_N,
     average_raw,
@@ -18,11 +18,16 @@ from sensing.loadcells import (
     shoe_forces,
     validate_calibration,
 )
-from sensing.measurement import Measurement, SensingError, TagNotSeenError, UndefinedCopError
-from sensing.pipeline import cells_in_frame, measure, measurement_to_dict
-from sensing.rig import RigError, RigLayout, Side, default_rig, load_rig
-from sensing.sensor import RigSensor
-from sensing.vision import (
+from proprio.sensing.measurement import (
+    Measurement,
+    SensingError,
+    TagNotSeenError,
+    UndefinedCopError,
+)
+from proprio.sensing.pipeline import cells_in_frame, measure, measurement_to_dict
+from proprio.sensing.rig import RigError, RigLayout, Side, default_rig, load_rig
+from proprio.sensing.sensor import RigSensor
+from proprio.sensing.vision import (
     CORNER_REFINEMENTS,
     DEFAULT_CORNER_REFINEMENT,
     FootObservation,

@@ -19,9 +19,8 @@ from __future__ import annotations
 from collections.abc import Mapping
 
 import numpy as np
-
-from sensing.rig import SIDES, RigLayout, Side
-from sensing.transforms import transform_points
+from proprio.sensing.rig import SIDES, RigLayout, Side
+from proprio.sensing.transforms import transform_points
 
 __all__ = [
     "SHOES_TOUCH_M",

@@ -11,7 +11,7 @@ The CoP is Eq. 2 of the seed paper, ``C = sum f_i p_i / sum f_i``, over the
 clipped at zero, because a slightly negative, drifted cell is exactly what the
 calibration must see.  When the summed load is too small the ratio is
 meaningless (and would be NaN at zero), so :func:`cop` raises
-:class:`~sensing.measurement.UndefinedCopError` with the reason instead of
+:class:`~proprio.sensing.measurement.UndefinedCopError` with the reason instead of
 returning NaN or a made-up zero.
 
 Cell order is the rig's: 0-3 left shoe, 4-7 right shoe, each front-left,
@@ -21,9 +21,8 @@ front-right, rear-left, rear-right.
 from __future__ import annotations
 
 import numpy as np
-
-from sensing.measurement import UndefinedCopError
-from sensing.rig import CELLS_PER_SHOE, N_CELLS, SIDES, Side
+from proprio.sensing.measurement import UndefinedCopError
+from proprio.sensing.rig import CELLS_PER_SHOE, N_CELLS, SIDES, Side
 
 __all__ = [
     "MIN_LOAD_N",

@@ -1,6 +1,6 @@
 """What one measurement of the robot contains, in the frames the cost uses.
 
-A :class:`Measurement` is produced by :func:`sensing.pipeline.measure` from
+A :class:`Measurement` is produced by :func:`proprio.sensing.pipeline.measure` from
 raw driver data (load-cell voltages, one camera frame) and the rig layout.
 Behaviours put it on the blackboard; the cost function reads it.
 """
@@ -10,8 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-
-from sensing.rig import Side
+from proprio.sensing.rig import Side
 
 __all__ = ["Measurement", "SensingError", "TagNotSeenError", "UndefinedCopError"]
 

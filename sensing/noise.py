@@ -32,8 +32,7 @@ from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
-
-from sensing.loadcells import validate_calibration
+from proprio.sensing.loadcells import validate_calibration
 
 __all__ = [
     "NOISE_WINDOW",
@@ -61,8 +60,9 @@ class LoadCellAveraging:
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.max_noise_n) and self.max_noise_n > 0.0):
-            raise ValueError(f"max_noise_n must be a positive number of newtons, "
-                             f"got {self.max_noise_n!r}")
+            raise ValueError(
+                f"max_noise_n must be a positive number of newtons, got {self.max_noise_n!r}"
+            )
         if int(self.max_readings) != self.max_readings or self.max_readings < 1:
             raise ValueError(f"max_readings must be an integer >= 1, got {self.max_readings!r}")
 

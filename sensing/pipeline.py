@@ -13,9 +13,8 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-
-from sensing.clearance import shoe_gap_m
-from sensing.loadcells import (
+from proprio.sensing.clearance import shoe_gap_m
+from proprio.sensing.loadcells import (
     average_raw,
     cop_both_shoes,
     forces_from_raw,
@@ -24,10 +23,10 @@ from sensing.loadcells import (
     shoe_slice,
     validate_calibration,
 )
-from sensing.measurement import Measurement, UndefinedCopError
-from sensing.rig import N_CELLS, SIDES, RigLayout, Side
-from sensing.transforms import invert, transform_points
-from sensing.vision import (
+from proprio.sensing.measurement import Measurement, UndefinedCopError
+from proprio.sensing.rig import N_CELLS, SIDES, RigLayout, Side
+from proprio.sensing.transforms import invert, transform_points
+from proprio.sensing.vision import (
     DEFAULT_CORNER_REFINEMENT,
     CornerRefinement,
     floating_base,
@@ -73,7 +72,7 @@ def measure(
     the calibration is affine this equals averaging the forces.  The CoP is
     Eq. 2 over all 8 cells; when the shoes carry (almost) no load it is None
     and ``cop_undefined_reason`` says why.  A needed tag that is not seen
-    raises :class:`~sensing.measurement.TagNotSeenError`: without the shoe
+    raises :class:`~proprio.sensing.measurement.TagNotSeenError`: without the shoe
     poses there is no measurement at all.
     """
     if base_side not in SIDES:

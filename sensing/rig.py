@@ -99,7 +99,7 @@ class TagMount(_Strict):
 
     def matrix(self) -> np.ndarray:
         """4x4 homogeneous pose of the tag frame in its mount frame."""
-        from sensing.transforms import pose_matrix
+        from proprio.sensing.transforms import pose_matrix
 
         return pose_matrix(np.asarray(self.position_m), np.asarray(self.rpy_rad))
 

@@ -3,10 +3,10 @@
 :class:`RigSensor` owns the current load-cell calibration (nominal from the
 rig until self-calibration replaces it) and the noise filter: it averages a
 few load-cell readings of the settled robot, spaced in driver time, then
-takes one camera frame.  With a :class:`~sensing.noise.LoadCellAveraging`
+takes one camera frame.  With a :class:`~proprio.sensing.noise.LoadCellAveraging`
 it reads more samples while the cells read noisier than the task was tuned
-at (:mod:`sensing.noise`).  It talks to the robot only through the
-:class:`drivers.base.Driver` protocol, so the simulator, a real NAO and a test
+at (:mod:`proprio.sensing.noise`).  It talks to the robot only through the
+:class:`proprio.drivers.base.Driver` protocol, so the simulator, a real NAO and a test
 fake are interchangeable.
 """
 
@@ -15,15 +15,14 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 import numpy as np
-
-from sensing.loadcells import validate_calibration
-from sensing.measurement import Measurement
-from sensing.noise import LoadCellAveraging, NoiseTracker, cell_noise_n, readings_for
-from sensing.pipeline import measure
-from sensing.rig import N_CELLS, RigLayout, Side
+from proprio.sensing.loadcells import validate_calibration
+from proprio.sensing.measurement import Measurement
+from proprio.sensing.noise import LoadCellAveraging, NoiseTracker, cell_noise_n, readings_for
+from proprio.sensing.pipeline import measure
+from proprio.sensing.rig import N_CELLS, RigLayout, Side
 
 if TYPE_CHECKING:  # drivers.base imports sensing.rig; only the types are needed here
-    from drivers.base import Driver
+    from proprio.drivers.base import Driver
 
 __all__ = ["DEFAULT_SAMPLE_GAP_S", "DEFAULT_SAMPLES", "RigSensor"]
 
@@ -35,7 +34,7 @@ DEFAULT_SAMPLE_GAP_S = 0.01
 
 
 class RigSensor:
-    """Measures the robot on its rig through any :class:`~drivers.base.Driver`."""
+    """Measures the robot on its rig through any :class:`~proprio.drivers.base.Driver`."""
 
     def __init__(
         self,
@@ -109,7 +108,7 @@ class RigSensor:
         The measurement is stamped with the camera frame's driver time.  With
         ``averaging``, the spread of the ``samples`` readings updates the noise
         estimate; while that is above ``max_noise_n``, more readings follow
-        (:func:`~sensing.noise.readings_for`), and ``extra`` records this
+        (:func:`~proprio.sensing.noise.readings_for`), and ``extra`` records this
         measurement's spread as ``loadcell_noise_n``.
         Raises TagNotSeenError when a tag is out of view.
         """

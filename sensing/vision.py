@@ -31,10 +31,9 @@ from typing import Literal
 
 import cv2
 import numpy as np
-
-from sensing.measurement import TagNotSeenError
-from sensing.rig import SIDES, RigLayout, Side, TagMount
-from sensing.transforms import invert, pose_vector, yaw_only
+from proprio.sensing.measurement import TagNotSeenError
+from proprio.sensing.rig import SIDES, RigLayout, Side, TagMount
+from proprio.sensing.transforms import invert, pose_vector, yaw_only
 
 __all__ = [
     "APRILTAG_CORNER_OFFSET_PX",

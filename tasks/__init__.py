@@ -2,7 +2,7 @@
 
 Typical use::
 
-    from tasks import load_task, resolve
+    from proprio.tasks import load_task, resolve
     task = load_task("walk")                      # a shipped name or a path
     plan = resolve(task, measured={"foot_spacing": 0.113},
                    joint_names=driver_joint_names, joint_limits=limits, rig=rig)
@@ -11,8 +11,8 @@ Everything that can go wrong in a task file raises :class:`TaskError` (a
 ValueError) whose message names the file, line, path and value.
 """
 
-from tasks.errors import TaskError
-from tasks.expressions import (
+from proprio.tasks.errors import TaskError
+from proprio.tasks.expressions import (
     Expression,
     ExpressionError,
     ExpressionSyntaxError,
@@ -21,7 +21,7 @@ from tasks.expressions import (
     evaluate,
     parse_expression,
 )
-from tasks.loader import (
+from proprio.tasks.loader import (
     CONTACT_Z_TOLERANCE_M,
     LoadedTask,
     json_schema,
@@ -30,8 +30,8 @@ from tasks.loader import (
     resolve,
     validate_file,
 )
-from tasks.mirroring import mirror_joint_name, mirror_objective, mirror_posture
-from tasks.plan import (
+from proprio.tasks.mirroring import mirror_joint_name, mirror_objective, mirror_posture
+from proprio.tasks.plan import (
     CalibrationSpec,
     ConvergenceSpec,
     HardwareChangeSpec,
@@ -42,8 +42,8 @@ from tasks.plan import (
     PlanStep,
     TransitionSpec,
 )
-from tasks.registry import find_task, shipped_tasks
-from tasks.schema import MEASURABLE_QUANTITIES, TaskFile
+from proprio.tasks.registry import find_task, shipped_tasks
+from proprio.tasks.schema import MEASURABLE_QUANTITIES, TaskFile
 
 __all__ = [
     "CONTACT_Z_TOLERANCE_M",

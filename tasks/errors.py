@@ -49,8 +49,8 @@ def _short_repr(value: object) -> str:
 class TaskError(ValueError):
     """A task file is missing, malformed, or asks for something impossible.
 
-    Raised by :func:`tasks.loader.load_task` (structure) and
-    :func:`tasks.loader.resolve` (values), always before the robot moves.
+    Raised by :func:`proprio.tasks.loader.load_task` (structure) and
+    :func:`proprio.tasks.loader.resolve` (values), always before the robot moves.
     The message reads ``FILE:LINE: PATH: PROBLEM (value: VALUE)``; the parts
     are also attributes for programs (``file``, ``line``, ``column``,
     ``path``, ``value``, ``problem``).

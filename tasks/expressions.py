@@ -198,8 +198,9 @@ def parse_expression(text: str) -> Expression:
 def evaluate(value: float | int | str, env: Mapping[str, float]) -> float:
     """A number as is, or an expression string parsed and evaluated in ``env``."""
     if isinstance(value, bool):
-        raise ExpressionSyntaxError(f"expected a number or an expression, not {value!r}",
-                                    repr(value))
+        raise ExpressionSyntaxError(
+            f"expected a number or an expression, not {value!r}", repr(value)
+        )
     if isinstance(value, int | float):
         return float(value)
     return parse_expression(value).evaluate(env)

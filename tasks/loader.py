@@ -1,9 +1,9 @@
-"""Task files in, :class:`tasks.plan.Plan` out: load, compose, resolve, and every error.
+"""Task files in, :class:`proprio.tasks.plan.Plan` out: load, compose, resolve, and every error.
 
 Two stages, both before the robot moves:
 
 1. :func:`load_task` reads a YAML file (with line numbers), validates its
-   *structure* against :mod:`tasks.schema`, and loads its ``include`` items
+   *structure* against :mod:`proprio.tasks.schema`, and loads its ``include`` items
    recursively (detecting include cycles).  The result, a
    :class:`LoadedTask`, still contains expressions and names.
 2. :func:`resolve` combines the loaded task with what is only known at run
@@ -29,7 +29,7 @@ Composition rules (documented in the schema too):
   own ``start_from: NAME`` takes ``warm_from: latest`` the same way.
   Each iteration is one walking step (``TransitionSpec.step_index``).
 - ``mirror`` copies an earlier transition with left and right swapped (see
-  :mod:`tasks.mirroring`) and warm-starts from its mirrored solution.
+  :mod:`proprio.tasks.mirroring`) and warm-starts from its mirrored solution.
 
 Every failure is a :class:`TaskError` naming the file, line, path inside the
 document and the offending value.
@@ -45,14 +45,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from pydantic import BaseModel, ValidationError
-
-from sensing.noise import LoadCellAveraging
-from sensing.rig import SIDES, RigLayout, Side
-from tasks.errors import MISSING, TaskError, format_path
-from tasks.expressions import ExpressionError, parse_expression
-from tasks.mirroring import mirror_joint_name, mirror_objective, mirror_posture
-from tasks.plan import (
+from proprio.sensing.noise import LoadCellAveraging
+from proprio.sensing.rig import SIDES, RigLayout, Side
+from proprio.tasks.errors import MISSING, TaskError, format_path
+from proprio.tasks.expressions import ExpressionError, parse_expression
+from proprio.tasks.mirroring import mirror_joint_name, mirror_objective, mirror_posture
+from proprio.tasks.plan import (
     CalibrationSpec,
     ConvergenceSpec,
     HardwareChangeSpec,
@@ -64,8 +62,8 @@ from tasks.plan import (
     ToleranceSpec,
     TransitionSpec,
 )
-from tasks.registry import find_task
-from tasks.schema import (
+from proprio.tasks.registry import find_task
+from proprio.tasks.schema import (
     BUILTIN_SETTINGS,
     IncludeItem,
     MeasuredParameter,
@@ -75,8 +73,9 @@ from tasks.schema import (
     TaskFile,
     TransitionItem,
 )
-from tasks.source import PathKey, SourceMap, read_yaml
-from tasks.support import support_polygon
+from proprio.tasks.source import PathKey, SourceMap, read_yaml
+from proprio.tasks.support import support_polygon
+from pydantic import BaseModel, ValidationError
 
 __all__ = [
     "CONTACT_Z_TOLERANCE_M",
@@ -143,10 +142,8 @@ def _load(path: Path, stack: tuple[Path, ...]) -> LoadedTask:
         except TaskError as exc:
             raise source.error(f"included {exc.problem}", at, item.task) from exc
         if child.resolve() in chain:
-            loop = chain[chain.index(child.resolve()):] + (child.resolve(),)
-            raise source.error(
-                "include cycle: " + " -> ".join(p.name for p in loop), at, item.task
-            )
+            loop = chain[chain.index(child.resolve()) :] + (child.resolve(),)
+            raise source.error("include cycle: " + " -> ".join(p.name for p in loop), at, item.task)
         includes[item_path] = _load(child, chain)
     return LoadedTask(path=path, model=model, source=source, includes=includes)
 
@@ -325,8 +322,10 @@ def _averaging(sensing: Mapping[str, Any]) -> LoadCellAveraging | None:
     """The task's ``sensing`` settings (includes merged) as the sensor's averaging rule."""
     if not sensing:
         return None
-    return LoadCellAveraging(max_noise_n=float(sensing["max_loadcell_noise_n"]),
-                             max_readings=int(sensing["max_loadcell_readings"]))
+    return LoadCellAveraging(
+        max_noise_n=float(sensing["max_loadcell_noise_n"]),
+        max_readings=int(sensing["max_loadcell_readings"]),
+    )
 
 
 def _convergence(raw: dict[str, Any]) -> ConvergenceSpec:
@@ -482,8 +481,10 @@ def _evaluate_parameters(
         for used in expr.names:
             if used not in entry.visible:
                 if used in scope.params:
-                    problem = (f"parameter {used!r} is used before it is defined "
-                               f"(a parameter may only refer to earlier ones)")
+                    problem = (
+                        f"parameter {used!r} is used before it is defined "
+                        f"(a parameter may only refer to earlier ones)"
+                    )
                 else:
                     problem = f"unknown parameter {used!r}{_hint(used, entry.visible)}"
                 raise entry.at.error(problem, d)
@@ -498,9 +499,10 @@ def _evaluate_parameters(
             return values[name]
         entry = scope.params[name]
         if name in active:
-            loop = " -> ".join(active[active.index(name):] + [name])
-            raise entry.at.error(f"parameters refer to each other in a cycle: {loop}",
-                                 entry.definition)
+            loop = " -> ".join(active[active.index(name) :] + [name])
+            raise entry.at.error(
+                f"parameters refer to each other in a cycle: {loop}", entry.definition
+            )
         active.append(name)
         try:
             values[name] = compute(name, entry)
@@ -593,7 +595,10 @@ class _Resolver:
     # -- walking
 
     def run(
-        self, task: LoadedTask, items: Sequence[SequenceItem], base: PathKey,
+        self,
+        task: LoadedTask,
+        items: Sequence[SequenceItem],
+        base: PathKey,
         iterations: tuple[int, ...],
     ) -> None:
         for i, item in enumerate(items):
@@ -609,8 +614,9 @@ class _Resolver:
                 outer, self.warm_from = self.warm_from, item.repeat.warm_from
                 for k in range(1, item.repeat.times + 1):
                     self.counter.boundary()
-                    self.run(task, item.repeat.sequence, path + ("repeat", "sequence"),
-                             iterations + (k,))
+                    self.run(
+                        task, item.repeat.sequence, path + ("repeat", "sequence"), iterations + (k,)
+                    )
                 self.counter.boundary()
                 self.warm_from = outer
             elif item.include is not None:
@@ -618,13 +624,25 @@ class _Resolver:
                 self.run(child, child.model.sequence, ("sequence",), iterations)
             elif item.calibration is not None:
                 c = item.calibration
-                self.steps.append(PlanStep(calibration=CalibrationSpec(
-                    kind=c.kind, source=c.source, samples_per_posture=c.samples_per_posture,
-                    test_fraction=c.test_fraction, weights=tuple(c.weights),
-                )))
+                self.steps.append(
+                    PlanStep(
+                        calibration=CalibrationSpec(
+                            kind=c.kind,
+                            source=c.source,
+                            samples_per_posture=c.samples_per_posture,
+                            test_fraction=c.test_fraction,
+                            weights=tuple(c.weights),
+                        )
+                    )
+                )
             elif item.hardware_change is not None:
-                self.steps.append(PlanStep(hardware_change=HardwareChangeSpec(
-                    description=item.hardware_change.description)))
+                self.steps.append(
+                    PlanStep(
+                        hardware_change=HardwareChangeSpec(
+                            description=item.hardware_change.description
+                        )
+                    )
+                )
 
     def _add(self, resolved: _Resolved) -> None:
         self.by_name[resolved.spec.name] = resolved
@@ -650,15 +668,18 @@ class _Resolver:
     def _unique(self, name: str, at: _At) -> None:
         if name in self.by_name:
             first = self.by_name[name].at
-            raise at.error(f"duplicate transition name {name!r} (first defined at "
-                           f"{first.describe()})", name)
+            raise at.error(
+                f"duplicate transition name {name!r} (first defined at {first.describe()})", name
+            )
 
     def _reference(self, ref: str, at: _At, what: str) -> _Resolved:
         if ref not in self.by_name:
             known = list(self.by_name)
             close = difflib.get_close_matches(ref, known, n=3)
-            hint = f"; did you mean {', '.join(repr(c) for c in close)}?" if close else (
-                f"; defined so far: {', '.join(known)}" if known else "; none is defined yet"
+            hint = (
+                f"; did you mean {', '.join(repr(c) for c in close)}?"
+                if close
+                else (f"; defined so far: {', '.join(known)}" if known else "; none is defined yet")
             )
             raise at.error(f"{what} names no earlier transition{hint}", ref)
         return self.by_name[ref]
@@ -685,10 +706,16 @@ class _Resolver:
     def _joint_set(self, joints: str | list[str], at: _At) -> tuple[str, ...]:
         if isinstance(joints, str):
             if joints not in self.scope.groups:
-                extra = (f" ({joints!r} is a joint: write [{joints}] for a single joint)"
-                         if joints in self.joints else "")
-                raise at.error(f"unknown joint group {joints!r}{extra}"
-                               f"{_hint(joints, self.scope.groups, 'joint groups')}", joints)
+                extra = (
+                    f" ({joints!r} is a joint: write [{joints}] for a single joint)"
+                    if joints in self.joints
+                    else ""
+                )
+                raise at.error(
+                    f"unknown joint group {joints!r}{extra}"
+                    f"{_hint(joints, self.scope.groups, 'joint groups')}",
+                    joints,
+                )
             return tuple(self.scope.groups[joints][0])  # members checked in resolve()
         seen: set[str] = set()
         for i, name in enumerate(joints):
@@ -698,8 +725,9 @@ class _Resolver:
             seen.add(name)
         return tuple(joints)
 
-    def _coupled(self, raw: Mapping[str, Any] | None, joints: tuple[str, ...],
-                 at: _At) -> tuple[tuple[str, str, float], ...]:
+    def _coupled(
+        self, raw: Mapping[str, Any] | None, joints: tuple[str, ...], at: _At
+    ) -> tuple[tuple[str, str, float], ...]:
         """``coupled:`` as ``(follower, leader, ratio)``: followers are known joints
         that are not searched, leaders are searched joints."""
         if not raw:
@@ -710,19 +738,23 @@ class _Resolver:
             if follower in joints:
                 raise at.child(follower).error(
                     f"{follower!r} is searched in this transition, so it cannot also follow "
-                    f"{c.joint!r}; leave it out of joints or out of coupled", follower)
+                    f"{c.joint!r}; leave it out of joints or out of coupled",
+                    follower,
+                )
             if c.joint not in joints:
                 raise at.child(follower, "joint").error(
-                    f"{follower!r} must follow one of the searched joints {list(joints)}",
-                    c.joint)
+                    f"{follower!r} must follow one of the searched joints {list(joints)}", c.joint
+                )
             if c.ratio == 0.0:
                 raise at.child(follower, "ratio").error(
-                    "a ratio of 0 holds the joint still: leave it out of coupled", c.ratio)
+                    "a ratio of 0 holds the joint still: leave it out of coupled", c.ratio
+                )
             out.append((follower, c.joint, float(c.ratio)))
         return tuple(out)
 
-    def _check_objective(self, objective: Objective, at: _At, cop_at: _At,
-                         cop_value: object) -> None:
+    def _check_objective(
+        self, objective: Objective, at: _At, cop_at: _At, cop_value: object
+    ) -> None:
         base = objective.base_side
         target = objective.feet_targets.get(base)
         if target is not None:
@@ -730,7 +762,9 @@ class _Resolver:
             if max(abs(x), abs(y), abs(z), abs(yaw)) > _BASE_TOLERANCE:
                 raise at.child("feet", base).error(
                     f"the {base} foot is the floating base, so its target position and yaw "
-                    f"must be 0 (only roll and pitch may be set)", list(target))
+                    f"must be 0 (only roll and pitch may be set)",
+                    list(target),
+                )
         if objective.cop_target_m is None:
             return
         placements: dict[Side, tuple[float, float, float]] = {}
@@ -743,25 +777,33 @@ class _Resolver:
                 placements[side] = (t[0], t[1], t[5])
         cx, cy = objective.cop_target_m
         if not placements:
-            raise cop_at.error("a CoP target needs a foot on the floor, but every foot "
-                               "target is lifted", cop_value)
+            raise cop_at.error(
+                "a CoP target needs a foot on the floor, but every foot target is lifted", cop_value
+            )
         polygon = support_polygon(self.rig, placements)
         if not polygon.contains((cx, cy)):
             raise cop_at.error(
                 f"CoP target [{cx:.4f}, {cy:.4f}] m is outside the support polygon "
                 f"({polygon.describe()}; {1000 * polygon.distance_outside((cx, cy)):.1f} mm "
-                f"outside)", cop_value)
+                f"outside)",
+                cop_value,
+            )
 
     @staticmethod
-    def _objective(base: Side, cop: tuple[float, float] | None,
-                   feet: dict[Side, tuple[float, float, float, float, float, float]],
-                   settings: dict[str, Any],
-                   load: dict[Side, float] | None = None,
-                   torso: tuple[float, float] | None = None,
-                   posture: dict[str, float] | None = None,
-                   min_gap: float | None = None) -> Objective:
+    def _objective(
+        base: Side,
+        cop: tuple[float, float] | None,
+        feet: dict[Side, tuple[float, float, float, float, float, float]],
+        settings: dict[str, Any],
+        load: dict[Side, float] | None = None,
+        torso: tuple[float, float] | None = None,
+        posture: dict[str, float] | None = None,
+        min_gap: float | None = None,
+    ) -> Objective:
         return Objective(
-            base_side=base, cop_target_m=cop, feet_targets=feet,
+            base_side=base,
+            cop_target_m=cop,
+            feet_targets=feet,
             w_c=tuple(settings["weights"]["cop"]),  # type: ignore[arg-type]
             w_p=tuple(settings["weights"]["foot"]),  # type: ignore[arg-type]
             load_targets=dict(load or {}),
@@ -781,10 +823,12 @@ class _Resolver:
         gap = self._eval(raw, at.child("min_shoe_gap"))
         if not 0.0 <= gap < MAX_SHOE_GAP_M:
             raise at.child("min_shoe_gap").error(
-                f"a shoe gap is metres between the plates, 0 <= gap < {MAX_SHOE_GAP_M} m", raw)
+                f"a shoe gap is metres between the plates, 0 <= gap < {MAX_SHOE_GAP_M} m", raw
+            )
         if float(settings["weights"].get("clearance", 0.0)) <= 0.0:
             raise at.child("min_shoe_gap").error(
-                "min_shoe_gap needs weights.clearance > 0 (the weight of the term)", raw)
+                "min_shoe_gap needs weights.clearance > 0 (the weight of the term)", raw
+            )
         return gap
 
     def _posture(self, settings: dict[str, Any], at: _At) -> dict[str, float]:
@@ -801,23 +845,39 @@ class _Resolver:
             return None
         return (self._eval(raw[0], at.child("torso", 0)), self._eval(raw[1], at.child("torso", 1)))
 
-    def _spec(self, *, name: str, joints: tuple[str, ...], objective: Objective,
-              settings: dict[str, Any], start_from: str | None, mirror: bool,
-              advance: float, iterations: tuple[int, ...], first_name: str,
-              coupled: tuple[tuple[str, str, float], ...] = ()) -> TransitionSpec:
+    def _spec(
+        self,
+        *,
+        name: str,
+        joints: tuple[str, ...],
+        objective: Objective,
+        settings: dict[str, Any],
+        start_from: str | None,
+        mirror: bool,
+        advance: float,
+        iterations: tuple[int, ...],
+        first_name: str,
+        coupled: tuple[tuple[str, str, float], ...] = (),
+    ) -> TransitionSpec:
         if not all(k == 1 for k in iterations):
             start_from, mirror = self._repeat_source(first_name)
         convergence = settings["convergence"]
         if start_from is not None and settings.get("warm_convergence"):
             convergence = _deep_merge(convergence, settings["warm_convergence"])
         return TransitionSpec(
-            name=name, joints=joints, objective=objective,
+            name=name,
+            joints=joints,
+            objective=objective,
             perturbation_rad=float(settings["perturbation_rad"]),
             max_step_rad=float(settings["max_step_rad"]),
             optimizer=OptimizerSpec(**settings["optimizer"]),
             convergence=_convergence(convergence),
-            start_from=start_from, mirror=mirror, warm_start=settings["warm_start"],
-            step_index=self.counter.take(), planned_advance_m=advance, coupled=coupled,
+            start_from=start_from,
+            mirror=mirror,
+            warm_start=settings["warm_start"],
+            step_index=self.counter.take(),
+            planned_advance_m=advance,
+            coupled=coupled,
         )
 
     # -- items
@@ -827,8 +887,13 @@ class _Resolver:
         self._unique(name, at.child("name"))
         joints = self._joint_set(t.joints, at.child("joints"))
         settings = _deep_merge(self.base_settings, _overrides(t))
-        cop = None if t.cop is None else (
-            self._eval(t.cop[0], at.child("cop", 0)), self._eval(t.cop[1], at.child("cop", 1))
+        cop = (
+            None
+            if t.cop is None
+            else (
+                self._eval(t.cop[0], at.child("cop", 0)),
+                self._eval(t.cop[1], at.child("cop", 1)),
+            )
         )
         feet: dict[Side, tuple[float, float, float, float, float, float]] = {}
         for side in SIDES:
@@ -845,13 +910,22 @@ class _Resolver:
                     share = self._eval(raw_share, at.child("load", side))
                     if not 0.0 <= share <= 1.0:
                         raise at.child("load", side).error(
-                            "a load share is a fraction of the GRF, between 0 and 1", raw_share)
+                            "a load share is a fraction of the GRF, between 0 and 1", raw_share
+                        )
                     load[side] = share
-        objective = self._objective(t.base, cop, feet, settings, load,
-                                    self._torso(settings, at), self._posture(settings, at),
-                                    self._min_gap(settings, at))
-        self._check_objective(objective, at, at.child("cop"),
-                              None if t.cop is None else list(t.cop))
+        objective = self._objective(
+            t.base,
+            cop,
+            feet,
+            settings,
+            load,
+            self._torso(settings, at),
+            self._posture(settings, at),
+            self._min_gap(settings, at),
+        )
+        self._check_objective(
+            objective, at, at.child("cop"), None if t.cop is None else list(t.cop)
+        )
         start_from, mirror = t.start_from, False
         if t.start_from is not None:
             self._reference(t.start_from, at.child("start_from"), "start_from")
@@ -859,13 +933,18 @@ class _Resolver:
                 start_from, mirror = self._latest(_motion_name(t.start_from))
         elif t.warm_from != "named":
             raise at.child("warm_from").error(
-                "warm_from says which solution start_from replays: give start_from too",
-                t.warm_from)
+                "warm_from says which solution start_from replays: give start_from too", t.warm_from
+            )
         spec = self._spec(
-            name=name, joints=joints, objective=objective, settings=settings,
-            start_from=start_from, mirror=mirror,
+            name=name,
+            joints=joints,
+            objective=objective,
+            settings=settings,
+            start_from=start_from,
+            mirror=mirror,
             advance=self._eval(t.advance_m, at.child("advance_m")),
-            iterations=iterations, first_name=t.name,
+            iterations=iterations,
+            first_name=t.name,
             coupled=self._coupled(t.coupled, joints, at.child("coupled")),
         )
         return _Resolved(spec, settings, at)
@@ -883,20 +962,31 @@ class _Resolver:
             if mirrored not in self.joints:
                 raise at.child("of").error(
                     f"the mirror of joint {joint!r} is {mirrored!r}, which the robot does not "
-                    f"have{_hint(mirrored, self.joint_list, 'joints')}", m.of)
+                    f"have{_hint(mirrored, self.joint_list, 'joints')}",
+                    m.of,
+                )
             joints.append(mirrored)
         settings = _deep_merge(original.settings, _overrides(m))
         flipped = mirror_objective(original.spec.objective)
         # a torso target the mirror item states itself is taken as written (not negated)
-        torso = (self._torso(_overrides(m), at) if m.torso is not None
-                 else flipped.torso_target_rad)
+        torso = self._torso(_overrides(m), at) if m.torso is not None else flipped.torso_target_rad
         # a posture the mirror item states itself is taken as written (not mirrored)
-        posture = (self._posture(_overrides(m), at) if m.posture is not None
-                   else mirror_posture(original.spec.objective.posture_targets, self.rule))
+        posture = (
+            self._posture(_overrides(m), at)
+            if m.posture is not None
+            else mirror_posture(original.spec.objective.posture_targets, self.rule)
+        )
         # the gap is symmetric: the mirror keeps it (or the one it states itself)
-        objective = self._objective(flipped.base_side, flipped.cop_target_m,
-                                    flipped.feet_targets, settings, flipped.load_targets, torso,
-                                    posture, self._min_gap(settings, at))
+        objective = self._objective(
+            flipped.base_side,
+            flipped.cop_target_m,
+            flipped.feet_targets,
+            settings,
+            flipped.load_targets,
+            torso,
+            posture,
+            self._min_gap(settings, at),
+        )
         self._check_objective(objective, at, at.child("of"), m.of)
         coupled = []
         for follower, leader, ratio in original.spec.coupled:
@@ -904,16 +994,25 @@ class _Resolver:
             if mirrored not in self.joints:
                 raise at.child("of").error(
                     f"the mirror of coupled joint {follower!r} is {mirrored!r}, which the robot "
-                    f"does not have{_hint(mirrored, self.joint_list, 'joints')}", m.of)
+                    f"does not have{_hint(mirrored, self.joint_list, 'joints')}",
+                    m.of,
+                )
             # a reflection negates roll/yaw joints: the ratio keeps its sign when both
             # joints (or neither) are negated
             flip = mirror_posture({follower: 1.0, leader: 1.0}, self.rule)
             sign = flip[mirrored] * flip[mirror_joint_name(leader, self.rule)]
             coupled.append((mirrored, mirror_joint_name(leader, self.rule), ratio * sign))
         spec = self._spec(
-            name=name, joints=tuple(joints), objective=objective, settings=settings,
-            start_from=m.of, mirror=True, advance=original.spec.planned_advance_m,
-            iterations=iterations, first_name=m.name, coupled=tuple(coupled),
+            name=name,
+            joints=tuple(joints),
+            objective=objective,
+            settings=settings,
+            start_from=m.of,
+            mirror=True,
+            advance=original.spec.planned_advance_m,
+            iterations=iterations,
+            first_name=m.name,
+            coupled=tuple(coupled),
         )
         return _Resolved(spec, settings, at)
 
@@ -924,8 +1023,7 @@ def _mirror_rule(scope: _Scope) -> MirrorRule:
         fields["negate"] = tuple(fields["negate"])
     rule = MirrorRule(**fields)
     if rule.left_prefix == rule.right_prefix and scope.mirror_at is not None:
-        raise scope.mirror_at.error("left_prefix and right_prefix must differ",
-                                    rule.left_prefix)
+        raise scope.mirror_at.error("left_prefix and right_prefix must differ", rule.left_prefix)
     return rule
 
 
@@ -950,7 +1048,9 @@ def _check_start_posture(
             if not lo - 1e-9 <= angle <= hi + 1e-9:
                 raise at.error(
                     f"start posture of {joint} is outside its joint limits "
-                    f"[{lo:.4f}, {hi:.4f}] rad", angle)
+                    f"[{lo:.4f}, {hi:.4f}] rad",
+                    angle,
+                )
         posture[joint] = float(angle)
     return posture
 
@@ -977,8 +1077,9 @@ def resolve(
     if not isinstance(task, LoadedTask):
         task = load_task(task)
     scope = _collect(task)
-    plan = _build_plan(task, scope, _evaluate_parameters(scope, measured),
-                       joint_names, joint_limits, rig)
+    plan = _build_plan(
+        task, scope, _evaluate_parameters(scope, measured), joint_names, joint_limits, rig
+    )
     _check_deferred(task, scope, plan, measured, joint_names, joint_limits, rig)
     return plan
 
@@ -1042,8 +1143,14 @@ def _check_deferred(
                 d.at,
             )
         delta = 1e-6 * max(1.0, abs(plan.parameters[name]))
-        moved = _build_plan(task, scope, _evaluate_parameters(scope, measured, {name: delta}),
-                            joint_names, joint_limits, rig)
+        moved = _build_plan(
+            task,
+            scope,
+            _evaluate_parameters(scope, measured, {name: delta}),
+            joint_names,
+            joint_limits,
+            rig,
+        )
         for before, after in zip(plan.transitions, moved.transitions, strict=True):
             if before.name == d.at:
                 break
@@ -1064,5 +1171,6 @@ def validate_file(
     joint_limits: Mapping[str, object] | None = None,
 ) -> Plan:
     """Load and resolve with nominal measured values: what ``proprio validate`` runs."""
-    return resolve(load_task(path), measured=None, joint_names=joint_names,
-                   joint_limits=joint_limits, rig=rig)
+    return resolve(
+        load_task(path), measured=None, joint_names=joint_names, joint_limits=joint_limits, rig=rig
+    )

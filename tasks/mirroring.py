@@ -2,7 +2,7 @@
 
 The paper drives the second leg with "the stored configuration trajectories,
 mirrored" (method.md, section 3).  Mirroring is pure bookkeeping on names and
-signs, given a :class:`tasks.plan.MirrorRule`:
+signs, given a :class:`proprio.tasks.plan.MirrorRule`:
 
 - a joint ``L<X>`` becomes ``R<X>`` and back; joints with neither prefix
   (``HeadYaw``) keep their name;
@@ -21,8 +21,8 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 
-from sensing.rig import Side
-from tasks.plan import MirrorRule, Objective
+from proprio.sensing.rig import Side
+from proprio.tasks.plan import MirrorRule, Objective
 
 __all__ = [
     "mirror_cop",
@@ -46,16 +46,16 @@ def _neg(value: float) -> float:
 def _suffix(name: str, rule: MirrorRule) -> str:
     for prefix in (rule.left_prefix, rule.right_prefix):
         if name.startswith(prefix):
-            return name[len(prefix):]
+            return name[len(prefix) :]
     return name
 
 
 def mirror_joint_name(name: str, rule: MirrorRule) -> str:
     """``LHipRoll`` <-> ``RHipRoll``; an unsided name maps to itself."""
     if name.startswith(rule.left_prefix):
-        return rule.right_prefix + name[len(rule.left_prefix):]
+        return rule.right_prefix + name[len(rule.left_prefix) :]
     if name.startswith(rule.right_prefix):
-        return rule.left_prefix + name[len(rule.right_prefix):]
+        return rule.left_prefix + name[len(rule.right_prefix) :]
     return name
 
 
@@ -84,9 +84,7 @@ def mirror_objective(objective: Objective) -> Objective:
     """The same objective for the other side, in the other foot's floating base."""
     return Objective(
         base_side=other_side(objective.base_side),
-        cop_target_m=None if objective.cop_target_m is None else mirror_cop(
-            objective.cop_target_m
-        ),
+        cop_target_m=None if objective.cop_target_m is None else mirror_cop(objective.cop_target_m),
         feet_targets={
             other_side(side): mirror_foot_target(t) for side, t in objective.feet_targets.items()
         },
@@ -94,9 +92,9 @@ def mirror_objective(objective: Objective) -> Objective:
         w_p=objective.w_p,
         load_targets={other_side(s): v for s, v in objective.load_targets.items()},
         w_load=objective.w_load,
-        torso_target_rad=None if objective.torso_target_rad is None else (
-            _neg(objective.torso_target_rad[0]), objective.torso_target_rad[1]
-        ),
+        torso_target_rad=None
+        if objective.torso_target_rad is None
+        else (_neg(objective.torso_target_rad[0]), objective.torso_target_rad[1]),
         w_torso=objective.w_torso,
         # joint names need the mirror rule: the loader mirrors posture targets
         posture_targets=dict(objective.posture_targets),

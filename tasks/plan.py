@@ -1,7 +1,7 @@
 """A resolved plan: what the tree builder consumes.
 
-A task file (YAML, see :mod:`tasks.schema`) uses named parameters, includes,
-repetition and mirrored transitions.  :func:`tasks.loader.resolve` turns it,
+A task file (YAML, see :mod:`proprio.tasks.schema`) uses named parameters, includes,
+repetition and mirrored transitions.  :func:`proprio.tasks.loader.resolve` turns it,
 with the values measured at start, into a :class:`Plan`: a flat list of
 :class:`TransitionSpec` with plain numbers only.  Nothing here knows YAML.
 """
@@ -12,8 +12,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
-from sensing.noise import LoadCellAveraging
-from sensing.rig import Side
+from proprio.sensing.noise import LoadCellAveraging
+from proprio.sensing.rig import Side
 
 __all__ = [
     "CalibrationSpec",
@@ -29,9 +29,7 @@ __all__ = [
     "TransitionSpec",
 ]
 
-OptimizerKind = Literal[
-    "gradient_descent", "armijo", "levenberg_marquardt", "trust_region", "spsa"
-]
+OptimizerKind = Literal["gradient_descent", "armijo", "levenberg_marquardt", "trust_region", "spsa"]
 
 
 @dataclass(frozen=True)
@@ -83,7 +81,7 @@ class Objective:
 
 @dataclass(frozen=True)
 class NoiseSpec:
-    """Noise handling of a transition's search (:mod:`behaviours.optimizers.noise`).
+    """Noise handling of a transition's search (:mod:`proprio.behaviours.optimizers.noise`).
 
     At the start of the transition the base point is measured ``samples``
     times (no move in between) and the residual noise sigma (the norm of the
@@ -148,7 +146,7 @@ class OptimizerSpec:
     is predicted (from where the robot stands and what the replay did to
     its source) to land farther than this from its CoP or foot goals is
     corrected with the inherited model before it is driven
-    (:mod:`behaviours.replay`).
+    (:mod:`proprio.behaviours.replay`).
 
     SPSA (``spsa``): every joint perturbed at once by +/- c_k Delta (Delta
     random signs, ``spsa_seed``), g = (f+ - f-) / (2 c_k) Delta, step
@@ -231,8 +229,15 @@ class MirrorRule:
 
     left_prefix: str = "L"
     right_prefix: str = "R"
-    negate: tuple[str, ...] = ("HipRoll", "AnkleRoll", "ShoulderRoll", "ElbowYaw",
-                               "ElbowRoll", "WristYaw", "HeadYaw")
+    negate: tuple[str, ...] = (
+        "HipRoll",
+        "AnkleRoll",
+        "ShoulderRoll",
+        "ElbowYaw",
+        "ElbowRoll",
+        "WristYaw",
+        "HeadYaw",
+    )
 
 
 @dataclass(frozen=True)
@@ -261,13 +266,13 @@ class TransitionSpec:
     step_index: int = 0
     planned_advance_m: float = 0.0
     #: ``(follower, leader, ratio)``: joints that follow a searched joint
-    #: (:mod:`behaviours.coupling`); followers are not in ``joints``.
+    #: (:mod:`proprio.behaviours.coupling`); followers are not in ``joints``.
     coupled: tuple[tuple[str, str, float], ...] = ()
 
 
 @dataclass(frozen=True)
 class CalibrationSpec:
-    """A calibration phase of a task (MFSC), see :mod:`behaviours.calibration`."""
+    """A calibration phase of a task (MFSC), see :mod:`proprio.behaviours.calibration`."""
 
     kind: Literal["record_reference", "replay", "fit"]
     source: str = ""

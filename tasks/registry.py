@@ -11,7 +11,7 @@ from __future__ import annotations
 import difflib
 from pathlib import Path
 
-from tasks.errors import TaskError
+from proprio.tasks.errors import TaskError
 
 __all__ = ["TASK_DIR", "find_task", "shipped_tasks"]
 

@@ -4,16 +4,16 @@ A task file is *data*: a motion (a CoP shift, a walking cycle, a shoe
 calibration) written as a sequence of posture transitions with targets in
 the floating base (method.md, sections 2 and 3).  These models check the
 *structure* of one file when it is loaded (unknown keys, wrong types,
-malformed expressions, non-positive step bounds); :mod:`tasks.loader`
+malformed expressions, non-positive step bounds); :mod:`proprio.tasks.loader`
 checks the *values* (joint names, parameters, the support polygon) when the
-file is resolved into a :class:`tasks.plan.Plan`.
+file is resolved into a :class:`proprio.tasks.plan.Plan`.
 
 The field descriptions are the format's reference documentation: they are
 what ``proprio schema`` prints as JSON Schema for editor completion.
 
 Numbers that depend on the robot's stance are written as expressions over
 named parameters, e.g. ``[s, W, 0]`` or ``[s/2, -w]`` (see
-:mod:`tasks.expressions`); no other code can appear in a task file.
+:mod:`proprio.tasks.expressions`); no other code can appear in a task file.
 """
 
 from __future__ import annotations
@@ -23,6 +23,7 @@ import math
 import re
 from typing import Annotated, Any, Literal
 
+from proprio.tasks.expressions import ExpressionError, parse_expression
 from pydantic import (
     AfterValidator,
     BaseModel,
@@ -36,8 +37,6 @@ from pydantic import (
     field_validator,
     model_validator,
 )
-
-from tasks.expressions import ExpressionError, parse_expression
 
 __all__ = [
     "BUILTIN_SETTINGS",
@@ -67,7 +66,10 @@ __all__ = [
 #: Quantities the runner measures on the robot at start: the shoe spacing
 #: (metres, from the camera) and the torso's tilt (radians, from the inertial unit).
 MEASURABLE_QUANTITIES: tuple[str, ...] = (
-    "foot_spacing", "half_foot_spacing", "torso_roll", "torso_pitch"
+    "foot_spacing",
+    "half_foot_spacing",
+    "torso_roll",
+    "torso_pitch",
 )
 MeasurableQuantity = Literal["foot_spacing", "half_foot_spacing", "torso_roll", "torso_pitch"]
 
@@ -116,8 +118,12 @@ BUILTIN_SETTINGS: dict[str, Any] = {
         "spsa_gamma": 0.101,
         "spsa_seed": 0,
     },
-    "convergence": {"cost_threshold": 0.01, "min_improvement": 1.0e-4,
-                    "min_relative_improvement": 0.0, "max_updates": 30},
+    "convergence": {
+        "cost_threshold": 0.01,
+        "min_improvement": 1.0e-4,
+        "min_relative_improvement": 0.0,
+        "max_updates": 30,
+    },
 }
 
 _PARAM_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
@@ -142,9 +148,7 @@ class _NoNull(_Strict):
     @classmethod
     def _no_null(cls, value: object) -> object:
         if value is None:
-            raise ValueError(
-                "null is not a value here: leave the key out to inherit its default"
-            )
+            raise ValueError("null is not a value here: leave the key out to inherit its default")
         return value
 
 
@@ -319,8 +323,7 @@ class Weights(_NoNull):
         default=None, description="[w_x, w_y] of the CoP term, 1/m^2"
     )
     foot: (
-        tuple[NonNegative, NonNegative, NonNegative, NonNegative, NonNegative, NonNegative]
-        | None
+        tuple[NonNegative, NonNegative, NonNegative, NonNegative, NonNegative, NonNegative] | None
     ) = Field(
         default=None,
         description="[x, y, z, roll, pitch, yaw] weights of each foot term, "
@@ -364,8 +367,7 @@ class OptimizerSettings(_NoNull):
     """The update rule: how the searches of an update become a step."""
 
     kind: (
-        Literal["gradient_descent", "armijo", "levenberg_marquardt", "trust_region", "spsa"]
-        | None
+        Literal["gradient_descent", "armijo", "levenberg_marquardt", "trust_region", "spsa"] | None
     ) = Field(
         default=None,
         description="gradient_descent: fixed-step central differences (the paper, 2n+1 "
@@ -669,7 +671,7 @@ class TransitionItem(Settings):
 
 class Coupling(_Strict):
     """A joint that follows a searched joint: it moves by ``ratio`` times the
-    searched joint's change (see :mod:`behaviours.coupling`)."""
+    searched joint's change (see :mod:`proprio.behaviours.coupling`)."""
 
     joint: str = Field(description="the searched joint it follows (one of the transition's joints)")
     ratio: Finite = Field(description="its change per radian of that joint's change, e.g. -1")
@@ -764,15 +766,11 @@ class SequenceItem(_Strict):
     @classmethod
     def _at_most_one_kind(cls, data: Any) -> Any:
         if not isinstance(data, dict | BaseModel):
-            raise ValueError(
-                f"a sequence item is a mapping with one key: {', '.join(ITEM_KINDS)}"
-            )
+            raise ValueError(f"a sequence item is a mapping with one key: {', '.join(ITEM_KINDS)}")
         if isinstance(data, dict):
             kinds = [k for k in ITEM_KINDS if k in data]
             if len(kinds) > 1:
-                raise ValueError(
-                    f"a sequence item has exactly one key, got {', '.join(kinds)}"
-                )
+                raise ValueError(f"a sequence item has exactly one key, got {', '.join(kinds)}")
         return data
 
     @model_validator(mode="after")
@@ -796,7 +794,7 @@ RepeatItem.model_rebuild()
 
 
 class SensingSettings(_NoNull):
-    """How the sensor reads the robot (:mod:`sensing.noise`).
+    """How the sensor reads the robot (:mod:`proprio.sensing.noise`).
 
     Left out: every measurement averages the sensor's 10 load-cell readings.
     """
@@ -843,6 +841,4 @@ class TaskFile(_Strict):
         description="how the sensor reads the robot: more load-cell readings where they "
         "are noisier than the task was tuned at (off when left out)",
     )
-    sequence: list[SequenceItem] = Field(
-        default_factory=list, description="the steps, in order"
-    )
+    sequence: list[SequenceItem] = Field(default_factory=list, description="the steps, in order")

@@ -17,8 +17,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import yaml
-
-from tasks.errors import MISSING, TaskError
+from proprio.tasks.errors import MISSING, TaskError
 
 __all__ = ["PathKey", "SourceMap", "TaskYamlLoader", "read_yaml"]
 
@@ -142,8 +141,9 @@ def read_yaml(path: Path) -> tuple[object, SourceMap]:
     except IsADirectoryError as exc:
         raise TaskError("is a directory, not a task file", file=path, value=str(path)) from exc
     except OSError as exc:
-        raise TaskError(f"cannot read task file ({exc.strerror})", file=path,
-                        value=str(path)) from exc
+        raise TaskError(
+            f"cannot read task file ({exc.strerror})", file=path, value=str(path)
+        ) from exc
     except UnicodeDecodeError as exc:
         raise TaskError("task file is not UTF-8 text", file=path, value=str(path)) from exc
     loader = TaskYamlLoader(text)
@@ -170,8 +170,11 @@ def _yaml_error(exc: yaml.MarkedYAMLError, path: Path, text: str) -> TaskError:
     ctx = exc.context_mark
     if exc.context and exc.problem:
         started = ""
-        if ctx is not None and mark is not None and (ctx.line, ctx.column) != (mark.line,
-                                                                                mark.column):
+        if (
+            ctx is not None
+            and mark is not None
+            and (ctx.line, ctx.column) != (mark.line, mark.column)
+        ):
             started = f" started at line {ctx.line + 1}, column {ctx.column + 1}"
         problem = f"{exc.problem} ({exc.context}{started})"
     if mark is None:

@@ -14,7 +14,7 @@ import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
-from sensing.rig import RigLayout, Side
+from proprio.sensing.rig import RigLayout, Side
 
 __all__ = ["SupportPolygon", "convex_hull", "support_polygon"]
 
@@ -46,8 +46,11 @@ def convex_hull(points: Iterable[Point]) -> list[Point]:
 def _segment_distance(p: Point, a: Point, b: Point) -> float:
     ax, ay = b[0] - a[0], b[1] - a[1]
     length2 = ax * ax + ay * ay
-    t = 0.0 if length2 == 0.0 else max(0.0, min(1.0, ((p[0] - a[0]) * ax + (p[1] - a[1]) * ay)
-                                                / length2))
+    t = (
+        0.0
+        if length2 == 0.0
+        else max(0.0, min(1.0, ((p[0] - a[0]) * ax + (p[1] - a[1]) * ay) / length2))
+    )
     return math.hypot(p[0] - (a[0] + t * ax), p[1] - (a[1] + t * ay))
 
 
@@ -73,8 +76,9 @@ class SupportPolygon:
             return 0.0
         p = (float(point[0]), float(point[1]))
         n = len(self.vertices)
-        return min(_segment_distance(p, self.vertices[i], self.vertices[(i + 1) % n])
-                   for i in range(n))
+        return min(
+            _segment_distance(p, self.vertices[i], self.vertices[(i + 1) % n]) for i in range(n)
+        )
 
     def describe(self) -> str:
         xs = [v[0] for v in self.vertices]

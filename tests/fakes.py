@@ -1,6 +1,6 @@
 """Scripted stand-ins for a robot, for testing the behaviour tree without MuJoCo.
 
-- :class:`FakeDriver` satisfies :class:`drivers.base.Driver`.  A move's
+- :class:`FakeDriver` satisfies :class:`proprio.drivers.base.Driver`.  A move's
   ``poll()`` returns None ``polls`` times, then its SettleReport (so a move
   scripted with 2 polls makes a waiting leaf tick RUNNING, RUNNING, SUCCESS).
   Moves follow ``move_script`` entries ``(polls, reason)`` in order, then the
@@ -21,8 +21,7 @@ from typing import Any
 
 import numpy as np
 import py_trees
-
-from drivers.base import (
+from proprio.drivers.base import (
     DEFAULT_MAX_SPEED_RAD_S,
     DEFAULT_SETTLE_TIMEOUT_S,
     CameraFrame,
@@ -33,9 +32,9 @@ from drivers.base import (
     SettleReport,
     wait_until_settled,
 )
-from sensing.measurement import Measurement
-from sensing.rig import RigLayout, Side, default_rig
-from tasks.plan import (
+from proprio.sensing.measurement import Measurement
+from proprio.sensing.rig import RigLayout, Side, default_rig
+from proprio.tasks.plan import (
     ConvergenceSpec,
     Objective,
     OptimizerSpec,
@@ -62,10 +61,11 @@ __all__ = [
     "tick_statuses",
 ]
 
+
 def resolve_text(tmp_path: Path, text: str, name: str = "task.yaml") -> Plan:
     """Write ``text`` as a task file under ``tmp_path`` and resolve it for NAO on the sim rig."""
-    from drivers.nao_joints import NAO_JOINT_LIMITS
-    from tasks.loader import load_task, resolve
+    from proprio.drivers.nao_joints import NAO_JOINT_LIMITS
+    from proprio.tasks.loader import load_task, resolve
 
     path = tmp_path / name
     path.write_text(text)
@@ -392,15 +392,15 @@ def tick_statuses(behaviour: py_trees.behaviour.Behaviour, n: int) -> list[py_tr
 
 def bb(key: str) -> Any:
     """The value of blackboard key ``/proprio/<key>``."""
-    from behaviours.blackboard import absolute_key
+    from proprio.behaviours.blackboard import absolute_key
 
     return py_trees.blackboard.Blackboard.storage[absolute_key(key)]
 
 
 def start_search(driver: FakeDriver, spec: TransitionSpec) -> Any:
     """Run InitRun and SetObjective(spec); the SearchState they wrote."""
-    from behaviours.objective import SetObjective
-    from behaviours.run import InitRun
+    from proprio.behaviours.objective import SetObjective
+    from proprio.behaviours.run import InitRun
 
     InitRun().tick_once()
     leaf = SetObjective(spec)

@@ -19,9 +19,7 @@ from fakes import (
     roll_plan,
     roll_spec,
 )
-from py_trees.common import Status
-
-from behaviours import (
+from proprio.behaviours import (
     MotionOptions,
     PlanBuildError,
     SearchLog,
@@ -35,7 +33,8 @@ from behaviours import (
     run_until_done,
     snapshot,
 )
-from tasks.plan import CalibrationSpec, HardwareChangeSpec, MirrorRule, Plan, PlanStep
+from proprio.tasks.plan import CalibrationSpec, HardwareChangeSpec, MirrorRule, Plan, PlanStep
+from py_trees.common import Status
 
 BEHAVIOURS_DIR = Path(__file__).resolve().parents[1] / "behaviours"
 N_ROLL = len(ROLL_JOINTS)
@@ -130,7 +129,9 @@ def test_behaviours_never_import_the_simulator_or_a_model():
             elif isinstance(node, ast.ImportFrom) and node.module:
                 names = [node.module]
             for n in names:
-                assert not n.startswith(("mujoco", "drivers.sim")), f"{path.name} imports {n}"
+                assert not n.startswith(("mujoco", "proprio.drivers.sim")), (
+                    f"{path.name} imports {n}"
+                )
 
 
 # --- the whole loop ---------------------------------------------------------

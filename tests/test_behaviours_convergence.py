@@ -4,10 +4,9 @@ from __future__ import annotations
 
 import pytest
 from fakes import FakeDriver, bb, roll_spec, start_search
+from proprio.behaviours.convergence import CheckConvergence, convergence_reason
+from proprio.tasks.plan import ConvergenceSpec
 from py_trees.common import Status
-
-from behaviours.convergence import CheckConvergence, convergence_reason
-from tasks.plan import ConvergenceSpec
 
 SPEC = ConvergenceSpec(cost_threshold=0.01, min_improvement=1e-3, max_updates=5)
 
@@ -40,8 +39,9 @@ def test_a_recheck_defers_only_the_improvement_rule():
 def test_the_relative_improvement_rule_ends_a_search_stuck_far_from_its_goal():
     # at 3x the load-cell noise a search stuck at f ~ 12 moved by 0.01-0.1 per
     # update: the absolute rule never fired and it ran to max_updates
-    rel = ConvergenceSpec(cost_threshold=0.01, min_improvement=1e-3, max_updates=5,
-                          min_relative_improvement=0.002)
+    rel = ConvergenceSpec(
+        cost_threshold=0.01, min_improvement=1e-3, max_updates=5, min_relative_improvement=0.002
+    )
     stuck = [12.3, 12.28]
     assert convergence_reason(stuck, 1, SPEC) is None
     assert convergence_reason(stuck, 1, rel) == "min_improvement"

@@ -5,9 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from fakes import make_measurement
-
-from behaviours.cost import CostUndefinedError, cost, evaluate, residual, wrap_angle
-from tasks.plan import Objective
+from proprio.behaviours.cost import CostUndefinedError, cost, evaluate, residual, wrap_angle
+from proprio.tasks.plan import Objective
 
 W_C = (1e4, 4e4)
 W_P = (1e4, 1e4, 2e4, 1.0, 2.0, 3.0)

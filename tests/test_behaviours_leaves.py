@@ -17,16 +17,15 @@ from fakes import (
     start_search,
     tick_statuses,
 )
+from proprio.behaviours.blackboard import KEY_COMMANDED, KEY_SEARCH, attach_client
+from proprio.behaviours.collaborators import MissingCollaboratorError
+from proprio.behaviours.measure import Measure
+from proprio.behaviours.motion import MoveToPosture
+from proprio.behaviours.objective import SetObjective
+from proprio.behaviours.replay import MirrorStoredTrajectory, ReplayStored
+from proprio.behaviours.solution import StoreSolution
+from proprio.behaviours.store import TRAJECTORY_FILE, StoredSolution, TrajectoryStore
 from py_trees.common import Status
-
-from behaviours.blackboard import KEY_COMMANDED, KEY_SEARCH, attach_client
-from behaviours.collaborators import MissingCollaboratorError
-from behaviours.measure import Measure
-from behaviours.motion import MoveToPosture
-from behaviours.objective import SetObjective
-from behaviours.replay import MirrorStoredTrajectory, ReplayStored
-from behaviours.solution import StoreSolution
-from behaviours.store import TRAJECTORY_FILE, StoredSolution, TrajectoryStore
 
 R, F, S = Status.RUNNING, Status.FAILURE, Status.SUCCESS
 
@@ -58,8 +57,9 @@ def test_base_point_prefers_the_last_command():
 
 
 @pytest.mark.parametrize(("moved_since", "kept"), [(False, True), (True, False)])
-def test_the_previous_steps_last_measurement_is_kept_while_the_robot_stands_there(moved_since,
-                                                                                   kept):
+def test_the_previous_steps_last_measurement_is_kept_while_the_robot_stands_there(
+    moved_since, kept
+):
     d = FakeDriver()
     first = start_search(d, roll_spec())
     m = make_measurement()
@@ -196,19 +196,23 @@ def test_a_warm_started_solution_stores_its_replayed_path_first():
     again.setup(driver=d, store=store)
     assert tick_statuses(again, 20)[-1] == S
     assert d.commands[-1] == pytest.approx(
-        {"RHipRoll": 0.2, "LHipRoll": 0.25, "LKneePitch": 1.115}, abs=1e-9)
+        {"RHipRoll": 0.2, "LHipRoll": 0.25, "LKneePitch": 1.115}, abs=1e-9
+    )
 
 
 def test_a_replay_moves_the_coupled_joints_with_the_replayed_ones():
     import dataclasses
 
     d = FakeDriver(polls_per_move=0)
-    spec = dataclasses.replace(roll_spec(name="x", joints=("LHipRoll", "RHipRoll", "RKneePitch")),
-                               coupled=(("LAnkleRoll", "LHipRoll", -1.0),))
+    spec = dataclasses.replace(
+        roll_spec(name="x", joints=("LHipRoll", "RHipRoll", "RKneePitch")),
+        coupled=(("LAnkleRoll", "LHipRoll", -1.0),),
+    )
     start_search(d, spec)
     py_trees.blackboard.Blackboard.set(
-        "/proprio/commanded", {"LHipRoll": 0.0, "RHipRoll": 0.0, "RKneePitch": 2.0,
-                               "LAnkleRoll": 0.1})
+        "/proprio/commanded",
+        {"LHipRoll": 0.0, "RHipRoll": 0.0, "RKneePitch": 2.0, "LAnkleRoll": 0.1},
+    )
     leaf = ReplayStored("a->b")
     leaf.setup(driver=d, store=stored())
     assert tick_statuses(leaf, 10)[-1] == S

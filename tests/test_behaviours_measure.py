@@ -4,13 +4,12 @@ from __future__ import annotations
 
 import pytest
 from fakes import FakeDriver, FakeSensor, bb, roll_model, roll_spec, start_search
+from proprio.behaviours.cost import cost
+from proprio.behaviours.measure import Measure
+from proprio.behaviours.perturb import Perturb
+from proprio.behaviours.store import SearchLog
+from proprio.sensing.measurement import TagNotSeenError, UndefinedCopError
 from py_trees.common import Status
-
-from behaviours.cost import cost
-from behaviours.measure import Measure
-from behaviours.perturb import Perturb
-from behaviours.store import SearchLog
-from sensing.measurement import TagNotSeenError, UndefinedCopError
 
 
 class ListLog:

@@ -3,9 +3,8 @@
 from __future__ import annotations
 
 import pytest
-
-from behaviours.mirror import mirror_joint_name, mirror_posture, mirror_side
-from tasks.plan import MirrorRule
+from proprio.behaviours.mirror import mirror_joint_name, mirror_posture, mirror_side
+from proprio.tasks.plan import MirrorRule
 
 RULE = MirrorRule()
 

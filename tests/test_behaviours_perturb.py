@@ -11,10 +11,9 @@ from fakes import (
     start_search,
     tick_statuses,
 )
+from proprio.behaviours.perturb import Perturb
+from proprio.drivers.base import Driver, JointLimitError
 from py_trees.common import Status
-
-from behaviours.perturb import Perturb
-from drivers.base import Driver, JointLimitError
 
 R, F, S = Status.RUNNING, Status.FAILURE, Status.SUCCESS
 

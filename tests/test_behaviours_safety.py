@@ -6,8 +6,7 @@ import math
 
 import pytest
 from fakes import make_measurement
-
-from behaviours.safety import (
+from proprio.behaviours.safety import (
     FALL_TILT_RAD,
     MIN_SUPPORT_LOAD_N,
     SafetyAbort,
@@ -18,7 +17,7 @@ from behaviours.safety import (
     safe_targets,
     tilt_rad,
 )
-from drivers.base import ImuSample, JointLimit
+from proprio.drivers.base import ImuSample, JointLimit
 
 LIMITS = {"A": JointLimit("A", -0.5, 0.3, 5.0), "B": JointLimit("B", -1.0, 1.0, 5.0)}
 

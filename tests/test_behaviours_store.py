@@ -5,12 +5,11 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import proprio.behaviours.store as store_mod
 import pytest
 from fakes import make_measurement
-
-import behaviours.store as store_mod
-from behaviours.blackboard import TransitionResult
-from behaviours.store import (
+from proprio.behaviours.blackboard import TransitionResult
+from proprio.behaviours.store import (
     TRAJECTORY_FILE,
     SearchLog,
     StoredSolution,

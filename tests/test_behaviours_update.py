@@ -17,18 +17,17 @@ from fakes import (
     start_search,
     tick_statuses,
 )
-from py_trees.common import Status
-
-from behaviours.blackboard import Probe
-from behaviours.convergence import convergence_reason
-from behaviours.cost import evaluate
-from behaviours.update import (
+from proprio.behaviours.blackboard import Probe
+from proprio.behaviours.convergence import convergence_reason
+from proprio.behaviours.cost import evaluate
+from proprio.behaviours.update import (
     GradientError,
     Update,
     armijo_sufficient_decrease,
     central_difference_gradient,
     descent_step,
 )
+from py_trees.common import Status
 
 R, F, S = Status.RUNNING, Status.FAILURE, Status.SUCCESS
 

@@ -17,7 +17,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 CONTROLLER_PACKAGES = ("behaviours", "sensing", "tasks")
-FORBIDDEN_MODULES = ("mujoco", "drivers.sim", "drivers.nao")
+FORBIDDEN_MODULES = ("mujoco", "proprio.drivers.sim", "proprio.drivers.nao")
 #: Files a controller package may not read: the simulated robot's facts.
 FORBIDDEN_TEXT = ("nao_v6.md", "MjModel", "mjcf")
 
@@ -71,17 +71,17 @@ def test_controller_packages_never_read_the_robot_model(package: str) -> None:
 def test_importing_the_controller_loads_no_mujoco() -> None:
     code = (
         "import sys, importlib, pkgutil\n"
-        "for pkg in ('behaviours', 'sensing', 'tasks', 'drivers', 'drivers.registry',"
-        " 'proprio.cli'):\n"
+        "for pkg in ('proprio.behaviours', 'proprio.sensing', 'proprio.tasks', 'proprio.drivers',"
+        " 'proprio.drivers.registry', 'proprio.cli'):\n"
         "    m = importlib.import_module(pkg)\n"
         "    for info in pkgutil.walk_packages(getattr(m, '__path__', []), pkg + '.'):\n"
-        "        if not info.name.startswith(('drivers.sim', 'drivers.nao')):\n"
+        "        if not info.name.startswith(('proprio.drivers.sim', 'proprio.drivers.nao')):\n"
         "            importlib.import_module(info.name)\n"
         "bad = [n for n in sys.modules if n == 'mujoco' or n.startswith('mujoco.')]\n"
         "print(','.join(bad))\n"
     )
     out = subprocess.run(
-        [sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True
+        [sys.executable, "-c", code], cwd=ROOT.parent, capture_output=True, text=True, check=True
     )
     assert out.stdout.strip() == "", f"mujoco loaded by the controller: {out.stdout}"
 
@@ -91,3 +91,19 @@ def test_the_scan_catches_a_violation(tmp_path: Path) -> None:
     bad = tmp_path / "leak.py"
     bad.write_text("import numpy\nfrom mujoco import MjModel\n")
     assert "mujoco" in _imported_modules(bad)
+
+
+@pytest.mark.parametrize("name", ("behaviours", "drivers", "sensing", "tasks"))
+def test_the_design_card_folders_install_under_proprio_only(name: str, tmp_path: Path) -> None:
+    """``import tasks`` finds nothing of ours outside the repository: the
+    folders install as ``proprio.<name>``, so they neither shadow a user's own
+    ``tasks`` module nor are shadowed by it."""
+    code = (
+        "import importlib, importlib.util\n"
+        f"print(importlib.util.find_spec({name!r}) is None)\n"
+        f"print(importlib.import_module('proprio.{name}').__name__)\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-I", "-c", code], cwd=tmp_path, capture_output=True, text=True, check=True
+    )
+    assert out.stdout.split() == ["True", f"proprio.{name}"]

@@ -22,10 +22,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from scipy.optimize import lsq_linear
-
-from sensing import calibration as cal
-from sensing.calibration import (
+from proprio.sensing import calibration as cal
+from proprio.sensing.calibration import (
     CALIBRATION_FORMAT,
     CalibrationDataError,
     CalibrationDataset,
@@ -41,6 +39,7 @@ from sensing.calibration import (
     split_indices,
     split_train_test,
 )
+from scipy.optimize import lsq_linear
 
 G = 9.81  # m/s^2
 ROBOT_MASS_KG = 5.36

@@ -13,15 +13,13 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+import proprio.behaviours.calibration as calmod
 import py_trees
 import pytest
 from fakes import FakeDriver, bb, reset_blackboard, tick_statuses
-from py_trees.common import Status
-
-import behaviours.calibration as calmod
-from behaviours.blackboard import KEY_COMMANDED
-from behaviours.builder import PlanBuildError, build_tree
-from behaviours.calibration import (
+from proprio.behaviours.blackboard import KEY_COMMANDED
+from proprio.behaviours.builder import PlanBuildError, build_tree
+from proprio.behaviours.calibration import (
     CALIBRATION_FILE,
     DATA_FILE,
     REJECTED_FILE,
@@ -35,13 +33,14 @@ from behaviours.calibration import (
     load_data_file,
     parse_source,
 )
-from behaviours.hardware import HardwareChange
-from behaviours.run import InitRun, run_until_done
-from behaviours.store import StoredSolution, TrajectoryStore
-from sensing.calibration import CalibrationFileError, load_calibration
-from sensing.measurement import Measurement, TagNotSeenError
-from sensing.rig import default_rig
-from tasks.plan import CalibrationSpec, HardwareChangeSpec, Plan, PlanStep
+from proprio.behaviours.hardware import HardwareChange
+from proprio.behaviours.run import InitRun, run_until_done
+from proprio.behaviours.store import StoredSolution, TrajectoryStore
+from proprio.sensing.calibration import CalibrationFileError, load_calibration
+from proprio.sensing.measurement import Measurement, TagNotSeenError
+from proprio.sensing.rig import default_rig
+from proprio.tasks.plan import CalibrationSpec, HardwareChangeSpec, Plan, PlanStep
+from py_trees.common import Status
 
 R, F, S = Status.RUNNING, Status.FAILURE, Status.SUCCESS
 LAT, SAG = "LHipRoll", "LAnklePitch"
@@ -147,8 +146,9 @@ def sweep_store(n: int = 15) -> TrajectoryStore:
     return TrajectoryStore.from_solutions(
         [
             StoredSolution("sweep_lat", (LAT,), lat[-1], {**stand, **lat[-1]}, tuple(lat)),
-            StoredSolution("sweep_sag", (SAG,), sag[-1], {**stand, **lat[-1], **sag[-1]},
-                           tuple(sag)),
+            StoredSolution(
+                "sweep_sag", (SAG,), sag[-1], {**stand, **lat[-1], **sag[-1]}, tuple(sag)
+            ),
         ]
     )
 
@@ -437,8 +437,9 @@ def test_a_replay_whose_shoe_moved_throughout_is_no_fit(tmp_path):
 
 
 def test_factory_makes_one_leaf_per_kind(tmp_path):
-    assert isinstance(calibration_factory(CalibrationSpec("record_reference"), None),
-                      RecordReference)
+    assert isinstance(
+        calibration_factory(CalibrationSpec("record_reference"), None), RecordReference
+    )
     assert isinstance(calibration_factory(CalibrationSpec("replay"), None), Replay)
     fit_leaf = calibration_factory(CalibrationSpec("fit", weights=(1, 2, 3)), tmp_path)
     assert isinstance(fit_leaf, Fit) and fit_leaf.path == tmp_path / CALIBRATION_FILE
@@ -486,7 +487,8 @@ def test_plan_checks_order_and_sources_before_anything_moves():
 
 
 def test_shipped_calibration_tasks_build_trees(tmp_path):
-    from behaviours.display import ascii_tree
+    from proprio.behaviours.display import ascii_tree
+
     from proprio.runner import plan_for_display
 
     for task in ("calibrate_shoes", "walk_and_calibrate"):
@@ -495,8 +497,13 @@ def test_shipped_calibration_tasks_build_trees(tmp_path):
             plan, calibration_factory=lambda s, p=plan: calibration_factory(s, tmp_path, plan=p)
         )
         text = ascii_tree(tree)
-        for leaf in ("Measure half_foot_spacing at cal_start", "RecordReference",
-                     "HardwareChange", "Replay", "Fit shoe calibration"):
+        for leaf in (
+            "Measure half_foot_spacing at cal_start",
+            "RecordReference",
+            "HardwareChange",
+            "Replay",
+            "Fit shoe calibration",
+        ):
             assert leaf in text, task
         opts = plan.driver_options["sim"]
         assert opts["payload_at"] == "start" and opts["hardware_change"] == "on_request"

@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from proprio.behaviours.blackboard import TransitionResult
+from proprio.sensing.clearance import SHOES_TOUCH_M, polygon_gap_m, shoe_gap_m
+from proprio.sensing.pipeline import measure
+from proprio.sensing.rig import default_rig
 from synthetic_tags import look_at, render_rig, shoe_pose
 
-from behaviours.blackboard import TransitionResult
 from proprio.runner import shoes_touch
-from sensing.clearance import SHOES_TOUCH_M, polygon_gap_m, shoe_gap_m
-from sensing.pipeline import measure
-from sensing.rig import default_rig
 
 RIG = default_rig()
 #: The simulated rig's plates: 170 x 100 mm, centred on the shoe frame.
@@ -64,8 +64,9 @@ def test_the_measurement_reports_the_gap_vision_sees() -> None:
 
 def test_a_result_with_touching_shoes_is_flagged() -> None:
     def result(gap: float | None) -> TransitionResult:
-        return TransitionResult("b_d", 1, 12, 1.0, 0.5, True, "min_improvement", 1.0, 30.0,
-                                shoe_gap_mm=gap)
+        return TransitionResult(
+            "b_d", 1, 12, 1.0, 0.5, True, "min_improvement", 1.0, 30.0, shoe_gap_mm=gap
+        )
 
     assert shoes_touch(result(0.0)) and shoes_touch(result(1000.0 * SHOES_TOUCH_M))
     assert not shoes_touch(result(5.0)) and not shoes_touch(result(None))

@@ -13,16 +13,20 @@ from pathlib import Path
 import numpy as np
 import pytest
 from fakes import make_measurement, resolve_text
-
-from behaviours.cost import CostUndefinedError, evaluate
-from behaviours.optimizers.warm import residual_layout, transfer_jacobian
-from tasks.plan import MirrorRule, Objective
+from proprio.behaviours.cost import CostUndefinedError, evaluate
+from proprio.behaviours.optimizers.warm import residual_layout, transfer_jacobian
+from proprio.tasks.plan import MirrorRule, Objective
 
 
 def _objective(**kw: object) -> Objective:
     args: dict = dict(
-        base_side="right", cop_target_m=None, feet_targets={}, w_c=(1e4, 1e4),
-        w_p=(1e4,) * 3 + (1e3,) * 3, min_shoe_gap_m=0.006, w_clearance=1.0e6,
+        base_side="right",
+        cop_target_m=None,
+        feet_targets={},
+        w_c=(1e4, 1e4),
+        w_p=(1e4,) * 3 + (1e3,) * 3,
+        min_shoe_gap_m=0.006,
+        w_clearance=1.0e6,
     )
     args.update(kw)
     return Objective(**args)  # type: ignore[arg-type]
@@ -33,8 +37,9 @@ def _with_gap(gap_m: float):  # noqa: ANN202
     return replace(m, extra={**m.extra, "shoe_gap_m": gap_m})
 
 
-@pytest.mark.parametrize(("gap_m", "residual"), [(0.012, 0.0), (0.006, 0.0), (0.002, 4.0),
-                                                 (0.0, 6.0)])
+@pytest.mark.parametrize(
+    ("gap_m", "residual"), [(0.012, 0.0), (0.006, 0.0), (0.002, 4.0), (0.0, 6.0)]
+)
 def test_the_term_is_zero_while_the_gap_is_wide_and_grows_as_it_closes(
     gap_m: float, residual: float
 ) -> None:

@@ -44,4 +44,5 @@ def test_every_pin_satisfies_the_projects_own_bounds():
         if name in requirements:
             spec = requirements[name].specifier
             assert spec.contains(version), (
-                f"constraints.txt pins {name}=={version}, pyproject asks {spec}")
+                f"constraints.txt pins {name}=={version}, pyproject asks {spec}"
+            )

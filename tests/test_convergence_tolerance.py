@@ -21,21 +21,23 @@ from fakes import (
     roll_spec,
     start_search,
 )
+from proprio.behaviours.convergence import CheckConvergence, convergence_reason, within_tolerance
+from proprio.behaviours.cost import evaluate
+from proprio.tasks.plan import ConvergenceSpec, Objective, ToleranceSpec
 from py_trees.common import Status
-
-from behaviours.convergence import CheckConvergence, convergence_reason, within_tolerance
-from behaviours.cost import evaluate
-from tasks.plan import ConvergenceSpec, Objective, ToleranceSpec
 
 TOL = ToleranceSpec(cop_mm=3.0, foot_mm=3.0, load=0.01)
 
 
 def _objective(**kw: object) -> Objective:
     args: dict = dict(
-        base_side="right", cop_target_m=(0.0, 0.0),
+        base_side="right",
+        cop_target_m=(0.0, 0.0),
         feet_targets={"left": (0.0, 0.1, 0.0, 0.0, 0.0, 0.0), "right": (0.0,) * 6},
-        w_c=(1e4, 1e4), w_p=(1e4,) * 3 + (1e3,) * 3,
-        load_targets={"left": 0.3}, w_load=300.0,
+        w_c=(1e4, 1e4),
+        w_p=(1e4,) * 3 + (1e3,) * 3,
+        load_targets={"left": 0.3},
+        w_load=300.0,
     )
     args.update(kw)
     return Objective(**args)  # type: ignore[arg-type]
@@ -44,17 +46,18 @@ def _objective(**kw: object) -> Objective:
 def _measurement(cop_mm: float, foot_mm: float, share_left: float):  # noqa: ANN202
     left = np.array([0.0, 0.1 + foot_mm / 1000.0, 0.0, 0.0, 0.0, 0.0])
     shares = {"left": 50.0 * share_left, "right": 50.0 * (1 - share_left)}
-    return make_measurement(cop=(cop_mm / 1000.0, 0.0), feet={"left": left, "right": np.zeros(6)},
-                            grf_side_n=shares)
+    return make_measurement(
+        cop=(cop_mm / 1000.0, 0.0), feet={"left": left, "right": np.zeros(6)}, grf_side_n=shares
+    )
 
 
 @pytest.mark.parametrize(
     ("cop_mm", "foot_mm", "share", "met"),
     [
         (2.9, 2.9, 0.305, True),
-        (3.1, 1.0, 0.30, False),   # the CoP misses
-        (1.0, 3.1, 0.30, False),   # a foot misses
-        (1.0, 1.0, 0.32, False),   # the load split misses
+        (3.1, 1.0, 0.30, False),  # the CoP misses
+        (1.0, 3.1, 0.30, False),  # a foot misses
+        (1.0, 1.0, 0.32, False),  # the load split misses
     ],
 )
 def test_every_applicable_tolerance_must_hold(
@@ -69,14 +72,14 @@ def test_a_tolerance_for_a_term_the_objective_lacks_is_not_checked() -> None:
     assert within_tolerance(b, TOL)  # only the CoP applies
     assert not within_tolerance(b, None)
     # nothing applies: the rule never fires on its own
-    b = evaluate(_measurement(1.0, 1.0, 0.3), _objective(cop_target_m=None, feet_targets={},
-                                                         load_targets={}))
+    b = evaluate(
+        _measurement(1.0, 1.0, 0.3), _objective(cop_target_m=None, feet_targets={}, load_targets={})
+    )
     assert not within_tolerance(b, TOL)
 
 
 def test_the_rule_sits_after_the_threshold_and_before_the_improvement_rule() -> None:
-    spec = ConvergenceSpec(cost_threshold=0.01, min_improvement=1e-3, max_updates=5,
-                           tolerance=TOL)
+    spec = ConvergenceSpec(cost_threshold=0.01, min_improvement=1e-3, max_updates=5, tolerance=TOL)
     assert convergence_reason([1.0, 0.5], 1, spec, goals_met=True) == "within_tolerance"
     assert convergence_reason([1.0, 0.005], 1, spec, goals_met=True) == "cost_threshold"
     assert convergence_reason([0.5, 0.5], 5, spec, goals_met=True) == "within_tolerance"
@@ -89,8 +92,9 @@ def _check_base_point(cop_mm: float) -> Status:
     """Tick a fresh CheckConvergence once on a base point ``cop_mm`` off (feet 2 mm off)."""
     reset_blackboard()
     spec = roll_spec(cost_threshold=1e-6, min_improvement=1e-9, max_updates=10)
-    spec = replace(spec, objective=_objective(),
-                   convergence=replace(spec.convergence, tolerance=TOL))
+    spec = replace(
+        spec, objective=_objective(), convergence=replace(spec.convergence, tolerance=TOL)
+    )
     state = start_search(FakeDriver(), spec)
     state.history, state.updates = [5.0], 0
     state.base_measurement = _measurement(cop_mm, 2.0, 0.3)
@@ -143,8 +147,9 @@ def test_a_bad_tolerance_names_the_path(tmp_path: Path, bad: str) -> None:
 def test_the_leaf_judges_each_new_base_point_afresh() -> None:
     """The verdict is kept per base measurement, so a new base point is judged again."""
     spec = roll_spec(cost_threshold=1e-6, min_improvement=1e-9, max_updates=10)
-    spec = replace(spec, objective=_objective(),
-                   convergence=replace(spec.convergence, tolerance=TOL))
+    spec = replace(
+        spec, objective=_objective(), convergence=replace(spec.convergence, tolerance=TOL)
+    )
     state = start_search(FakeDriver(), spec)
     state.history, state.updates = [5.0], 0
     state.base_measurement = _measurement(4.0, 2.0, 0.3)
@@ -209,7 +214,9 @@ def test_the_relative_improvement_rule_is_read_and_checked(tmp_path: Path) -> No
     specs = {t.name: t for t in resolve_text(tmp_path, text).transitions}
     assert specs["shift"].convergence.min_relative_improvement == 0.001
     assert specs["again"].convergence.min_relative_improvement == 0.001  # warm: inherited
-    assert {t.convergence.min_relative_improvement
-            for t in resolve_text(tmp_path, WARM_TASK).transitions} == {0.0}  # off by default
+    assert {
+        t.convergence.min_relative_improvement
+        for t in resolve_text(tmp_path, WARM_TASK).transitions
+    } == {0.0}  # off by default
     with pytest.raises(Exception, match=r"convergence\.min_relative_improvement"):
         resolve_text(tmp_path, text.replace("0.001", "1.5"))

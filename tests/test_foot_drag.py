@@ -12,14 +12,18 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 
 import foot_drag  # noqa: E402
-
-from drivers.sim.driver import SimDriver  # noqa: E402
+from proprio.drivers.sim.driver import SimDriver  # noqa: E402
 
 
 def _row(kind: str, q_meas: dict[str, float], q_cmd: dict[str, float], share: float) -> dict:
     return {
-        "transition": "b_unload", "search": 1, "update": 0, "kind": kind, "joint": None,
-        "q_measured": q_meas, "q_commanded": q_cmd,
+        "transition": "b_unload",
+        "search": 1,
+        "update": 0,
+        "kind": kind,
+        "joint": None,
+        "q_measured": q_meas,
+        "q_commanded": q_cmd,
         "measurement": {
             "base_side": "right",
             "grf_side_n": {"left": 50.0 * share, "right": 50.0 * (1 - share)},

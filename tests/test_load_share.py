@@ -11,12 +11,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 from fakes import make_measurement
-
-from behaviours.cost import CostUndefinedError, evaluate
-from drivers.nao_joints import NAO_JOINT_LIMITS
-from sensing.rig import default_rig
-from tasks.loader import TaskError, load_task, resolve
-from tasks.plan import Objective
+from proprio.behaviours.cost import CostUndefinedError, evaluate
+from proprio.drivers.nao_joints import NAO_JOINT_LIMITS
+from proprio.sensing.rig import default_rig
+from proprio.tasks.loader import TaskError, load_task, resolve
+from proprio.tasks.plan import Objective
 
 
 def _objective(**kw: object) -> Objective:
@@ -94,8 +93,8 @@ def test_a_share_outside_zero_one_is_refused_with_its_path(tmp_path: Path, share
 
 
 def test_shoe_friction_is_a_documented_world_option() -> None:
-    from drivers.base import DriverOptionError
-    from drivers.sim.options import options_help, parse_options
+    from proprio.drivers.base import DriverOptionError
+    from proprio.drivers.sim.options import options_help, parse_options
 
     assert parse_options({"shoe_friction": "0.4"}).shoe_friction == 0.4
     assert "shoe_friction" in options_help()

@@ -7,14 +7,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-from drivers.nao_joints import NAO_JOINT_LIMITS
-from drivers.sim.driver import SimDriver
-from sensing.noise import LoadCellAveraging, NoiseTracker, cell_noise_n, readings_for
-from sensing.rig import default_rig
-from sensing.sensor import DEFAULT_SAMPLES, RigSensor
-from tasks import load_task
-from tasks.loader import resolve
+from proprio.drivers.nao_joints import NAO_JOINT_LIMITS
+from proprio.drivers.sim.driver import SimDriver
+from proprio.sensing.noise import LoadCellAveraging, NoiseTracker, cell_noise_n, readings_for
+from proprio.sensing.rig import default_rig
+from proprio.sensing.sensor import DEFAULT_SAMPLES, RigSensor
+from proprio.tasks import load_task
+from proprio.tasks.loader import resolve
 
 CAL = np.column_stack([np.full(8, 2.0), np.zeros(8)])  # a = 2 N/V for every cell
 
@@ -29,10 +28,10 @@ def test_the_spread_of_the_readings_is_the_cells_noise_in_newtons() -> None:
 
 def test_readings_bring_the_noise_of_the_mean_back_to_the_tuned_level() -> None:
     kw = {"max_noise_n": 0.075, "readings": 10, "max_readings": 90}
-    assert readings_for(0.05, **kw) == 10      # quieter than tuned: the sensor's own count
+    assert readings_for(0.05, **kw) == 10  # quieter than tuned: the sensor's own count
     assert readings_for(0.075, **kw) == 10
-    assert readings_for(0.15, **kw) == 40      # 2x the noise: 4x the readings
-    assert readings_for(0.5, **kw) == 90       # capped
+    assert readings_for(0.15, **kw) == 40  # 2x the noise: 4x the readings
+    assert readings_for(0.5, **kw) == 90  # capped
     assert readings_for(float("nan"), **kw) == 10
 
 
@@ -79,8 +78,12 @@ def test_the_sensor_reads_more_only_where_the_cells_are_noisier(
 
 def test_the_walk_asks_for_averaging_and_a_file_without_it_does_not() -> None:
     def plan(path: Path | str):
-        return resolve(load_task(path), joint_names=tuple(NAO_JOINT_LIMITS),
-                       joint_limits=None, rig=default_rig())
+        return resolve(
+            load_task(path),
+            joint_names=tuple(NAO_JOINT_LIMITS),
+            joint_limits=None,
+            rig=default_rig(),
+        )
 
     walk = plan("walk")
     assert walk.loadcell_averaging == LoadCellAveraging(max_noise_n=0.075, max_readings=90)

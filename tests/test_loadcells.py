@@ -4,8 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
-from sensing.loadcells import (
+from proprio.sensing.loadcells import (
     MIN_LOAD_N,
     UNLOADED_FOOT_N,
     average_raw,
@@ -19,8 +18,8 @@ from sensing.loadcells import (
     shoe_forces,
     validate_calibration,
 )
-from sensing.measurement import SensingError, UndefinedCopError
-from sensing.rig import default_rig
+from proprio.sensing.measurement import SensingError, UndefinedCopError
+from proprio.sensing.rig import default_rig
 
 RIG = default_rig()
 #: a 4-cell rectangle: front-left, front-right, rear-left, rear-right

@@ -21,25 +21,24 @@ from fakes import (
     roll_spec,
     tick_statuses,
 )
-from py_trees.common import Status
-
-from behaviours.builder import build_root
-from behaviours.objective import SetObjective
-from behaviours.parameters import MeasureParameters
-from behaviours.run import InitRun
-from behaviours.store import StoredSolution, TrajectoryStore
-from drivers.nao_joints import NAO_JOINT_LIMITS
-from sensing.measurement import TagNotSeenError
-from sensing.rig import default_rig
-from tasks.errors import TaskError
-from tasks.loader import (
+from proprio.behaviours.builder import build_root
+from proprio.behaviours.objective import SetObjective
+from proprio.behaviours.parameters import MeasureParameters
+from proprio.behaviours.run import InitRun
+from proprio.behaviours.store import StoredSolution, TrajectoryStore
+from proprio.drivers.nao_joints import NAO_JOINT_LIMITS
+from proprio.sensing.measurement import TagNotSeenError
+from proprio.sensing.rig import default_rig
+from proprio.tasks.errors import TaskError
+from proprio.tasks.loader import (
     deferred_measurements,
     load_task,
     measured_key,
     required_measurements,
     resolve,
 )
-from tasks.plan import Plan
+from proprio.tasks.plan import Plan
+from py_trees.common import Status
 
 TASK = """\
 name: two_parts
@@ -71,8 +70,9 @@ sequence:
 
 
 def _resolve(path: Path, measured: dict[str, float] | None = None) -> Plan:
-    return resolve(load_task(path), measured=measured, joint_names=tuple(NAO_JOINT_LIMITS),
-                   rig=default_rig())
+    return resolve(
+        load_task(path), measured=measured, joint_names=tuple(NAO_JOINT_LIMITS), rig=default_rig()
+    )
 
 
 def _write(tmp_path: Path, text: str = TASK) -> Path:
@@ -126,7 +126,8 @@ def test_the_shipped_calibration_measures_its_stance_at_cal_start() -> None:
     plan = _resolve(Path("tasks/walk_and_calibrate.yaml"))
     assert plan.measure_at == {"cal_start": ("half_foot_spacing",)}
     assert "half_foot_spacing" in required_measurements(
-        load_task(Path("tasks/walk_and_calibrate.yaml")))  # the walk's own w
+        load_task(Path("tasks/walk_and_calibrate.yaml"))
+    )  # the walk's own w
 
 
 # ---------------------------------------------------------------- the leaf
@@ -152,8 +153,9 @@ def test_the_leaf_measures_replans_and_set_objective_takes_the_new_spec() -> Non
 
     leaf = _leaf_with(driver, sensor, replan)
     assert tick_statuses(leaf, 3) == [Status.SUCCESS]
-    assert asked == [{"half_foot_spacing@second": pytest.approx(0.05),
-                      "foot_spacing@second": pytest.approx(0.1)}]
+    assert asked == [
+        {"half_foot_spacing@second": pytest.approx(0.05), "foot_spacing@second": pytest.approx(0.1)}
+    ]
     assert bb("replanned")["second"] == new_second
     setter = SetObjective(roll_spec("second"))  # built with the nominal spec
     setter.setup(driver=driver)
@@ -166,8 +168,11 @@ def test_a_target_invalid_with_the_new_values_stops_the_run() -> None:
     driver = FakeDriver()
 
     def replan(measured):  # noqa: ANN001, ANN202
-        raise TaskError("the CoP target lies outside the support polygon",
-                        file="task.yaml", path=("sequence", 1, "transition", "cop"))
+        raise TaskError(
+            "the CoP target lies outside the support polygon",
+            file="task.yaml",
+            path=("sequence", 1, "transition", "cop"),
+        )
 
     leaf = _leaf_with(driver, FakeSensor(driver, roll_model()), replan)
     assert tick_statuses(leaf, 3) == [Status.FAILURE]
@@ -181,8 +186,11 @@ def test_a_target_invalid_with_the_new_values_stops_the_run() -> None:
 def test_a_replan_that_changes_the_searched_joints_is_refused() -> None:
     driver = FakeDriver()
     other = roll_spec("second", joints=("LHipRoll", "RHipRoll"))
-    leaf = _leaf_with(driver, FakeSensor(driver, roll_model()),
-                      lambda measured: roll_plan(roll_spec("first"), other))
+    leaf = _leaf_with(
+        driver,
+        FakeSensor(driver, roll_model()),
+        lambda measured: roll_plan(roll_spec("first"), other),
+    )
     assert tick_statuses(leaf, 3) == [Status.FAILURE]
     assert "only targets may depend" in bb("abort").reason
 
@@ -213,8 +221,9 @@ def test_the_builder_puts_the_leaf_before_its_transition() -> None:
 def test_a_resume_past_the_transition_does_not_measure_again() -> None:
     plan = _measuring_plan()
     store = TrajectoryStore.from_solutions(
-        StoredSolution(name=n, joints=("LHipRoll",), final={"LHipRoll": 0.0},
-                       posture={"LHipRoll": 0.0})
+        StoredSolution(
+            name=n, joints=("LHipRoll",), final={"LHipRoll": 0.0}, posture={"LHipRoll": 0.0}
+        )
         for n in ("first", "second")
     )
     names = [c.name for c in build_root(plan, resume=store).children]

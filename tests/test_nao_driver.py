@@ -27,19 +27,19 @@ import pytest
 pytestmark = pytest.mark.nao
 qi = pytest.importorskip("qi")
 
-from drivers.base import (  # noqa: E402
+from proprio.drivers.base import (  # noqa: E402
     Driver,
     DriverOptionError,
     JointLimitError,
     RobotConnectionError,
 )
-from drivers.nao.driver import (  # noqa: E402
+from proprio.drivers.nao.driver import (  # noqa: E402
     JointOverheatError,
     NaoDriver,
     _AuthenticatorFactory,
 )
-from drivers.nao.emulator import EMULATOR_SERVICE, READY_PREFIX  # noqa: E402
-from drivers.nao.shoes import ShoeService, ShoeSourceError, parse_shoe_reading  # noqa: E402
+from proprio.drivers.nao.emulator import EMULATOR_SERVICE, READY_PREFIX  # noqa: E402
+from proprio.drivers.nao.shoes import ShoeService, ShoeSourceError, parse_shoe_reading  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 SEED = 3
@@ -211,7 +211,7 @@ def test_authenticator_sends_user_and_token(emulator: Emulator) -> None:
 
 def test_probe_readings_agree_with_the_simulator() -> None:
     """Joints, load cells (GRF) and the frame through libqi match SimDriver's own."""
-    from drivers.sim.driver import SimDriver
+    from proprio.drivers.sim.driver import SimDriver
 
     emu = Emulator()
     sim = SimDriver(seed=SEED)
@@ -385,9 +385,8 @@ def test_fsr_load_cells_and_fall_manager(emulator: Emulator) -> None:
 def test_opencv_camera_and_missing_services(emulator: Emulator, tmp_path: Path) -> None:
     """camera=<file or stream URL> goes through OpenCV; a missing service is named."""
     import cv2
-
-    from drivers.base import DriverError
-    from sensing.rig import default_rig
+    from proprio.drivers.base import DriverError
+    from proprio.sensing.rig import default_rig
 
     cam = default_rig().camera
     path = tmp_path / "rig_camera.avi"
@@ -446,8 +445,8 @@ def test_killed_robot_mid_move_raises_and_close_returns() -> None:
 
 def test_serve_in_process_with_a_given_backend() -> None:
     """serve() with an explicit backend and stop event; the blocking ALMotion call works."""
-    from drivers.nao.emulator import serve
-    from drivers.sim.driver import SimDriver
+    from proprio.drivers.nao.emulator import serve
+    from proprio.drivers.sim.driver import SimDriver
 
     sim = SimDriver(seed=SEED)
     ready: queue.Queue[str] = queue.Queue()

@@ -8,12 +8,11 @@ import numpy as np
 import py_trees
 import pytest
 from fakes import FakeDriver, FakeSensor, reset_blackboard, roll_model, roll_plan, roll_spec
+from proprio.behaviours import TrajectoryStore, ascii_tree, build_tree, run_until_done
+from proprio.behaviours.optimizers.broyden import broyden_update, needs_jacobian
+from proprio.behaviours.optimizers.leaves import NeedJacobian
+from proprio.tasks.plan import OptimizerSpec
 from py_trees.common import Status
-
-from behaviours import TrajectoryStore, ascii_tree, build_tree, run_until_done
-from behaviours.optimizers.broyden import broyden_update, needs_jacobian
-from behaviours.optimizers.leaves import NeedJacobian
-from tasks.plan import OptimizerSpec
 
 
 class RowLog:
@@ -26,8 +25,9 @@ class RowLog:
 
 def lm_spec(refresh: int, **kw):
     spec = roll_spec(**kw)
-    return replace(spec, optimizer=OptimizerSpec(kind="levenberg_marquardt",
-                                                 jacobian_refresh=refresh))
+    return replace(
+        spec, optimizer=OptimizerSpec(kind="levenberg_marquardt", jacobian_refresh=refresh)
+    )
 
 
 def solve(spec, *, polls: int = 1):
@@ -122,8 +122,7 @@ def test_broyden_updates_cost_one_search_and_converge():
 
 
 def test_refresh_every_n_updates():
-    _, result, rows, _ = solve(lm_spec(2, cost_threshold=1e-12, min_improvement=0.0,
-                                       max_updates=5))
+    _, result, rows, _ = solve(lm_spec(2, cost_threshold=1e-12, min_improvement=0.0, max_updates=5))
     probe_updates = sorted({r["update"] for r in rows if r["kind"] == "probe"})
     assert result.updates == 5
     assert probe_updates[:3] == [0, 2, 4]

@@ -15,10 +15,8 @@ from fakes import (
     roll_plan,
     roll_spec,
 )
-from py_trees.common import Status
-
-from behaviours import TrajectoryStore, ascii_tree, build_tree, run_until_done
-from behaviours.optimizers.noise import (
+from proprio.behaviours import TrajectoryStore, ascii_tree, build_tree, run_until_done
+from proprio.behaviours.optimizers.noise import (
     MAX_GROWTH,
     AveragingSensor,
     average_measurements,
@@ -26,8 +24,9 @@ from behaviours.optimizers.noise import (
     repeats_for,
     residual_noise,
 )
-from tasks.plan import NoiseSpec, OptimizerSpec
-from tasks.schema import BUILTIN_SETTINGS, OptimizerSettings
+from proprio.tasks.plan import NoiseSpec, OptimizerSpec
+from proprio.tasks.schema import BUILTIN_SETTINGS, OptimizerSettings
+from py_trees.common import Status
 
 # --- pure functions -----------------------------------------------------------
 
@@ -62,10 +61,14 @@ def test_perturbation_grows_only_when_the_signal_drowns():
 
 
 def test_average_measurements_averages_cop_feet_and_forces():
-    a = make_measurement(cop=np.array([0.0, 0.01]),
-                         feet={"left": np.array([0, 0.1, 0, 0.0, 0, 3.1]), "right": np.zeros(6)})
-    b = make_measurement(cop=np.array([0.002, 0.03]),
-                         feet={"left": np.array([0, 0.12, 0, 0.2, 0, -3.1]), "right": np.zeros(6)})
+    a = make_measurement(
+        cop=np.array([0.0, 0.01]),
+        feet={"left": np.array([0, 0.1, 0, 0.0, 0, 3.1]), "right": np.zeros(6)},
+    )
+    b = make_measurement(
+        cop=np.array([0.002, 0.03]),
+        feet={"left": np.array([0, 0.12, 0, 0.2, 0, -3.1]), "right": np.zeros(6)},
+    )
     m = average_measurements([a, b])
     np.testing.assert_allclose(m.cop_base, [0.001, 0.02])
     np.testing.assert_allclose(m.feet_base["left"][:5], [0, 0.11, 0, 0.1, 0])
@@ -138,8 +141,15 @@ def noisy_run(kind, sigma_m, noise, **kw):
 
 
 def test_noise_handling_adds_an_estimate_and_averages_every_search():
-    text = ascii_tree(build_tree(roll_plan(replace(
-        roll_spec(), optimizer=OptimizerSpec(kind="trust_region", noise=NoiseSpec())))))
+    text = ascii_tree(
+        build_tree(
+            roll_plan(
+                replace(
+                    roll_spec(), optimizer=OptimizerSpec(kind="trust_region", noise=NoiseSpec())
+                )
+            )
+        )
+    )
     assert "EstimateNoise" in text
     # sigma_r = 100 * sqrt(2) * 1 mm = 0.14: 1/2 sigma^2 / m <= 0.1 * 0.01 -> m = max_repeats
     status, result, sensor, tree = noisy_run(
@@ -171,8 +181,13 @@ def test_noise_handling_converges_where_the_noise_would_blur_the_threshold(kind)
 def test_noise_estimate_raises_the_perturbation_of_a_drowned_joint():
     # CoP noise 2 mm: a 0.02 rad probe moves the CoP 1 mm -> the signal drowns
     status, result, _, _ = noisy_run(
-        "levenberg_marquardt", 2e-3, NoiseSpec(max_repeats=1), max_updates=3,
-        cost_threshold=0.0, min_improvement=0.0, perturbation_rad=0.005,
+        "levenberg_marquardt",
+        2e-3,
+        NoiseSpec(max_repeats=1),
+        max_updates=3,
+        cost_threshold=0.0,
+        min_improvement=0.0,
+        perturbation_rad=0.005,
     )
     from fakes import bb
 
@@ -185,8 +200,11 @@ def test_the_noise_estimate_reads_what_a_posture_term_needs():
     """The estimate's extra measurements carry the joint angles, as every search does."""
     spec = roll_spec(cost_threshold=0.01, max_updates=10)
     objective = replace(spec.objective, posture_targets={"LHipRoll": 0.0}, w_posture=10.0)
-    spec = replace(spec, objective=objective,
-                   optimizer=OptimizerSpec(kind="trust_region", noise=NoiseSpec(max_repeats=2)))
+    spec = replace(
+        spec,
+        objective=objective,
+        optimizer=OptimizerSpec(kind="trust_region", noise=NoiseSpec(max_repeats=2)),
+    )
     d = FakeDriver(polls_per_move=1)
     store = TrajectoryStore()
     tree = build_tree(roll_plan(spec))

@@ -6,12 +6,11 @@ from dataclasses import replace
 
 import pytest
 from fakes import roll_plan, roll_spec
-
-from behaviours import PlanBuildError, build_tree
-from drivers.nao_joints import NAO_JOINT_LIMITS
-from sensing.rig import default_rig
-from tasks import load_task, resolve
-from tasks.plan import NoiseSpec, OptimizerSpec
+from proprio.behaviours import PlanBuildError, build_tree
+from proprio.drivers.nao_joints import NAO_JOINT_LIMITS
+from proprio.sensing.rig import default_rig
+from proprio.tasks import load_task, resolve
+from proprio.tasks.plan import NoiseSpec, OptimizerSpec
 
 TASK = """\
 name: t
@@ -40,8 +39,13 @@ sequence:
 def test_optimizers_are_chosen_per_task_and_per_transition(tmp_path):
     path = tmp_path / "t.yaml"
     path.write_text(TASK)
-    plan = resolve(load_task(path), measured=None, joint_names=tuple(NAO_JOINT_LIMITS),
-                   joint_limits=NAO_JOINT_LIMITS, rig=default_rig())
+    plan = resolve(
+        load_task(path),
+        measured=None,
+        joint_names=tuple(NAO_JOINT_LIMITS),
+        joint_limits=NAO_JOINT_LIMITS,
+        rig=default_rig(),
+    )
     a_b, lm, e_f = (t.optimizer for t in plan.transitions)
     assert (a_b.kind, a_b.tr_radius, a_b.noise) == ("trust_region", 0.02, NoiseSpec(samples=3))
     assert (lm.kind, lm.jacobian_refresh) == ("levenberg_marquardt", 4)
@@ -50,29 +54,49 @@ def test_optimizers_are_chosen_per_task_and_per_transition(tmp_path):
     assert a_b.spsa_alpha == pytest.approx(0.602)  # built-in defaults fill the rest
     assert a_b.warm_replay_correct_mm is None  # replays are driven as stored unless asked
     build_tree(plan)
-    path.write_text(TASK.replace("tr_radius: 0.02,",
-                                 "tr_radius: 0.02, warm_replay_correct_mm: 12,"))
-    plan = resolve(load_task(path), measured=None, joint_names=tuple(NAO_JOINT_LIMITS),
-                   joint_limits=NAO_JOINT_LIMITS, rig=default_rig())
+    path.write_text(
+        TASK.replace("tr_radius: 0.02,", "tr_radius: 0.02, warm_replay_correct_mm: 12,")
+    )
+    plan = resolve(
+        load_task(path),
+        measured=None,
+        joint_names=tuple(NAO_JOINT_LIMITS),
+        joint_limits=NAO_JOINT_LIMITS,
+        rig=default_rig(),
+    )
     assert plan.transitions[0].optimizer.warm_replay_correct_mm == 12.0
 
 
 def test_warm_start_is_a_setting_with_a_default(tmp_path):
     path = tmp_path / "t.yaml"
-    path.write_text(TASK.replace("- mirror: {of: a_b, name: e_f,", "- mirror: {of: a_b, name: e_f, "
-                                 "warm_start: model,"))
-    plan = resolve(load_task(path), measured=None, joint_names=tuple(NAO_JOINT_LIMITS),
-                   joint_limits=NAO_JOINT_LIMITS, rig=default_rig())
+    path.write_text(
+        TASK.replace(
+            "- mirror: {of: a_b, name: e_f,", "- mirror: {of: a_b, name: e_f, warm_start: model,"
+        )
+    )
+    plan = resolve(
+        load_task(path),
+        measured=None,
+        joint_names=tuple(NAO_JOINT_LIMITS),
+        joint_limits=NAO_JOINT_LIMITS,
+        rig=default_rig(),
+    )
     assert [t.warm_start for t in plan.transitions] == ["trajectory", "trajectory", "model"]
-    path.write_text(TASK.replace("tr_radius: 0.02,", "tr_radius: 0.02}\n  warm_start: jump\n"
-                                 "  dummy: {"))
+    path.write_text(
+        TASK.replace("tr_radius: 0.02,", "tr_radius: 0.02}\n  warm_start: jump\n  dummy: {")
+    )
     with pytest.raises(Exception, match="warm_start"):
         load_task(path)
 
 
 def test_unknown_or_bad_settings_are_rejected_at_load(tmp_path):
-    for bad in ("jacobian_refresh: 0", "tr_accept: 1.5", "kind: dfols", "noise: {k: -1}",
-                "warm_replay_correct_mm: -1"):
+    for bad in (
+        "jacobian_refresh: 0",
+        "tr_accept: 1.5",
+        "kind: dfols",
+        "noise: {k: -1}",
+        "warm_replay_correct_mm: -1",
+    ):
         path = tmp_path / "bad.yaml"
         path.write_text(TASK.replace("tr_radius: 0.02", bad))
         with pytest.raises(Exception, match="optimizer"):
@@ -86,8 +110,10 @@ def test_unknown_or_bad_settings_are_rejected_at_load(tmp_path):
         (OptimizerSpec(kind="trust_region", tr_accept=1.0), "trust_region"),
         (OptimizerSpec(kind="spsa", spsa_alpha=0.0), "spsa"),
         (OptimizerSpec(kind="trust_region", noise=NoiseSpec(samples=1)), "noise"),
-        (OptimizerSpec(kind="gradient_descent", warm_replay_correct_mm=6.0),
-         "warm_replay_correct_mm needs a measured model"),
+        (
+            OptimizerSpec(kind="gradient_descent", warm_replay_correct_mm=6.0),
+            "warm_replay_correct_mm needs a measured model",
+        ),
     ],
 )
 def test_the_builder_rejects_settings_that_cannot_work(optimizer, match):

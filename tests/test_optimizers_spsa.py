@@ -18,12 +18,11 @@ from fakes import (
     start_search,
     tick_statuses,
 )
+from proprio.behaviours import TrajectoryStore, ascii_tree, build_tree, run_until_done
+from proprio.behaviours.optimizers.spsa import spsa_directions, spsa_gains, spsa_gradient
+from proprio.behaviours.perturb import PerturbAll
+from proprio.tasks.plan import OptimizerSpec
 from py_trees.common import Status
-
-from behaviours import TrajectoryStore, ascii_tree, build_tree, run_until_done
-from behaviours.optimizers.spsa import spsa_directions, spsa_gains, spsa_gradient
-from behaviours.perturb import PerturbAll
-from tasks.plan import OptimizerSpec
 
 
 def spsa_spec(step=0.01, **kw):

@@ -21,15 +21,13 @@ from fakes import (
     start_search,
     tick_statuses,
 )
-from py_trees.common import Status
-
-from behaviours import TrajectoryStore, ascii_tree, build_tree, run_until_done
-from behaviours.blackboard import Probe
-from behaviours.convergence import convergence_reason
-from behaviours.cost import evaluate
-from behaviours.optimizers import state as memory_of
-from behaviours.optimizers.state import ModelPoint
-from behaviours.optimizers.trust_region import (
+from proprio.behaviours import TrajectoryStore, ascii_tree, build_tree, run_until_done
+from proprio.behaviours.blackboard import Probe
+from proprio.behaviours.convergence import convergence_reason
+from proprio.behaviours.cost import evaluate
+from proprio.behaviours.optimizers import state as memory_of
+from proprio.behaviours.optimizers.state import ModelPoint
+from proprio.behaviours.optimizers.trust_region import (
     ball_step,
     box_step,
     contact_changed,
@@ -38,8 +36,9 @@ from behaviours.optimizers.trust_region import (
     step_bounds,
     update_radius,
 )
-from behaviours.update import Update
-from tasks.plan import OptimizerSpec
+from proprio.behaviours.update import Update
+from proprio.tasks.plan import OptimizerSpec
+from py_trees.common import Status
 
 
 class RowLog:
@@ -159,8 +158,9 @@ def test_box_step_keeps_fixed_and_unseen_joints_still():
 
 
 def test_step_bounds_respect_the_radius_and_the_limits():
-    lo, hi = step_bounds(np.array([0.0, 0.38]), np.array([-1.0, -1.0]), np.array([1.0, 0.39]),
-                         0.05, margin=0.001)
+    lo, hi = step_bounds(
+        np.array([0.0, 0.38]), np.array([-1.0, -1.0]), np.array([1.0, 0.39]), 0.05, margin=0.001
+    )
     np.testing.assert_allclose(lo, [-0.05, -0.05])
     np.testing.assert_allclose(hi, [0.05, 0.009])
     lo, hi = step_bounds(np.array([0.3995]), np.array([-1.0]), np.array([0.4]), 0.05, 0.001)
@@ -169,8 +169,14 @@ def test_step_bounds_respect_the_radius_and_the_limits():
 
 @pytest.mark.parametrize(
     ("rho", "step", "expected"),
-    [(-1.0, 0.05, 0.025), (0.1, 0.02, 0.01), (0.5, 0.05, 0.05), (0.9, 0.05, 0.06),
-     (0.9, 0.01, 0.05), (float("nan"), 0.05, 0.025)],
+    [
+        (-1.0, 0.05, 0.025),
+        (0.1, 0.02, 0.01),
+        (0.5, 0.05, 0.05),
+        (0.9, 0.05, 0.06),
+        (0.9, 0.01, 0.05),
+        (float("nan"), 0.05, 0.025),
+    ],
 )
 def test_update_radius(rho, step, expected):
     assert update_radius(0.05, rho, step, r_max=0.06) == pytest.approx(expected)
@@ -317,8 +323,9 @@ def test_an_old_model_that_finds_no_decrease_asks_for_new_probes():
     # the probes are old news: their model is in memory, this update has none
     memory = memory_of.OptimizerState(owner=weakref.ref(state))
     q0, r0 = state.base_vector(), evaluate(state.base_measurement, spec.objective).residual
-    memory.points = [ModelPoint(np.array([p.q[j] for j in ROLL_JOINTS]), p.residual)
-                     for p in state.probes]
+    memory.points = [
+        ModelPoint(np.array([p.q[j] for j in ROLL_JOINTS]), p.residual) for p in state.probes
+    ]
     memory.jacobian = fit_linear_model(q0, r0, memory.points, scale=0.05)
     memory.radius = 0.05
     py_trees.blackboard.Blackboard.set("/proprio/optimizer", memory)
@@ -378,8 +385,9 @@ def test_a_small_gain_from_an_old_model_is_rechecked_with_new_probes(old_model):
         memory = memory_of.OptimizerState(owner=weakref.ref(state))
         q0 = state.base_vector()
         r0 = evaluate(state.base_measurement, spec.objective).residual
-        memory.points = [ModelPoint(np.array([p.q[j] for j in ROLL_JOINTS]), p.residual)
-                         for p in state.probes]
+        memory.points = [
+            ModelPoint(np.array([p.q[j] for j in ROLL_JOINTS]), p.residual) for p in state.probes
+        ]
         memory.jacobian = fit_linear_model(q0, r0, memory.points, scale=0.05)
         memory.radius = 0.05
         py_trees.blackboard.Blackboard.set("/proprio/optimizer", memory)

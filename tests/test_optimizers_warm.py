@@ -15,14 +15,13 @@ from fakes import (
     roll_spec,
 )
 from fakes import feet_objective as objective
+from proprio.behaviours import TrajectoryStore, ascii_tree, build_tree, run_until_done
+from proprio.behaviours.builder import MotionOptions
+from proprio.behaviours.mirror import mirror_posture
+from proprio.behaviours.optimizers.warm import residual_layout, transfer_jacobian
+from proprio.tasks.mirroring import mirror_objective
+from proprio.tasks.plan import MirrorRule, OptimizerSpec
 from py_trees.common import Status
-
-from behaviours import TrajectoryStore, ascii_tree, build_tree, run_until_done
-from behaviours.builder import MotionOptions
-from behaviours.mirror import mirror_posture
-from behaviours.optimizers.warm import residual_layout, transfer_jacobian
-from tasks.mirroring import mirror_objective
-from tasks.plan import MirrorRule, OptimizerSpec
 
 RULE = MirrorRule()
 
@@ -39,8 +38,7 @@ def test_layout_follows_the_cost_order():
 
 def test_layout_matches_the_cost_residual():
     from fakes import make_measurement
-
-    from behaviours.cost import evaluate
+    from proprio.behaviours.cost import evaluate
 
     obj = objective(load_targets={"left": 0.0}, w_load=100.0)
     r = evaluate(make_measurement(), obj).residual
@@ -76,13 +74,14 @@ def test_nothing_transfers_without_a_term_or_a_joint():
     J = np.ones((14, 4))
     src = objective()
     dst = objective(feet_targets={"left": (0.0,) * 6})
-    assert transfer_jacobian(J, ROLL_JOINTS, dst, ROLL_JOINTS, src, mirror=False,
-                             rule=RULE) is None
-    assert transfer_jacobian(J, ROLL_JOINTS, src, ("LHipPitch",), src, mirror=False,
-                             rule=RULE) is None
+    assert transfer_jacobian(J, ROLL_JOINTS, dst, ROLL_JOINTS, src, mirror=False, rule=RULE) is None
+    assert (
+        transfer_jacobian(J, ROLL_JOINTS, src, ("LHipPitch",), src, mirror=False, rule=RULE) is None
+    )
     zero = objective(w_c=(0.0, 1e4))
-    assert transfer_jacobian(J, ROLL_JOINTS, zero, ROLL_JOINTS, src, mirror=False,
-                             rule=RULE) is None
+    assert (
+        transfer_jacobian(J, ROLL_JOINTS, zero, ROLL_JOINTS, src, mirror=False, rule=RULE) is None
+    )
 
 
 def symmetric_measure(q: dict[str, float]) -> np.ndarray:
@@ -138,14 +137,17 @@ class RowLog:
 
 @pytest.mark.parametrize(
     "optimizer",
-    [OptimizerSpec(kind="trust_region"),
-     OptimizerSpec(kind="levenberg_marquardt", jacobian_refresh=5)],
+    [
+        OptimizerSpec(kind="trust_region"),
+        OptimizerSpec(kind="levenberg_marquardt", jacobian_refresh=5),
+    ],
 )
 def test_a_repeated_step_refines_without_probes(optimizer):
     first = replace(roll_spec("a->b", cop_target=(0.0, -0.01)), optimizer=optimizer)
     # the repetition aims a little further: it must refine, not stop at once
-    again = replace(roll_spec("a->b@2", cop_target=(0.0, -0.011), start_from="a->b"),
-                    optimizer=optimizer)
+    again = replace(
+        roll_spec("a->b@2", cop_target=(0.0, -0.011), start_from="a->b"), optimizer=optimizer
+    )
     d = FakeDriver(polls_per_move=1)
     s = FakeSensor(d, roll_model())
     log, store = RowLog(), TrajectoryStore()
@@ -172,13 +174,17 @@ def test_a_warm_step_already_below_the_threshold_takes_no_update():
     assert (r2.updates, r2.searches, r2.reason) == (0, 1, "cost_threshold")
 
 
-@pytest.mark.parametrize(("warm_start", "replays"), [("trajectory", True), ("final", True),
-                                                     ("model", False)])
+@pytest.mark.parametrize(
+    ("warm_start", "replays"), [("trajectory", True), ("final", True), ("model", False)]
+)
 def test_warm_start_says_whether_the_stored_solution_is_replayed(warm_start, replays):
     opt = OptimizerSpec(kind="trust_region")
     first = replace(roll_spec("a->b", cop_target=(0.0, -0.01)), optimizer=opt)
-    again = replace(roll_spec("a->b@2", cop_target=(0.0, -0.011), start_from="a->b"),
-                    optimizer=opt, warm_start=warm_start)
+    again = replace(
+        roll_spec("a->b@2", cop_target=(0.0, -0.011), start_from="a->b"),
+        optimizer=opt,
+        warm_start=warm_start,
+    )
     d = FakeDriver(polls_per_move=1)
     log, store = RowLog(), TrajectoryStore()
     tree = build_tree(roll_plan(first, again))
@@ -196,16 +202,14 @@ def test_a_warm_step_that_needed_no_update_passes_its_model_on():
     # @2 lands within its goals (no update, no model of its own); @3 repeats
     # @2 and must refine from the model @2 inherited, not probe afresh
     opt = OptimizerSpec(kind="trust_region")
-    first = replace(roll_spec("a->b", cop_target=(0.0, -0.01), cost_threshold=1e-6),
-                    optimizer=opt)
-    again = replace(roll_spec("a->b@2", cop_target=(0.0, -0.01), start_from="a->b"),
-                    optimizer=opt)
-    third = replace(roll_spec("a->b@3", cop_target=(0.0, -0.011), start_from="a->b@2"),
-                    optimizer=opt)
+    first = replace(roll_spec("a->b", cop_target=(0.0, -0.01), cost_threshold=1e-6), optimizer=opt)
+    again = replace(roll_spec("a->b@2", cop_target=(0.0, -0.01), start_from="a->b"), optimizer=opt)
+    third = replace(
+        roll_spec("a->b@3", cop_target=(0.0, -0.011), start_from="a->b@2"), optimizer=opt
+    )
     d = FakeDriver(polls_per_move=1)
     log, store = RowLog(), TrajectoryStore()
-    tree = build_tree(roll_plan(first, again, third),
-                      options=MotionOptions(replay_relative=False))
+    tree = build_tree(roll_plan(first, again, third), options=MotionOptions(replay_relative=False))
     tree.setup(driver=d, sensor=FakeSensor(d, roll_model()), store=store, logger=log)
     assert run_until_done(tree, max_ticks=50_000) == Status.SUCCESS
     _, r2, r3 = store.results()
@@ -233,16 +237,13 @@ class SwitchingSensor(FakeSensor):
         return super().measure(base_side)
 
 
-@pytest.mark.parametrize(("refine_mm", "probes_afresh"), [(None, True), (1.0, True),
-                                                          (50.0, False)])
-def test_a_warm_step_near_its_goals_ends_where_its_inherited_model_fails(refine_mm,
-                                                                         probes_afresh):
+@pytest.mark.parametrize(("refine_mm", "probes_afresh"), [(None, True), (1.0, True), (50.0, False)])
+def test_a_warm_step_near_its_goals_ends_where_its_inherited_model_fails(refine_mm, probes_afresh):
     # @2 starts 2 mm off its CoP goal: tr_warm_refine_mm 50 makes it a
     # refinement, 1 mm (or none) lets it probe afresh like a cold step
     opt = OptimizerSpec(kind="trust_region", tr_warm_refine_mm=refine_mm)
     first = replace(roll_spec("a->b", cop_target=(0.0, -0.01)), optimizer=opt)
-    again = replace(roll_spec("a->b@2", cop_target=(0.0, -0.012), start_from="a->b"),
-                    optimizer=opt)
+    again = replace(roll_spec("a->b@2", cop_target=(0.0, -0.012), start_from="a->b"), optimizer=opt)
     d = FakeDriver(polls_per_move=1)
     log, store = RowLog(), TrajectoryStore()
     tree = build_tree(roll_plan(first, again), options=MotionOptions(replay_relative=False))
@@ -271,18 +272,20 @@ def test_a_warm_step_its_model_brought_near_its_goals_only_refines(refine_mm, pr
     # there (no fresh probes), without one it probes afresh like a cold step.
     opt = OptimizerSpec(kind="trust_region", tr_warm_refine_mm=refine_mm)
     first = replace(roll_spec("a->b", cop_target=(0.0, -0.01)), optimizer=opt)
-    again = replace(roll_spec("a->b@2", cop_target=(0.0, -0.03), start_from="a->b"),
-                    optimizer=opt)
+    again = replace(roll_spec("a->b@2", cop_target=(0.0, -0.03), start_from="a->b"), optimizer=opt)
     d = FakeDriver(polls_per_move=1)
     log, store = RowLog(), TrajectoryStore()
     tree = build_tree(roll_plan(first, again), options=MotionOptions(replay_relative=False))
     stuck = replace(roll_model(), cop_jac=np.zeros((2, 4)), feet_jac={})
-    tree.setup(driver=d, sensor=SwitchingSensor(d, roll_model(), stuck, store, "a->b", 3),
-               store=store, logger=log)
+    tree.setup(
+        driver=d,
+        sensor=SwitchingSensor(d, roll_model(), stuck, store, "a->b", 3),
+        store=store,
+        logger=log,
+    )
     assert run_until_done(tree, max_ticks=50_000) == Status.SUCCESS
     rows = [r for r in log.rows if r["transition"] == "a->b@2"]
     first_error, moved_error = rows[0]["cop_error_mm"], rows[1]["cop_error_mm"]
     assert first_error > 15.0 > moved_error  # started far, the first step arrived
     probes = [r for r in rows if r["kind"] == "probe"]
     assert bool(probes) is probes_afresh
-

@@ -1,8 +1,8 @@
 """``proprio plot``: the walk figures from a run directory, whole or cut short.
 
 The run directories here are synthetic but written by the real writers
-(:class:`behaviours.store.SearchLog`, :func:`behaviours.store.measurement_to_dict`
-of real :class:`~sensing.measurement.Measurement` objects), so a change of the
+(:class:`proprio.behaviours.store.SearchLog`, :func:`proprio.behaviours.store.measurement_to_dict`
+of real :class:`~proprio.sensing.measurement.Measurement` objects), so a change of the
 log format shows up here and not first on a robot.  No simulator is needed.
 """
 
@@ -17,14 +17,14 @@ from typing import Any
 import numpy as np
 import pytest
 from matplotlib.image import imread
+from proprio.behaviours.store import SearchLog, measurement_to_dict, write_json_atomic
+from proprio.sensing.measurement import Measurement
+from proprio.sensing.rig import SIDES, Side
+from proprio.sensing.transforms import pose_matrix, pose_vector, yaw_only
 
-from behaviours.store import SearchLog, measurement_to_dict, write_json_atomic
 from proprio.cli import main
 from proprio.plots import walk
 from proprio.plotting import PlotError, plot_run
-from sensing.measurement import Measurement
-from sensing.rig import SIDES, Side
-from sensing.transforms import pose_matrix, pose_vector, yaw_only
 
 #: The PNG file signature.
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -54,18 +54,25 @@ THREE = (
 )
 
 
-def _measurement(feet: dict[Side, np.ndarray], base: Side, cop_world: np.ndarray | None,
-                 *, pose_lists: bool) -> dict[str, Any]:
+def _measurement(
+    feet: dict[Side, np.ndarray], base: Side, cop_world: np.ndarray | None, *, pose_lists: bool
+) -> dict[str, Any]:
     """A logged measurement (the real serializer), feet as 4x4 or as pose vectors."""
     T_base = yaw_only(feet[base])
     inv = np.linalg.inv(T_base)
     cop_base = None if cop_world is None else (inv @ np.r_[cop_world, 0.0, 1.0])[:2]
     m = Measurement(
-        t=0.0, raw_v=np.zeros(8), forces_n=np.full(8, 6.6), grf_n=53.0,
+        t=0.0,
+        raw_v=np.zeros(8),
+        forces_n=np.full(8, 6.6),
+        grf_n=53.0,
         grf_side_n={"left": 26.5, "right": 26.5},
-        feet_world=feet, base_side=base,
+        feet_world=feet,
+        base_side=base,
         feet_base={s: pose_vector(inv @ feet[s]) for s in SIDES},
-        cop_base=cop_base, cop_world=cop_world, cells_base=np.zeros((8, 2)),
+        cop_base=cop_base,
+        cop_world=cop_world,
+        cells_base=np.zeros((8, 2)),
         tags_detected=(0, 1, 2),
         cop_undefined_reason=None if cop_world is not None else "no load",
     )
@@ -75,15 +82,35 @@ def _measurement(feet: dict[Side, np.ndarray], base: Side, cop_world: np.ndarray
     return d
 
 
-def _row(tr: FakeTransition, update: int, search: int, kind: str, cost: float,
-         feet: dict[Side, np.ndarray], cop: np.ndarray | None, *, pose_lists: bool,
-         joint: str | None = None, sign: int = 0) -> dict[str, Any]:
+def _row(
+    tr: FakeTransition,
+    update: int,
+    search: int,
+    kind: str,
+    cost: float,
+    feet: dict[Side, np.ndarray],
+    cop: np.ndarray | None,
+    *,
+    pose_lists: bool,
+    joint: str | None = None,
+    sign: int = 0,
+) -> dict[str, Any]:
     return {
-        "transition": tr.name, "update": update, "search": search, "kind": kind,
-        "joint": joint, "sign": sign, "delta_rad": 0.01 * sign, "t": float(search),
-        "q_commanded": dict.fromkeys(ROLL_JOINTS, 0.0), "q_measured": {},
-        "imu": {"roll_rad": 0.0, "pitch_rad": 0.0}, "cost": cost, "residual": [0.0] * 14,
-        "cop_error_mm": 10.0, "foot_error_mm": 1.0,
+        "transition": tr.name,
+        "update": update,
+        "search": search,
+        "kind": kind,
+        "joint": joint,
+        "sign": sign,
+        "delta_rad": 0.01 * sign,
+        "t": float(search),
+        "q_commanded": dict.fromkeys(ROLL_JOINTS, 0.0),
+        "q_measured": {},
+        "imu": {"roll_rad": 0.0, "pitch_rad": 0.0},
+        "cost": cost,
+        "residual": [0.0] * 14,
+        "cop_error_mm": 10.0,
+        "foot_error_mm": 1.0,
         "measurement": _measurement(feet, base=tr.base, cop_world=cop, pose_lists=pose_lists),
     }
 
@@ -129,37 +156,81 @@ def write_run(
                         search += 1
                         jitter = {s: T.copy() for s, T in feet.items()}
                         jitter[moving][1, 3] += 0.001 * sign
-                        log.write(_row(tr, k, search, "probe", cost * 1.01, jitter, cop,
-                                       pose_lists=pose_lists, joint=joint, sign=sign))
+                        log.write(
+                            _row(
+                                tr,
+                                k,
+                                search,
+                                "probe",
+                                cost * 1.01,
+                                jitter,
+                                cop,
+                                pose_lists=pose_lists,
+                                joint=joint,
+                                sign=sign,
+                            )
+                        )
                 cop = cop + 0.5 * (cop_goal - cop)
                 feet[moving] = feet[moving].copy()
                 feet[moving][:3, 3] += 0.5 * (foot_goal - feet[moving][:3, 3])
             if tr.name == abort_in:
                 break
-            results.append({"name": tr.name, "updates": updates, "searches": search,
-                            "initial_cost": 10.0, "final_cost": 10.0 * 0.3**updates,
-                            "converged": tr.name != "a_b", "reason":
-                            "max_updates" if tr.name == "a_b" else "cost_threshold",
-                            "cop_error_mm": 1.0, "foot_error_mm": 1.0})
+            results.append(
+                {
+                    "name": tr.name,
+                    "updates": updates,
+                    "searches": search,
+                    "initial_cost": 10.0,
+                    "final_cost": 10.0 * 0.3**updates,
+                    "converged": tr.name != "a_b",
+                    "reason": "max_updates" if tr.name == "a_b" else "cost_threshold",
+                    "cop_error_mm": 1.0,
+                    "foot_error_mm": 1.0,
+                }
+            )
     if torn_last_line:
         with (run_dir / "searches.jsonl").open("a", encoding="utf-8") as f:
             f.write('{"transition": "b_d", "update": 3, "sear')
     if plan:
-        write_json_atomic(run_dir / "plan.json", {"name": "synthetic", "transitions": [
-            {"name": tr.name, "joints": list(ROLL_JOINTS),
-             "objective": {"base_side": tr.base, "cop_target_m": list(tr.cop_target),
-                           "feet_targets": {
-                               tr.base: [0.0] * 6,
-                               ("left" if tr.base == "right" else "right"):
-                                   [*tr.moving_target, 0.0, 0.0, 0.0, 0.0]}},
-             "convergence": {"cost_threshold": 0.01}}
-            for tr in transitions]})
+        write_json_atomic(
+            run_dir / "plan.json",
+            {
+                "name": "synthetic",
+                "transitions": [
+                    {
+                        "name": tr.name,
+                        "joints": list(ROLL_JOINTS),
+                        "objective": {
+                            "base_side": tr.base,
+                            "cop_target_m": list(tr.cop_target),
+                            "feet_targets": {
+                                tr.base: [0.0] * 6,
+                                ("left" if tr.base == "right" else "right"): [
+                                    *tr.moving_target,
+                                    0.0,
+                                    0.0,
+                                    0.0,
+                                    0.0,
+                                ],
+                            },
+                        },
+                        "convergence": {"cost_threshold": 0.01},
+                    }
+                    for tr in transitions
+                ],
+            },
+        )
     if summary:
-        write_json_atomic(run_dir / "summary.json", {
-            "task": "synthetic", "completed": abort_in is None, "transitions": results,
-            "abort": None if abort_in is None else {"kind": "fallen", "reason": "tilt"},
-            "current": None if abort_in is None else {"name": abort_in},
-        })
+        write_json_atomic(
+            run_dir / "summary.json",
+            {
+                "task": "synthetic",
+                "completed": abort_in is None,
+                "transitions": results,
+                "abort": None if abort_in is None else {"kind": "fallen", "reason": "tilt"},
+                "current": None if abort_in is None else {"name": abort_in},
+            },
+        )
     return run_dir
 
 
@@ -186,8 +257,7 @@ def test_complete_run_writes_three_pngs(tmp_path: Path) -> None:
 
 def test_the_dispatcher_finds_the_walk_family(tmp_path: Path) -> None:
     run_dir = write_run(tmp_path / "run", THREE[:1])
-    assert {p.name for p in plot_run(run_dir)} == {walk.COST_FILE, walk.COP_FILE,
-                                                   walk.FEET_FILE}
+    assert {p.name for p in plot_run(run_dir)} == {walk.COST_FILE, walk.COP_FILE, walk.FEET_FILE}
 
 
 def test_aborted_run_without_plan_and_with_a_torn_line(tmp_path: Path) -> None:
@@ -197,8 +267,7 @@ def test_aborted_run_without_plan_and_with_a_torn_line(tmp_path: Path) -> None:
     run = walk.load_run(run_dir)
     assert run.skipped_lines == 1
     assert not run.has_plan
-    assert [(s.name, s.status) for s in run.segments] == [("a_b", "stopped"),
-                                                          ("b_d", "aborted")]
+    assert [(s.name, s.status) for s in run.segments] == [("a_b", "stopped"), ("b_d", "aborted")]
     assert "stopped in b_d: fallen" in run.title
 
 
@@ -227,10 +296,21 @@ def test_cop_target_is_placed_in_the_base_foots_yaw_frame(tmp_path: Path) -> Non
     """A target 15 mm ahead of a base foot turned 90 deg left lies 15 mm to its left."""
     yaw = np.pi / 2
     base = pose_matrix(np.array([0.2, 0.1, 0.0]), np.array([0.05, 0.02, yaw]))
-    seg = walk.Segment(name="t", attempt=1, first_index=0, objective={
-        "base_side": "right", "cop_target_m": [0.015, 0.0]})
-    seg.rows.append({"transition": "t", "update": 0, "search": 1, "kind": "base",
-                     "measurement": {"feet_world": {"right": base.tolist()}}})
+    seg = walk.Segment(
+        name="t",
+        attempt=1,
+        first_index=0,
+        objective={"base_side": "right", "cop_target_m": [0.015, 0.0]},
+    )
+    seg.rows.append(
+        {
+            "transition": "t",
+            "update": 0,
+            "search": 1,
+            "kind": "base",
+            "measurement": {"feet_world": {"right": base.tolist()}},
+        }
+    )
     assert np.allclose(walk._cop_target_world(seg), [0.2, 0.115])
 
 
@@ -245,7 +325,10 @@ def test_a_resumed_transition_is_a_second_attempt(tmp_path: Path) -> None:
     (run_dir / "summary.json").write_text(json.dumps(summary))
     run = walk.load_run(run_dir)
     assert [(s.label, s.status) for s in run.segments] == [
-        ("a_b", "stopped"), ("b_d", "aborted"), ("b_d (attempt 2)", "converged")]
+        ("a_b", "stopped"),
+        ("b_d", "aborted"),
+        ("b_d (attempt 2)", "converged"),
+    ]
     assert_pngs(walk.plot(run_dir), run_dir)
 
 

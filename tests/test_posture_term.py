@@ -23,29 +23,31 @@ from fakes import (
     roll_spec,
     start_search,
 )
-
-from behaviours.cost import CostUndefinedError, evaluate
-from behaviours.measure import Measure
-from behaviours.optimizers.warm import residual_layout, transfer_jacobian
-from drivers.nao_joints import NAO_JOINT_LIMITS
-from sensing.rig import default_rig
-from tasks.loader import load_task, resolve
-from tasks.plan import MirrorRule, Objective
+from proprio.behaviours.cost import CostUndefinedError, evaluate
+from proprio.behaviours.measure import Measure
+from proprio.behaviours.optimizers.warm import residual_layout, transfer_jacobian
+from proprio.drivers.nao_joints import NAO_JOINT_LIMITS
+from proprio.sensing.rig import default_rig
+from proprio.tasks.loader import load_task, resolve
+from proprio.tasks.plan import MirrorRule, Objective
 
 
 def _objective(**kw: object) -> Objective:
     args: dict = dict(
-        base_side="right", cop_target_m=None, feet_targets={}, w_c=(1e4, 1e4),
+        base_side="right",
+        cop_target_m=None,
+        feet_targets={},
+        w_c=(1e4, 1e4),
         w_p=(1e4,) * 3 + (1e3,) * 3,
-        posture_targets={"LKneePitch": 0.7, "RHipRoll": 0.1}, w_posture=25.0,
+        posture_targets={"LKneePitch": 0.7, "RHipRoll": 0.1},
+        w_posture=25.0,
     )
     args.update(kw)
     return Objective(**args)  # type: ignore[arg-type]
 
 
 def test_posture_error_enters_the_cost_weighted_and_last() -> None:
-    m = replace(make_measurement(), joints_rad={"LKneePitch": 0.5, "RHipRoll": 0.1,
-                                                "HeadYaw": 1.0})
+    m = replace(make_measurement(), joints_rad={"LKneePitch": 0.5, "RHipRoll": 0.1, "HeadYaw": 1.0})
     b = evaluate(m, _objective())
     np.testing.assert_allclose(b.residual[-2:], [5.0 * -0.2, 0.0], atol=1e-12)
     assert b.cost == pytest.approx(0.5 * 25.0 * 0.2**2)
@@ -62,8 +64,10 @@ def test_a_posture_term_without_joint_readings_is_undefined() -> None:
 def test_measure_reads_the_joints_only_when_the_objective_asks() -> None:
     d = FakeDriver(polls_per_move=0, initial={"LKneePitch": 0.6})
     spec = roll_spec()
-    spec = replace(spec, objective=replace(spec.objective,
-                                           posture_targets={"LKneePitch": 0.7}, w_posture=100.0))
+    spec = replace(
+        spec,
+        objective=replace(spec.objective, posture_targets={"LKneePitch": 0.7}, w_posture=100.0),
+    )
     start_search(d, spec)
     leaf = Measure("base")
     leaf.setup(driver=d, sensor=FakeSensor(d, roll_model()))

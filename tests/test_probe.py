@@ -25,8 +25,7 @@ def snapshot(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict, Path]:
 
 def test_probe_json_has_the_documented_keys(snapshot: tuple[dict, Path]) -> None:
     snap, _ = snapshot
-    for key in ("joints", "load_cells", "grf_n", "cop_m", "feet", "tags_detected",
-                "ground_truth"):
+    for key in ("joints", "load_cells", "grf_n", "cop_m", "feet", "tags_detected", "ground_truth"):
         assert key in snap, key
     assert len(snap["load_cells"]["raw"]) == len(snap["load_cells"]["force_n"]) == 8
     assert set(snap["feet"]) == {"left", "right"}

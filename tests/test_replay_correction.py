@@ -16,20 +16,19 @@ from fakes import (
     roll_spec,
 )
 from fakes import feet_objective as objective
-from py_trees.common import Status
-
-from behaviours import TrajectoryStore, build_tree, run_until_done
-from behaviours.cost import evaluate
-from behaviours.mirror import mirror_posture
-from behaviours.optimizers.warm import (
+from proprio.behaviours import TrajectoryStore, build_tree, run_until_done
+from proprio.behaviours.cost import evaluate
+from proprio.behaviours.mirror import mirror_posture
+from proprio.behaviours.optimizers.warm import (
     predicted_goal_errors_mm,
     replay_correction,
     residual_layout,
     transfer_jacobian,
     transfer_residual,
 )
-from tasks.mirroring import mirror_objective
-from tasks.plan import MirrorRule, OptimizerSpec
+from proprio.tasks.mirroring import mirror_objective
+from proprio.tasks.plan import MirrorRule, OptimizerSpec
+from py_trees.common import Status
 
 RULE = MirrorRule()
 
@@ -45,17 +44,19 @@ def test_a_motion_transfers_as_the_jacobian_does():
     dst_joints = tuple(mirror_posture(dict.fromkeys(ROLL_JOINTS, 0.0), RULE))
     y_dst = mirror_posture(y, RULE)
     J_dst = transfer_jacobian(J, ROLL_JOINTS, src, dst_joints, dst, mirror=True, rule=RULE)
-    moved = transfer_residual(J @ np.array([y[j] for j in ROLL_JOINTS]), src, dst,
-                              mirror=True, rule=RULE)
+    moved = transfer_residual(
+        J @ np.array([y[j] for j in ROLL_JOINTS]), src, dst, mirror=True, rule=RULE
+    )
     np.testing.assert_allclose(moved, J_dst @ np.array([y_dst[j] for j in dst_joints]))
     assert transfer_residual(np.zeros(3), src, dst, mirror=True, rule=RULE) is None
 
 
 def test_predicted_errors_are_the_reported_ones():
     obj = objective()
-    m = make_measurement(cop=(0.003, -0.004),
-                         feet={"left": np.array([0.002, 0.1 - 0.006, 0.0, 0.1, 0.0, 0.0]),
-                               "right": np.zeros(6)})
+    m = make_measurement(
+        cop=(0.003, -0.004),
+        feet={"left": np.array([0.002, 0.1 - 0.006, 0.0, 0.1, 0.0, 0.0]), "right": np.zeros(6)},
+    )
     b = evaluate(m, obj)
     cop_mm, foot_mm = predicted_goal_errors_mm(b.residual, obj)
     assert cop_mm == pytest.approx(b.cop_error_mm) == pytest.approx(5.0)
@@ -125,8 +126,7 @@ def test_a_repetition_lands_near_its_goal_only_when_corrected(correct_mm, lands_
     opt = OptimizerSpec(kind="trust_region", warm_replay_correct_mm=correct_mm)
     first = replace(roll_spec("a->b", cop_target=(0.0, -0.01)), optimizer=opt)
     centre = replace(roll_spec("b->c", cop_target=(0.0, 0.0)), optimizer=opt)
-    again = replace(roll_spec("a->b@2", cop_target=(0.0, -0.01), start_from="a->b"),
-                    optimizer=opt)
+    again = replace(roll_spec("a->b@2", cop_target=(0.0, -0.01), start_from="a->b"), optimizer=opt)
     d = FakeDriver(polls_per_move=1)
     log, store = RowLog(), TrajectoryStore()
     plan = roll_plan(first, centre, again, start_posture={"LHipRoll": 0.1, "RHipRoll": 0.1})
@@ -143,4 +143,3 @@ def test_a_repetition_lands_near_its_goal_only_when_corrected(correct_mm, lands_
     else:
         assert start["cop_error_mm"] == pytest.approx(10.0, abs=1.5)
         assert predicted is None
-

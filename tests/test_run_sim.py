@@ -45,8 +45,16 @@ def test_shift_cop_converges_within_the_goals(shift_cop_run: tuple[Path, dict]) 
 def test_the_run_directory_holds_what_the_readme_says(shift_cop_run: tuple[Path, dict]) -> None:
     out, summary = shift_cop_run
     on_disk = json.loads((out / "summary.json").read_text())
-    for key in ("task", "driver", "transitions", "total_searches", "steps_completed", "fell",
-                "distance_m", "wall_s"):
+    for key in (
+        "task",
+        "driver",
+        "transitions",
+        "total_searches",
+        "steps_completed",
+        "fell",
+        "distance_m",
+        "wall_s",
+    ):
         assert key in on_disk, key
     assert on_disk["total_searches"] == summary["total_searches"]
     rows = (out / "searches.jsonl").read_text().splitlines()
@@ -143,8 +151,9 @@ class _FallsAfter:
 def test_a_fall_stops_the_run_and_says_where(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
+    from proprio.drivers.sim.driver import SimDriver
+
     import proprio.commands as commands
-    from drivers.sim.driver import SimDriver
 
     monkeypatch.setattr(commands, "open_driver", lambda *a, **k: _FallsAfter(SimDriver(), 6))
     summary = run_task(SHIFT_COP, out_dir=tmp_path, quiet=True)

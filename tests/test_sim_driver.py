@@ -12,14 +12,13 @@ from collections.abc import Iterator
 
 import numpy as np
 import pytest
-
-from drivers.base import DEFAULT_SETTLE_TIMEOUT_S, Driver, DriverError, JointLimitError
-from drivers.sim.driver import LOADCELL_PERIOD_S, SimDriver, SimGroundTruth
-from drivers.sim.model import LEG_JOINTS, SERVO_FORCE_LIMIT_NM, STAND_INIT
-from drivers.sim.options import DRIFT_REFERENCE_LOAD_N
-from drivers.sim.vision_check import detect_tag_poses, foot_poses_from_image, pose_error
-from sensing.rig import N_CELLS
-from sensing.transforms import invert, transform_points
+from proprio.drivers.base import DEFAULT_SETTLE_TIMEOUT_S, Driver, DriverError, JointLimitError
+from proprio.drivers.sim.driver import LOADCELL_PERIOD_S, SimDriver, SimGroundTruth
+from proprio.drivers.sim.model import LEG_JOINTS, SERVO_FORCE_LIMIT_NM, STAND_INIT
+from proprio.drivers.sim.options import DRIFT_REFERENCE_LOAD_N
+from proprio.drivers.sim.vision_check import detect_tag_poses, foot_poses_from_image, pose_error
+from proprio.sensing.rig import N_CELLS
+from proprio.sensing.transforms import invert, transform_points
 
 pytestmark = pytest.mark.sim
 
@@ -193,8 +192,11 @@ def test_joint_torques_in_stand_init(sim: SimDriver) -> None:
     motors = [j for j in LEG_JOINTS if j != "RHipYawPitch"]  # one motor for both
     assert "RHipYawPitch" not in gt.joint_torques_nm
     for j in motors:
-        tau, demand, lim = (gt.joint_torques_nm[j], gt.joint_torque_demands_nm[j],
-                            gt.torque_limits_nm[j])
+        tau, demand, lim = (
+            gt.joint_torques_nm[j],
+            gt.joint_torque_demands_nm[j],
+            gt.torque_limits_nm[j],
+        )
         assert np.isfinite(tau) and np.isfinite(demand), j
         assert lim == pytest.approx(SERVO_FORCE_LIMIT_NM), j
         assert abs(tau) < lim, j

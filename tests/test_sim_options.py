@@ -1,6 +1,6 @@
 """World options of the sim driver: parsing, validation, documentation.
 
-These run without building a model (``drivers.sim.options`` does not import
+These run without building a model (``proprio.drivers.sim.options`` does not import
 MuJoCo), except the last two, which check that SimDriver itself routes its
 keyword options through the same validation.
 """
@@ -8,10 +8,9 @@ keyword options through the same validation.
 from __future__ import annotations
 
 import pytest
-
-from drivers.base import DriverOptionError
-from drivers.sim.model import BODY_NAMES, DEFAULT_TIMESTEP_S
-from drivers.sim.options import (
+from proprio.drivers.base import DriverOptionError
+from proprio.drivers.sim.model import BODY_NAMES, DEFAULT_TIMESTEP_S
+from proprio.drivers.sim.options import (
     DRIFT_REFERENCE_LOAD_N,
     HARDWARE_CHANGE_MODES,
     PAYLOAD_AT_MODES,
@@ -60,8 +59,15 @@ def test_strings_from_the_cli_are_parsed() -> None:
         }
     )
     assert opts == SimOptions(
-        seed=7, payload_kg=0.25, payload_body="Torso", mass_scale=1.1, loadcell_noise_n=0.0,
-        loadcell_drift=0.1, camera_noise=2.5, shoe_friction=0.6, hardware_change="on_request",
+        seed=7,
+        payload_kg=0.25,
+        payload_body="Torso",
+        mass_scale=1.1,
+        loadcell_noise_n=0.0,
+        loadcell_drift=0.1,
+        camera_noise=2.5,
+        shoe_friction=0.6,
+        hardware_change="on_request",
         timestep=0.001,
     )
 
@@ -138,7 +144,7 @@ def test_help_documents_every_option_with_default() -> None:
 
 
 def test_sim_driver_rejects_bad_options_before_building() -> None:
-    from drivers.sim.driver import SimDriver
+    from proprio.drivers.sim.driver import SimDriver
 
     with pytest.raises(DriverOptionError, match="mass_scale"):
         SimDriver(mass_scale="0")
@@ -147,7 +153,7 @@ def test_sim_driver_rejects_bad_options_before_building() -> None:
 
 
 def test_registry_exposes_help() -> None:
-    from drivers.registry import driver_options_help
+    from proprio.drivers.registry import driver_options_help
 
     assert driver_options_help("sim") == options_help()
 
@@ -164,7 +170,7 @@ def test_payload_at_defaults_to_the_hardware_change() -> None:
 @pytest.mark.sim
 def test_payload_at_start_mounts_it_before_the_drift() -> None:
     """The MFSC scenario: the payload is on from the start, only the cells wait."""
-    from drivers.sim.driver import SimDriver
+    from proprio.drivers.sim.driver import SimDriver
 
     g = 9.81
     kwargs = {"loadcell_noise_n": 0, "loadcell_drift": 0.1, "payload_kg": 0.3}

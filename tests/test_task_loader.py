@@ -13,10 +13,9 @@ import textwrap
 from pathlib import Path
 
 import pytest
-
-from behaviours import ascii_tree, build_tree
-from sensing.rig import RigLayout, default_rig
-from tasks import (
+from proprio.behaviours import ascii_tree, build_tree
+from proprio.sensing.rig import RigLayout, default_rig
+from proprio.tasks import (
     LoadedTask,
     MirrorRule,
     Plan,
@@ -29,17 +28,36 @@ from tasks import (
     shipped_tasks,
     validate_file,
 )
-from tasks.mirroring import other_side
+from proprio.tasks.mirroring import other_side
 
 DATA = Path(__file__).resolve().parent / "data" / "tasks"
 ROOT = Path(__file__).resolve().parents[1]
 
 NAO_JOINTS: tuple[str, ...] = (
-    "HeadYaw", "HeadPitch",
-    "LHipYawPitch", "LHipRoll", "LHipPitch", "LKneePitch", "LAnklePitch", "LAnkleRoll",
-    "RHipYawPitch", "RHipRoll", "RHipPitch", "RKneePitch", "RAnklePitch", "RAnkleRoll",
-    "LShoulderPitch", "LShoulderRoll", "LElbowYaw", "LElbowRoll", "LWristYaw",
-    "RShoulderPitch", "RShoulderRoll", "RElbowYaw", "RElbowRoll", "RWristYaw",
+    "HeadYaw",
+    "HeadPitch",
+    "LHipYawPitch",
+    "LHipRoll",
+    "LHipPitch",
+    "LKneePitch",
+    "LAnklePitch",
+    "LAnkleRoll",
+    "RHipYawPitch",
+    "RHipRoll",
+    "RHipPitch",
+    "RKneePitch",
+    "RAnklePitch",
+    "RAnkleRoll",
+    "LShoulderPitch",
+    "LShoulderRoll",
+    "LElbowYaw",
+    "LElbowRoll",
+    "LWristYaw",
+    "RShoulderPitch",
+    "RShoulderRoll",
+    "RElbowYaw",
+    "RElbowRoll",
+    "RWristYaw",
 )
 #: Only the limits the tests need: LHipRoll as NAOqi reports it.
 LIMITS = {"LHipRoll": (-0.379472, 0.790477), "LHipPitch": (-1.535889, 0.484090)}
@@ -58,8 +76,7 @@ def marked_line(path: Path) -> int:
 
 
 def plan_of(path: Path | str, rig: RigLayout, **kwargs: object) -> Plan:
-    return resolve(load_task(path), joint_names=NAO_JOINTS, joint_limits=LIMITS, rig=rig,
-                   **kwargs)  # type: ignore[arg-type]
+    return resolve(load_task(path), joint_names=NAO_JOINTS, joint_limits=LIMITS, rig=rig, **kwargs)  # type: ignore[arg-type]
 
 
 def write(tmp_path: Path, name: str, text: str) -> Path:
@@ -71,28 +88,50 @@ def write(tmp_path: Path, name: str, text: str) -> Path:
 # ------------------------------------------------------------------ resolve errors
 
 RESOLVE_ERRORS = [
-    ("bad_joint.yaml", "sequence[0].transition.joints[1]", "'LAnkleRol'",
-     "did you mean 'LAnkleRoll'"),
-    ("bad_group.yaml", "sequence[0].transition.joints", "'rolls'",
-     "unknown joint group 'rolls'; did you mean 'roll'"),
+    (
+        "bad_joint.yaml",
+        "sequence[0].transition.joints[1]",
+        "'LAnkleRol'",
+        "did you mean 'LAnkleRoll'",
+    ),
+    (
+        "bad_group.yaml",
+        "sequence[0].transition.joints",
+        "'rolls'",
+        "unknown joint group 'rolls'; did you mean 'roll'",
+    ),
     ("bad_group_member.yaml", "joint_groups.roll[1]", "'LHipRool'", "unknown joint"),
-    ("bad_param_unknown.yaml", "sequence[0].transition.cop[1]", "'ww'",
-     "unknown parameter 'ww'; did you mean 'w'"),
+    (
+        "bad_param_unknown.yaml",
+        "sequence[0].transition.cop[1]",
+        "'ww'",
+        "unknown parameter 'ww'; did you mean 'w'",
+    ),
     ("bad_param_order.yaml", "parameters.W", "'2*w'", "used before it is defined"),
     ("bad_div_zero.yaml", "sequence[0].transition.cop[1]", "'w/zero'", "division by zero"),
-    ("bad_duplicate_name.yaml", "sequence[1].transition.name", "'a_b'",
-     "duplicate transition name"),
+    (
+        "bad_duplicate_name.yaml",
+        "sequence[1].transition.name",
+        "'a_b'",
+        "duplicate transition name",
+    ),
     ("bad_mirror_of.yaml", "sequence[1].mirror.of", "'a_bb'", "did you mean 'a_b'"),
-    ("bad_mirror_forward.yaml", "sequence[0].mirror.of", "'a_b'",
-     "names no earlier transition"),
-    ("bad_start_from.yaml", "sequence[1].transition.start_from", "'a_c'",
-     "did you mean 'a_b'"),
+    ("bad_mirror_forward.yaml", "sequence[0].mirror.of", "'a_b'", "names no earlier transition"),
+    ("bad_start_from.yaml", "sequence[1].transition.start_from", "'a_c'", "did you mean 'a_b'"),
     ("bad_start_posture.yaml", "start_posture.LHipRoll", "1.5", "outside its joint limits"),
     ("bad_start_posture_joint.yaml", "start_posture.LHipRol", "'LHipRol'", "unknown joint"),
-    ("bad_cop_outside.yaml", "sequence[0].transition.cop", "[0.2, 0.0]",
-     "outside the support polygon"),
-    ("bad_cop_lifted.yaml", "sequence[0].transition.cop", "'w'",
-     "support polygon of the right shoe"),
+    (
+        "bad_cop_outside.yaml",
+        "sequence[0].transition.cop",
+        "[0.2, 0.0]",
+        "outside the support polygon",
+    ),
+    (
+        "bad_cop_lifted.yaml",
+        "sequence[0].transition.cop",
+        "'w'",
+        "support polygon of the right shoe",
+    ),
     ("bad_base_target.yaml", "sequence[0].transition.feet.right", "0.01", "floating base"),
     ("bad_mirror_joint.yaml", "sequence[1].mirror.of", "'a_b'", "'XHipRoll'"),
     ("bad_empty_sequence.yaml", "sequence", "", "no steps"),
@@ -140,24 +179,32 @@ def test_measured_values_replace_nominal_ones(rig: RigLayout) -> None:
 
 
 def test_parameter_cycle_through_an_include_is_reported(tmp_path: Path, rig: RigLayout) -> None:
-    write(tmp_path, "child.yaml", """\
+    write(
+        tmp_path,
+        "child.yaml",
+        """\
         name: child
         parameters: {x: 1.0, y: x}
         sequence: []
-        """)
-    parent = write(tmp_path, "parent.yaml", """\
+        """,
+    )
+    parent = write(
+        tmp_path,
+        "parent.yaml",
+        """\
         name: parent
         parameters: {x: y}
         sequence:
           - include: {task: child.yaml}
           - transition: {name: a, base: right, joints: [LHipRoll], cop: [0, 0]}
-        """)
+        """,
+    )
     with pytest.raises(TaskError, match="cycle"):
         plan_of(parent, rig)
 
 
 def test_limits_accept_joint_limit_objects(rig: RigLayout) -> None:
-    from drivers.base import JointLimit
+    from proprio.drivers.base import JointLimit
 
     limits = {"LHipRoll": JointLimit("LHipRoll", -0.3, 0.7, 4.0)}
     task = load_task(DATA / "bad_start_posture.yaml")
@@ -171,7 +218,10 @@ def test_limits_accept_joint_limit_objects(rig: RigLayout) -> None:
 
 
 def test_mirror_swaps_sides_and_negates_y_roll_yaw(tmp_path: Path, rig: RigLayout) -> None:
-    path = write(tmp_path, "mirror.yaml", """\
+    path = write(
+        tmp_path,
+        "mirror.yaml",
+        """\
         name: mirror_math
         parameters: {w: 0.056, W: 2*w}
         defaults:
@@ -190,14 +240,16 @@ def test_mirror_swaps_sides_and_negates_y_roll_yaw(tmp_path: Path, rig: RigLayou
               max_step_rad: 0.07
           - mirror: {of: a_b, name: e_f}
           - mirror: {of: e_f, name: back, perturbation_rad: 0.03}
-        """)
+        """,
+    )
     plan = plan_of(path, rig)
     a_b, e_f, back = plan.transitions
     assert e_f.objective.base_side == "left"
     assert e_f.joints == ("RHipRoll", "LAnklePitch", "HeadYaw")
     assert e_f.objective.cop_target_m == pytest.approx((0.01, -0.02))
     assert e_f.objective.feet_targets["right"] == pytest.approx(
-        (0.03, -0.112, 0.0, -0.1, 0.2, -0.3))
+        (0.03, -0.112, 0.0, -0.1, 0.2, -0.3)
+    )
     assert e_f.objective.feet_targets["left"] == pytest.approx((0, 0, 0, -0.05, 0.06, 0))
     assert (e_f.start_from, e_f.mirror) == ("a_b", True)
     assert (a_b.start_from, a_b.mirror) == (None, False)
@@ -215,21 +267,30 @@ def test_mirror_swaps_sides_and_negates_y_roll_yaw(tmp_path: Path, rig: RigLayou
 
 def test_mirror_posture_negates_roll_and_yaw_joints() -> None:
     rule = MirrorRule()
-    posture = {"LHipRoll": 0.1, "LHipPitch": -0.4, "RAnkleRoll": -0.05, "HeadYaw": 0.2,
-               "HeadPitch": 0.1}
+    posture = {
+        "LHipRoll": 0.1,
+        "LHipPitch": -0.4,
+        "RAnkleRoll": -0.05,
+        "HeadYaw": 0.2,
+        "HeadPitch": 0.1,
+    }
     assert mirror_posture(posture, rule) == pytest.approx(
-        {"RHipRoll": -0.1, "RHipPitch": -0.4, "LAnkleRoll": 0.05, "HeadYaw": -0.2,
-         "HeadPitch": 0.1})
+        {"RHipRoll": -0.1, "RHipPitch": -0.4, "LAnkleRoll": 0.05, "HeadYaw": -0.2, "HeadPitch": 0.1}
+    )
     assert mirror_posture(mirror_posture(posture, rule), rule) == pytest.approx(posture)
 
 
 def test_custom_mirror_rule_is_used_and_reported(tmp_path: Path, rig: RigLayout) -> None:
-    path = write(tmp_path, "rule.yaml", """\
+    path = write(
+        tmp_path,
+        "rule.yaml",
+        """\
         name: rule
         mirror: {negate: [HipRoll]}
         sequence:
           - transition: {name: a, base: right, joints: [LHipRoll], cop: [0, 0]}
-        """)
+        """,
+    )
     plan = plan_of(path, rig)
     assert plan.mirror_rule == MirrorRule(negate=("HipRoll",))
 
@@ -237,9 +298,11 @@ def test_custom_mirror_rule_is_used_and_reported(tmp_path: Path, rig: RigLayout)
 # ------------------------------------------------------------------------ repeating
 
 
-def test_repeat_unrolls_with_suffixes_warm_starts_and_steps(tmp_path: Path,
-                                                            rig: RigLayout) -> None:
-    path = write(tmp_path, "repeat.yaml", """\
+def test_repeat_unrolls_with_suffixes_warm_starts_and_steps(tmp_path: Path, rig: RigLayout) -> None:
+    path = write(
+        tmp_path,
+        "repeat.yaml",
+        """\
         name: repeat
         parameters: {s: 0.02}
         sequence:
@@ -257,14 +320,21 @@ def test_repeat_unrolls_with_suffixes_warm_starts_and_steps(tmp_path: Path,
                 - mirror: {of: go, name: og}
                 - calibration: {kind: record_reference, source: go}
           - transition: {name: last, base: right, joints: [LHipRoll], cop: [0, 0]}
-        """)
+        """,
+    )
     plan = plan_of(path, rig)
     t = plan.transitions
     assert [x.name for x in t] == ["first", "go", "og", "go@2", "og@2", "go@3", "og@3", "last"]
     assert [x.step_index for x in t] == [0, 1, 1, 2, 2, 3, 3, 4]
     assert [(x.start_from, x.mirror) for x in t] == [
-        (None, False), ("first", False), ("go", True),
-        ("go", False), ("og", False), ("go", False), ("og", False), (None, False),
+        (None, False),
+        ("first", False),
+        ("go", True),
+        ("go", False),
+        ("og", False),
+        ("go", False),
+        ("og", False),
+        (None, False),
     ]
     assert t[3].objective == t[1].objective and t[4].objective == t[2].objective
     assert plan.planned_distance_m == pytest.approx(6 * 0.02)
@@ -274,12 +344,16 @@ def test_repeat_unrolls_with_suffixes_warm_starts_and_steps(tmp_path: Path,
 
 def _subtree(text: str, name: str) -> str:
     """The lines of transition ``name``'s subtree in an ``ascii_tree`` rendering."""
-    return text[text.index(f"SetObjective {name}\n"):text.index(f"StoreSolution {name}\n")]
+    return text[text.index(f"SetObjective {name}\n") : text.index(f"StoreSolution {name}\n")]
 
 
 def test_repeat_warm_from_latest_starts_from_the_latest_of_a_motion_or_its_mirror(
-        tmp_path: Path, rig: RigLayout) -> None:
-    path = write(tmp_path, "latest.yaml", """\
+    tmp_path: Path, rig: RigLayout
+) -> None:
+    path = write(
+        tmp_path,
+        "latest.yaml",
+        """\
         name: latest
         sequence:
           - transition: {name: first, base: right, joints: [LHipRoll], cop: [0, 0]}
@@ -290,15 +364,22 @@ def test_repeat_warm_from_latest_starts_from_the_latest_of_a_motion_or_its_mirro
                 - transition: {name: go, base: left, joints: [LHipPitch], cop: [0, 0]}
                 - mirror: {of: go, name: og}
                 - transition: {name: alone, base: left, joints: [LHipPitch], cop: [0, 0]}
-        """)
+        """,
+    )
     plan = plan_of(path, rig)
     t = plan.transitions
     assert [(x.name, x.start_from, x.mirror) for x in t] == [
         ("first", None, False),
-        ("go", None, False), ("og", "go", True), ("alone", None, False),
+        ("go", None, False),
+        ("og", "go", True),
+        ("alone", None, False),
         # the previous iteration's mirror, mirrored back; then the mirror of that
-        ("go@2", "og", True), ("og@2", "go@2", True), ("alone@2", "alone", False),
-        ("go@3", "og@2", True), ("og@3", "go@3", True), ("alone@3", "alone@2", False),
+        ("go@2", "og", True),
+        ("og@2", "go@2", True),
+        ("alone@2", "alone", False),
+        ("go@3", "og@2", True),
+        ("og@3", "go@3", True),
+        ("alone@3", "alone@2", False),
     ]
     assert t[4].objective == t[1].objective and t[5].objective == t[2].objective
     # each repetition's subtree replays its source, mirrored
@@ -309,8 +390,12 @@ def test_repeat_warm_from_latest_starts_from_the_latest_of_a_motion_or_its_mirro
 
 
 def test_repeat_warm_from_names_the_field_and_value_when_wrong(
-        tmp_path: Path, rig: RigLayout) -> None:
-    path = write(tmp_path, "bad_warm_from.yaml", """\
+    tmp_path: Path, rig: RigLayout
+) -> None:
+    path = write(
+        tmp_path,
+        "bad_warm_from.yaml",
+        """\
         name: bad
         sequence:
           - repeat:
@@ -318,7 +403,8 @@ def test_repeat_warm_from_names_the_field_and_value_when_wrong(
               warm_from: last
               sequence:
                 - transition: {name: go, base: left, joints: [LHipPitch], cop: [0, 0]}
-        """)
+        """,
+    )
     with pytest.raises(TaskError) as err:
         plan_of(path, rig)
     text = str(err.value)
@@ -326,10 +412,14 @@ def test_repeat_warm_from_names_the_field_and_value_when_wrong(
 
 
 def test_transition_warm_from_latest_replays_the_last_cycle_of_its_motion(
-        tmp_path: Path, rig: RigLayout) -> None:
+    tmp_path: Path, rig: RigLayout
+) -> None:
     # a closing step after a repeat: "latest" replays the last solved instance of
     # its motion or of its mirror (here the mirror's), "named" exactly start_from
-    path = write(tmp_path, "close.yaml", """\
+    path = write(
+        tmp_path,
+        "close.yaml",
+        """\
         name: close
         sequence:
           - repeat:
@@ -342,7 +432,8 @@ def test_transition_warm_from_latest_replays_the_last_cycle_of_its_motion(
                          start_from: go, warm_from: latest}
           - transition: {name: close_named, base: left, joints: [LHipPitch], cop: [0, 0],
                          start_from: go}
-        """)
+        """,
+    )
     plan = plan_of(path, rig)
     t = {x.name: x for x in plan.transitions}
     assert (t["close"].start_from, t["close"].mirror) == ("og@2", True)
@@ -351,13 +442,18 @@ def test_transition_warm_from_latest_replays_the_last_cycle_of_its_motion(
 
 
 def test_transition_warm_from_without_start_from_is_an_error(
-        tmp_path: Path, rig: RigLayout) -> None:
-    path = write(tmp_path, "bad_transition_warm_from.yaml", """\
+    tmp_path: Path, rig: RigLayout
+) -> None:
+    path = write(
+        tmp_path,
+        "bad_transition_warm_from.yaml",
+        """\
         name: bad
         sequence:
           - transition: {name: go, base: left, joints: [LHipPitch], cop: [0, 0],
                          warm_from: latest}
-        """)
+        """,
+    )
     with pytest.raises(TaskError) as err:
         plan_of(path, rig)
     text = str(err.value)
@@ -366,7 +462,10 @@ def test_transition_warm_from_without_start_from_is_an_error(
 
 
 def test_nested_repeats_get_unique_names(tmp_path: Path, rig: RigLayout) -> None:
-    path = write(tmp_path, "nested.yaml", """\
+    path = write(
+        tmp_path,
+        "nested.yaml",
+        """\
         name: nested
         sequence:
           - repeat:
@@ -377,14 +476,18 @@ def test_nested_repeats_get_unique_names(tmp_path: Path, rig: RigLayout) -> None
                     times: 2
                     sequence:
                       - transition: {name: inner, base: right, joints: [LHipRoll], cop: [0, 0]}
-        """)
+        """,
+    )
     names = [t.name for t in plan_of(path, rig).transitions]
     assert names == ["outer", "inner", "inner@1.2", "outer@2", "inner@2.1", "inner@2.2"]
     assert len(set(names)) == len(names)
 
 
 def test_references_may_name_a_repetition(tmp_path: Path, rig: RigLayout) -> None:
-    path = write(tmp_path, "ref.yaml", """\
+    path = write(
+        tmp_path,
+        "ref.yaml",
+        """\
         name: ref
         sequence:
           - repeat:
@@ -392,7 +495,8 @@ def test_references_may_name_a_repetition(tmp_path: Path, rig: RigLayout) -> Non
               sequence:
                 - transition: {name: a, base: right, joints: [LHipRoll], cop: [0, 0]}
           - mirror: {of: a@2, name: b}
-        """)
+        """,
+    )
     assert plan_of(path, rig).transitions[-1].start_from == "a@2"
 
 
@@ -402,8 +506,11 @@ def test_references_may_name_a_repetition(tmp_path: Path, rig: RigLayout) -> Non
 def test_include_composes_sequences_and_merges_under_the_includer(rig: RigLayout) -> None:
     task = load_task(DATA / "include_parent.yaml")
     assert isinstance(task, LoadedTask)
-    assert [p.name for p in task.files()] == ["include_parent.yaml", "shift_cop.yaml",
-                                              "include_child.yaml"]
+    assert [p.name for p in task.files()] == [
+        "include_parent.yaml",
+        "shift_cop.yaml",
+        "include_child.yaml",
+    ]
     plan = plan_of(task.path, rig)
     names = [t.name for t in plan.transitions]
     assert names == ["a_b", "child_step", "child_step_mirrored"]
@@ -426,14 +533,17 @@ def test_include_composes_sequences_and_merges_under_the_includer(rig: RigLayout
     assert plan.planned_distance_m == pytest.approx(2 * 0.025)
 
 
-def test_including_the_same_file_twice_collides_on_names(tmp_path: Path,
-                                                         rig: RigLayout) -> None:
-    path = write(tmp_path, "twice.yaml", """\
+def test_including_the_same_file_twice_collides_on_names(tmp_path: Path, rig: RigLayout) -> None:
+    path = write(
+        tmp_path,
+        "twice.yaml",
+        """\
         name: twice
         sequence:
           - include: {task: shift_cop}
           - include: {task: shift_cop}
-        """)
+        """,
+    )
     with pytest.raises(TaskError) as info:
         plan_of(path, rig)
     assert "shift_cop.yaml" in str(info.value)
@@ -441,32 +551,43 @@ def test_including_the_same_file_twice_collides_on_names(tmp_path: Path,
 
 
 def test_include_inside_a_repeat_is_suffixed(tmp_path: Path, rig: RigLayout) -> None:
-    path = write(tmp_path, "rep_inc.yaml", """\
+    path = write(
+        tmp_path,
+        "rep_inc.yaml",
+        """\
         name: rep_inc
         sequence:
           - repeat:
               times: 2
               sequence:
                 - include: {task: shift_cop}
-        """)
+        """,
+    )
     plan = plan_of(path, rig)
     assert [t.name for t in plan.transitions] == ["a_b", "a_b@2"]
     assert plan.transitions[1].start_from == "a_b"
 
 
-def test_errors_in_included_files_name_the_included_file(tmp_path: Path,
-                                                         rig: RigLayout) -> None:
+def test_errors_in_included_files_name_the_included_file(tmp_path: Path, rig: RigLayout) -> None:
     (tmp_path / "sub").mkdir()
-    write(tmp_path, "sub/inner.yaml", """\
+    write(
+        tmp_path,
+        "sub/inner.yaml",
+        """\
         name: inner
         sequence:
           - transition: {name: a, base: right, joints: [LHipRol], cop: [0, 0]}
-        """)
-    outer = write(tmp_path, "outer.yaml", """\
+        """,
+    )
+    outer = write(
+        tmp_path,
+        "outer.yaml",
+        """\
         name: outer
         sequence:
           - include: {task: sub/inner.yaml}
-        """)
+        """,
+    )
     with pytest.raises(TaskError) as info:
         plan_of(outer, rig)
     assert "inner.yaml:3" in str(info.value)
@@ -474,7 +595,10 @@ def test_errors_in_included_files_name_the_included_file(tmp_path: Path,
 
 
 def test_calibration_and_hardware_change_steps(tmp_path: Path, rig: RigLayout) -> None:
-    path = write(tmp_path, "mfsc.yaml", """\
+    path = write(
+        tmp_path,
+        "mfsc.yaml",
+        """\
         name: mfsc
         sequence:
           - include: {task: shift_cop}
@@ -482,7 +606,8 @@ def test_calibration_and_hardware_change_steps(tmp_path: Path, rig: RigLayout) -
           - hardware_change: {description: mount the camera on the head}
           - calibration: {kind: replay, source: a_b}
           - calibration: {kind: fit, test_fraction: 0.25, weights: [1, 2, 3]}
-        """)
+        """,
+    )
     steps = plan_of(path, rig).steps
     assert steps[1].calibration is not None
     assert steps[1].calibration.kind == "record_reference"
@@ -505,11 +630,10 @@ def test_registry_lists_and_finds_the_shipped_tasks() -> None:
 
 
 @pytest.mark.parametrize("name", ["shift_cop", "walk", "walk_single_support"])
-def test_shipped_tasks_validate_against_nao_and_the_default_rig(
-    name: str, rig: RigLayout
-) -> None:
-    plan = validate_file(shipped_tasks()[name], joint_names=NAO_JOINTS, rig=rig,
-                         joint_limits=LIMITS)
+def test_shipped_tasks_validate_against_nao_and_the_default_rig(name: str, rig: RigLayout) -> None:
+    plan = validate_file(
+        shipped_tasks()[name], joint_names=NAO_JOINTS, rig=rig, joint_limits=LIMITS
+    )
     assert plan.name == name
     assert plan.transitions
     assert plan.description
@@ -548,8 +672,10 @@ def test_walk_makes_at_least_four_steps_and_ends_with_feet_together(rig: RigLayo
     onto_left = next(x for x in t if x.name == "onto_left")
     assert onto_left.joints == ("LHipRoll", "LAnklePitch")
     assert set(onto_left.coupled) >= {
-        ("RAnklePitch", "LAnklePitch", 1.0), ("LHipPitch", "LAnklePitch", -1.0),
-        ("RHipPitch", "LAnklePitch", -1.0)}
+        ("RAnklePitch", "LAnklePitch", 1.0),
+        ("LHipPitch", "LAnklePitch", -1.0),
+        ("RHipPitch", "LAnklePitch", -1.0),
+    }
     onto_right = next(x for x in t if x.name == "onto_right")
     assert onto_right.joints == ("RHipRoll", "RAnklePitch") and onto_right.mirror
     assert ("LHipPitch", "RAnklePitch", -1.0) in set(onto_right.coupled)
@@ -562,8 +688,11 @@ def test_walk_makes_at_least_four_steps_and_ends_with_feet_together(rig: RigLayo
         assert slide.objective.w_p[3:5] == slide.objective.w_p[:2], slide.name
     # every unload (a shoe's share to 0 where it stands) keeps the plates
     # apart too: a shoe that still carries some weight slips with the probes
-    unloads = [x for x in t if x.planned_advance_m == 0.0
-               and set(x.objective.load_targets.values()) == {0.0}]
+    unloads = [
+        x
+        for x in t
+        if x.planned_advance_m == 0.0 and set(x.objective.load_targets.values()) == {0.0}
+    ]
     assert len(unloads) >= 6
     for x in footsteps + unloads:
         assert x.objective.min_shoe_gap_m == pytest.approx(plan.parameters["gap"]), x.name
@@ -582,8 +711,11 @@ def test_walk_single_support_lifts_the_foot(rig: RigLayout) -> None:
     assert b_c.objective.feet_targets["left"][2] == pytest.approx(plan.parameters["h"])
     lift_left = next(x for x in t if x.name == "lift_left")
     assert lift_left.mirror and lift_left.objective.base_side == "right"
-    lifts = [i for i, x in enumerate(t)
-             if x.objective.feet_targets[other_side(x.objective.base_side)][2] > 0.0]
+    lifts = [
+        i
+        for i, x in enumerate(t)
+        if x.objective.feet_targets[other_side(x.objective.base_side)][2] > 0.0
+    ]
     assert len(lifts) >= 4
     for i in lifts:
         lift, before, after = t[i], t[i - 1], t[i + 1]
@@ -607,6 +739,7 @@ def test_walk_single_support_lifts_the_foot(rig: RigLayout) -> None:
 
 def test_the_tasks_package_imports_no_simulator() -> None:
     code = "import sys, tasks, tasks.loader; print('mujoco' in sys.modules)"
-    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True,
-                         text=True, check=True)
+    out = subprocess.run(
+        [sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True
+    )
     assert out.stdout.strip() == "False"

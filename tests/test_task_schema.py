@@ -12,16 +12,15 @@ import json
 from pathlib import Path
 
 import pytest
-
-from tasks import TaskError, json_schema, load_task
-from tasks.expressions import (
+from proprio.tasks import TaskError, json_schema, load_task
+from proprio.tasks.expressions import (
     ExpressionSyntaxError,
     ExpressionValueError,
     UndefinedNameError,
     evaluate,
     parse_expression,
 )
-from tasks.schema import TaskFile
+from proprio.tasks.schema import TaskFile
 
 DATA = Path(__file__).resolve().parent / "data" / "tasks"
 
@@ -138,27 +137,41 @@ LOAD_ERRORS = [
     ("bad_not_mapping.yaml", "<top level>", "bad_not_mapping", "YAML mapping"),
     ("bad_duplicate_key.yaml", "sequence[0].transition.name", "'name'", "twice"),
     ("bad_unknown_top_key.yaml", "paramters", "'paramters'", "did you mean 'parameters'"),
-    ("bad_unknown_nested_key.yaml", "sequence[0].transition.feet.lfet", "'lfet'",
-     "did you mean 'left'"),
+    (
+        "bad_unknown_nested_key.yaml",
+        "sequence[0].transition.feet.lfet",
+        "'lfet'",
+        "did you mean 'left'",
+    ),
     ("bad_type.yaml", "sequence[0].repeat.times", "'twice'", "integer"),
     ("bad_base_literal.yaml", "sequence[0].transition.base", "'middle'", "'left' or 'right'"),
     ("bad_two_kinds.yaml", "sequence[0]", "mirror", "exactly one key"),
     ("bad_expr_syntax.yaml", "sequence[0].transition.cop[1]", "'w*'", "syntax"),
-    ("bad_expr_call.yaml", "sequence[0].transition.feet.left[1]", "__import__",
-     "function calls are not allowed"),
-    ("bad_foot_length.yaml", "sequence[0].transition.feet.left", "[0, 'W', 0, 0]",
-     "got 4 values"),
+    (
+        "bad_expr_call.yaml",
+        "sequence[0].transition.feet.left[1]",
+        "__import__",
+        "function calls are not allowed",
+    ),
+    ("bad_foot_length.yaml", "sequence[0].transition.feet.left", "[0, 'W', 0, 0]", "got 4 values"),
     ("bad_perturbation.yaml", "defaults.perturbation_rad", "(value: 0)", "greater than 0"),
     ("bad_max_step.yaml", "sequence[0].transition.max_step_rad", "-0.05", "greater than 0"),
     ("bad_sensing_noise.yaml", "sensing.max_loadcell_noise_n", "-0.05", "greater than 0"),
-    ("bad_null.yaml", "sequence[0].transition.warm_convergence.tolerance.cop_mm", "None",
-     "null is not a value here"),
+    (
+        "bad_null.yaml",
+        "sequence[0].transition.warm_convergence.tolerance.cop_mm",
+        "None",
+        "null is not a value here",
+    ),
     ("bad_name.yaml", "sequence[0].transition.name", "'a_b@2'", "'@'"),
-    ("bad_include_missing.yaml", "sequence[0].include.task", "'no_such_task.yaml'",
-     "not found"),
+    ("bad_include_missing.yaml", "sequence[0].include.task", "'no_such_task.yaml'", "not found"),
     ("cycle_a.yaml", "sequence[0].include.task", "'cycle_a.yaml'", "include cycle"),
-    ("cycle_self.yaml", "sequence[0].repeat.sequence[0].include.task", "'cycle_self.yaml'",
-     "include cycle: cycle_self.yaml -> cycle_self.yaml"),
+    (
+        "cycle_self.yaml",
+        "sequence[0].repeat.sequence[0].include.task",
+        "'cycle_self.yaml'",
+        "include cycle: cycle_self.yaml -> cycle_self.yaml",
+    ),
 ]
 
 
@@ -293,7 +306,12 @@ def test_json_schema_is_valid_json_and_documents_the_format() -> None:
     defs = schema["$defs"]
     item = defs["SequenceItem"]
     assert set(item["properties"]) == {
-        "transition", "mirror", "repeat", "include", "calibration", "hardware_change"
+        "transition",
+        "mirror",
+        "repeat",
+        "include",
+        "calibration",
+        "hardware_change",
     }
     assert item["maxProperties"] == 1
     assert "floating base" in defs["TransitionItem"]["properties"]["base"]["description"]
@@ -303,8 +321,7 @@ def test_json_schema_is_valid_json_and_documents_the_format() -> None:
 def test_json_schema_accepts_the_shipped_tasks_structurally() -> None:
     """A light self-check without a JSON-Schema validator: required top keys exist."""
     import yaml
-
-    from tasks import shipped_tasks
+    from proprio.tasks import shipped_tasks
 
     required = set(json_schema()["required"])
     for path in shipped_tasks().values():
@@ -315,9 +332,8 @@ def test_json_schema_accepts_the_shipped_tasks_structurally() -> None:
 def test_json_schema_validates_the_shipped_tasks_when_jsonschema_is_installed() -> None:
     jsonschema = pytest.importorskip("jsonschema")
     import yaml
-
-    from tasks import shipped_tasks
-    from tasks.source import TaskYamlLoader
+    from proprio.tasks import shipped_tasks
+    from proprio.tasks.source import TaskYamlLoader
 
     schema = json_schema()
     jsonschema.Draft202012Validator.check_schema(schema)
@@ -327,4 +343,3 @@ def test_json_schema_validates_the_shipped_tasks_when_jsonschema_is_installed() 
         assert not errors, f"{path.name}: {errors[0].message}"
     bad = yaml.safe_load((DATA / "bad_unknown_top_key.yaml").read_text())
     assert list(validator.iter_errors(bad))
-

@@ -4,11 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from synthetic_tags import look_at, render_rig, shoe_pose
-
-from sensing.measurement import SensingError, TagNotSeenError
-from sensing.rig import RigLayout, default_rig
-from sensing.transforms import (
+from proprio.sensing.measurement import SensingError, TagNotSeenError
+from proprio.sensing.rig import RigLayout, default_rig
+from proprio.sensing.transforms import (
     euler_zyx_from_matrix,
     invert,
     matrix_from_euler_zyx,
@@ -17,7 +15,7 @@ from sensing.transforms import (
     rot_z,
     transform_points,
 )
-from sensing.vision import (
+from proprio.sensing.vision import (
     APRILTAG_CORNER_OFFSET_PX,
     DEFAULT_CORNER_REFINEMENT,
     detect_tags,
@@ -29,6 +27,7 @@ from sensing.vision import (
     tag_pose,
     to_gray,
 )
+from synthetic_tags import look_at, render_rig, shoe_pose
 
 #: Shoe tag edge (m) the tests pin: the brief's small 0.04 m tags are the
 #: hard case, whatever the shipped rig file uses.

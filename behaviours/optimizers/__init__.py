@@ -1,34 +1,34 @@
 """The optimizers beyond the paper's fixed-step gradient descent.
 
 One module per method, each a set of pure functions tested in isolation;
-the ``Update`` leaf (:mod:`behaviours.update`) dispatches to them and the
-builder (:mod:`behaviours.builder`) assembles their per-update subtrees from
+the ``Update`` leaf (:mod:`proprio.behaviours.update`) dispatches to them and the
+builder (:mod:`proprio.behaviours.builder`) assembles their per-update subtrees from
 the same leaves (perturb, measure, update, check convergence):
 
-- :mod:`~behaviours.optimizers.broyden`: Broyden rank-1 Jacobian updates
+- :mod:`~proprio.behaviours.optimizers.broyden`: Broyden rank-1 Jacobian updates
   between probe refreshes (``levenberg_marquardt`` with ``jacobian_refresh``).
-- :mod:`~behaviours.optimizers.trust_region`: a model-based trust-region
+- :mod:`~proprio.behaviours.optimizers.trust_region`: a model-based trust-region
   method on the residual (``trust_region``), DFO-LS's ideas in tick-sized pieces.
-- :mod:`~behaviours.optimizers.spsa`: simultaneous-perturbation gradients
+- :mod:`~proprio.behaviours.optimizers.spsa`: simultaneous-perturbation gradients
   (``spsa``): two probe searches per update whatever the number of joints.
-- :mod:`~behaviours.optimizers.noise`: noise estimate, repeated measurements
+- :mod:`~proprio.behaviours.optimizers.noise`: noise estimate, repeated measurements
   and the perturbation size chosen against the noise (``noise:``).
-- :mod:`~behaviours.optimizers.state`: what they remember between updates.
-- :mod:`~behaviours.optimizers.leaves`: the leaves they add
+- :mod:`~proprio.behaviours.optimizers.state`: what they remember between updates.
+- :mod:`~proprio.behaviours.optimizers.leaves`: the leaves they add
   (NeedJacobian, EstimateNoise, AveragingMeasure).
 """
 
-from behaviours.optimizers.broyden import broyden_update, needs_jacobian
-from behaviours.optimizers.noise import (
+from proprio.behaviours.optimizers.broyden import broyden_update, needs_jacobian
+from proprio.behaviours.optimizers.noise import (
     AveragingSensor,
     average_measurements,
     perturbation_for,
     repeats_for,
     residual_noise,
 )
-from behaviours.optimizers.spsa import spsa_directions, spsa_gains, spsa_gradient
-from behaviours.optimizers.state import KEY_OPTIMIZER, ModelPoint, OptimizerState
-from behaviours.optimizers.trust_region import (
+from proprio.behaviours.optimizers.spsa import spsa_directions, spsa_gains, spsa_gradient
+from proprio.behaviours.optimizers.state import KEY_OPTIMIZER, ModelPoint, OptimizerState
+from proprio.behaviours.optimizers.trust_region import (
     box_step,
     fit_linear_model,
     predicted_decrease,

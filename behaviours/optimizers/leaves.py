@@ -10,7 +10,7 @@
   same posture ``noise.samples - 1`` more times, estimates the residual noise
   and chooses how many measurements each search averages; the base cost
   becomes the mean of all those measurements.
-- :class:`AveragingMeasure`: :class:`~behaviours.measure.Measure` whose
+- :class:`AveragingMeasure`: :class:`~proprio.behaviours.measure.Measure` whose
   measurement is the mean of as many measurements of the settled posture as
   the noise estimate asks for (one search: no move between them).
 """
@@ -21,9 +21,7 @@ from typing import Any
 
 import numpy as np
 import py_trees
-from py_trees.common import Status
-
-from behaviours.blackboard import (
+from proprio.behaviours.blackboard import (
     KEY_ABORT,
     KEY_SEARCH,
     SearchState,
@@ -31,26 +29,36 @@ from behaviours.blackboard import (
     read_optional,
     write_abort,
 )
-from behaviours.collaborators import Sensor, require
-from behaviours.convergence import within_tolerance
-from behaviours.cost import CostUndefinedError, evaluate
-from behaviours.measure import Measure, read_for_cost
-from behaviours.optimizers import state as memory_of
-from behaviours.optimizers.broyden import needs_jacobian
-from behaviours.optimizers.noise import (
+from proprio.behaviours.collaborators import Sensor, require
+from proprio.behaviours.convergence import within_tolerance
+from proprio.behaviours.cost import CostUndefinedError, evaluate
+from proprio.behaviours.measure import Measure, read_for_cost
+from proprio.behaviours.optimizers import state as memory_of
+from proprio.behaviours.optimizers.broyden import needs_jacobian
+from proprio.behaviours.optimizers.noise import (
     AveragingSensor,
     average_measurements,
     repeats_for,
     residual_noise,
 )
-from behaviours.optimizers.warm import inherited_jacobian
-from behaviours.safety import FALL_TILT_RAD, MIN_SUPPORT_LOAD_N, SafetyAbort, check_measurement
-from drivers.base import Driver
-from sensing.measurement import SensingError
-from tasks.plan import MirrorRule, ToleranceSpec
+from proprio.behaviours.optimizers.warm import inherited_jacobian
+from proprio.behaviours.safety import (
+    FALL_TILT_RAD,
+    MIN_SUPPORT_LOAD_N,
+    SafetyAbort,
+    check_measurement,
+)
+from proprio.drivers.base import Driver
+from proprio.sensing.measurement import SensingError
+from proprio.tasks.plan import MirrorRule, ToleranceSpec
+from py_trees.common import Status
 
 __all__ = [
-    "AveragingMeasure", "EstimateNoise", "NeedJacobian", "near_goals", "search_repeats",
+    "AveragingMeasure",
+    "EstimateNoise",
+    "NeedJacobian",
+    "near_goals",
+    "search_repeats",
 ]
 
 
@@ -65,14 +73,14 @@ def search_repeats(client: py_trees.blackboard.Client) -> int:
 class NeedJacobian(py_trees.behaviour.Behaviour):
     """SUCCESS when this update measures J by probes (see the module docstring).
 
-    Levenberg-Marquardt: :func:`behaviours.optimizers.broyden.needs_jacobian`
+    Levenberg-Marquardt: :func:`proprio.behaviours.optimizers.broyden.needs_jacobian`
     (no J yet, ``jacobian_refresh`` updates since the last one, or a Broyden
     step that raised f).  Trust region: no model yet, or the model asked for
     a refresh (no acceptable step from it).  Any other kind: always.
 
     A warm-started transition (``start_from``) first looks for the model of
     its source in ``/proprio/models`` and, when it maps
-    (:func:`~behaviours.optimizers.warm.transfer_jacobian`, mirrored with
+    (:func:`~proprio.behaviours.optimizers.warm.transfer_jacobian`, mirrored with
     ``rule`` when the step is a mirror), starts from it instead of probing;
     the rules above then decide as for any remembered model (a warm step
     that refines well never probes, one that started far off may).  With

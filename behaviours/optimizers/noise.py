@@ -21,9 +21,8 @@ from collections.abc import Callable, Sequence
 from dataclasses import replace
 
 import numpy as np
-
-from sensing.measurement import Measurement
-from sensing.rig import Side
+from proprio.sensing.measurement import Measurement
+from proprio.sensing.rig import Side
 
 __all__ = [
     "MAX_GROWTH",

@@ -17,11 +17,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import py_trees
-
-from behaviours.blackboard import SearchState, read_optional
+from proprio.behaviours.blackboard import SearchState, read_optional
 
 __all__ = [
-    "KEY_MODELS", "KEY_OPTIMIZER", "ModelPoint", "OptimizerState", "current", "store",
+    "KEY_MODELS",
+    "KEY_OPTIMIZER",
+    "ModelPoint",
+    "OptimizerState",
+    "current",
+    "store",
     "store_model",
 ]
 
@@ -51,7 +55,7 @@ class OptimizerState:
     - ``radius``: the trust radius (rad); ``points``: measured points the
       trust-region model is fitted to; ``refresh``: the model asked for new
       probes; ``transferred``: the model was inherited by a warm start
-      (:mod:`behaviours.optimizers.warm`) rather than probed; ``refine_only``:
+      (:mod:`proprio.behaviours.optimizers.warm`) rather than probed; ``refine_only``:
       it was, and the step started (or, before any fresh probe, arrived)
       within ``tr_warm_refine_mm`` of its goals, so it never probes afresh;
       ``probed``: fresh probes were taken in this transition;

@@ -27,9 +27,8 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 
 import numpy as np
+from proprio.behaviours.optimizers.state import ModelPoint
 from scipy.optimize import lsq_linear
-
-from behaviours.optimizers.state import ModelPoint
 
 __all__ = [
     "MIN_DISPLACEMENT_RAD",
@@ -195,8 +194,9 @@ def contact_changed(
     """
     if threshold <= 0.0:
         return False
-    return any((before[side] < threshold) != (after[side] < threshold)
-               for side in before if side in after)
+    return any(
+        (before[side] < threshold) != (after[side] < threshold) for side in before if side in after
+    )
 
 
 def predicted_decrease(J: np.ndarray, r: np.ndarray, d: np.ndarray) -> float:
@@ -206,9 +206,7 @@ def predicted_decrease(J: np.ndarray, r: np.ndarray, d: np.ndarray) -> float:
     return float(0.5 * r @ r - 0.5 * rd @ rd)
 
 
-def update_radius(
-    radius: float, rho: float, step_inf: float, *, r_max: float
-) -> float:
+def update_radius(radius: float, rho: float, step_inf: float, *, r_max: float) -> float:
     """The next trust radius after a trial with ratio ``rho`` and max-norm ``step_inf``.
 
     rho < 1/4 (poor or rejected): half the shorter of radius and step;

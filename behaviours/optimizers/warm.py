@@ -7,7 +7,7 @@ start from it instead of probing again: the same symmetry that mirrors the
 joint trajectory (method.md, section 3) maps the measured J.
 
 With the source's residual m_src (CoP, then the feet in ``SIDES`` order,
-then the load shares, then the torso tilt, as in :mod:`behaviours.cost`) and
+then the load shares, then the torso tilt, as in :mod:`proprio.behaviours.cost`) and
 the mirror map q_src = M q_dst (joint names swapped, roll/yaw joints
 negated), the mirrored measurements are m_dst(q_dst) = S m_src(M q_dst) with
 S swapping the feet (and the shoes' load shares) and negating the y, roll
@@ -24,7 +24,7 @@ transfer, and the step probes as usual.
 The same row map carries the source's measured *motion* (its residual at the
 end minus the one where it began, before its own replay if it had one):
 what replaying its trajectory did to each term.  A replay correction
-(:mod:`behaviours.replay`) uses both to predict where a plain replay would
+(:mod:`proprio.behaviours.replay`) uses both to predict where a plain replay would
 land and, when that is far from the goals, to correct it.
 """
 
@@ -36,15 +36,14 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from proprio.behaviours.cost import M_TO_MM, CostUndefinedError, evaluate
+from proprio.behaviours.mirror import mirror_joint_name, mirror_side, mirror_sign
+from proprio.sensing.rig import SIDES
+from proprio.tasks.plan import MirrorRule, Objective, TransitionSpec
 from scipy.optimize import lsq_linear
 
-from behaviours.cost import M_TO_MM, CostUndefinedError, evaluate
-from behaviours.mirror import mirror_joint_name, mirror_side, mirror_sign
-from sensing.rig import SIDES
-from tasks.plan import MirrorRule, Objective, TransitionSpec
-
 if TYPE_CHECKING:
-    from behaviours.blackboard import SearchState
+    from proprio.behaviours.blackboard import SearchState
 
 __all__ = [
     "StoredModel",
@@ -108,7 +107,9 @@ class StoredModel:
 
 
 def residual_layout(objective: Objective) -> list[tuple[str, int, float]]:
-    """(term, component, sqrt weight) of each residual entry, in :mod:`behaviours.cost` order.
+    """(term, component, sqrt weight) of each residual entry.
+
+    In :mod:`proprio.behaviours.cost` order.
 
     ``term`` is "cop", a foot side (components index [x, y] or
     [x, y, z, roll, pitch, yaw]), "load:<side>" (the share of the GRF that
@@ -140,9 +141,9 @@ def _mirror_term(term: str, rule: MirrorRule) -> str:
     if term in ("cop", "torso", "clearance"):
         return term
     if term.startswith("posture:"):
-        return "posture:" + mirror_joint_name(term[len("posture:"):], rule)
+        return "posture:" + mirror_joint_name(term[len("posture:") :], rule)
     if term.startswith("load:"):
-        return "load:" + mirror_side(term[len("load:"):])  # type: ignore[arg-type]
+        return "load:" + mirror_side(term[len("load:") :])  # type: ignore[arg-type]
     return mirror_side(term)  # type: ignore[arg-type]
 
 
@@ -176,7 +177,7 @@ def _row_map(
             negated = _MIRROR_NEGATED_TORSO
         elif term.startswith("posture:"):
             # a mirrored roll/yaw joint reads the negated angle
-            negated = (0,) if mirror_sign(term[len("posture:"):], rule) < 0 else ()
+            negated = (0,) if mirror_sign(term[len("posture:") :], rule) < 0 else ()
         else:
             negated = _MIRROR_NEGATED_POSE
         s_a = -1.0 if mirror and c in negated else 1.0
@@ -304,8 +305,9 @@ def measured_motion(state: SearchState) -> np.ndarray | None:
     covers the replayed path too -- its stored trajectory begins with it.
     None when a measurement is missing or the cost is undefined there.
     """
-    start = state.entry_measurement if state.spec.start_from is not None else (
-        state.first_measurement)
+    start = (
+        state.entry_measurement if state.spec.start_from is not None else (state.first_measurement)
+    )
     end = state.base_measurement
     if start is None or end is None:
         return None
@@ -321,6 +323,7 @@ def measured_motion(state: SearchState) -> np.ndarray | None:
 #: the model equally well, the smallest.
 CORRECTION_REGULARISATION = 1e-3
 
+
 def _goal_rows(objective: Objective) -> tuple[list[int], dict[str, list[int]], np.ndarray]:
     """CoP rows, each foot's position rows, and every row's sqrt weight."""
     layout = residual_layout(objective)
@@ -334,14 +337,15 @@ def _goal_rows(objective: Objective) -> tuple[list[int], dict[str, list[int]], n
 
 def _goal_mask(objective: Objective) -> np.ndarray:
     """True for the residual rows of the goals: the CoP and every foot-pose component."""
-    return np.array([t == "cop" or t in SIDES for t, _, _ in residual_layout(objective)],
-                    dtype=bool)
+    return np.array(
+        [t == "cop" or t in SIDES for t, _, _ in residual_layout(objective)], dtype=bool
+    )
 
 
 def predicted_goal_errors_mm(r: np.ndarray, objective: Objective) -> tuple[float, float]:
     """(CoP error, largest foot position error) in mm of a weighted residual ``r``.
 
-    The errors :class:`~behaviours.blackboard.TransitionResult` reports, read
+    The errors :class:`~proprio.behaviours.blackboard.TransitionResult` reports, read
     back from r = sqrt(w) e; a term the objective does not weigh reads 0.
     """
     r = np.asarray(r, dtype=float)
@@ -396,8 +400,12 @@ def replay_correction(
     c = np.zeros(n)
     if not free.any():
         return None
-    sol = lsq_linear(A[:, free], np.concatenate([b, np.zeros(n)]),
-                     bounds=(-bound[free], bound[free]), method="bvls")
+    sol = lsq_linear(
+        A[:, free],
+        np.concatenate([b, np.zeros(n)]),
+        bounds=(-bound[free], bound[free]),
+        method="bvls",
+    )
     c[free] = np.clip(sol.x, -bound[free], bound[free])
     r_after = r + np.where(goal, J @ c, 0.0)
     return c if max(predicted_goal_errors_mm(r_after, objective)) < before else None

@@ -1,16 +1,16 @@
-"""NaoDriver: a real NAO V6 over libqi, behind the :class:`drivers.base.Driver` contract.
+"""NaoDriver: a real NAO V6 over libqi, behind the :class:`proprio.drivers.base.Driver` contract.
 
 What it talks to, and why.  Joints go through ``ALMotion`` (``setAngles`` is
-non-blocking, so a :class:`~drivers.base.Move` can be polled, cancelled and
+non-blocking, so a :class:`~proprio.drivers.base.Move` can be polled, cancelled and
 timed out by the driver rather than by NAOqi), sensors through ``ALMemory``.
 The rig's force-sensing shoes are not NAOqi devices: they are read from an
-external qi service (:mod:`drivers.nao.shoes`), or, with ``loadcells=fsr``,
+external qi service (:mod:`proprio.drivers.nao.shoes`), or, with ``loadcells=fsr``,
 NAO's own foot FSRs stand in for them.  The rig camera is an OpenCV device or
 another qi service.  Driver time is the wall clock (``time.monotonic``) with
 thermal pauses cut out (see below).
 
 Every remote call carries a timeout, because a robot that has gone away must
-surface as :class:`~drivers.base.RobotConnectionError` on the next call, not
+surface as :class:`~proprio.drivers.base.RobotConnectionError` on the next call, not
 as a hang; ``close()`` is bounded for the same reason.
 
 Quasi-static moves: ``begin_move`` checks every target against the limits the
@@ -65,8 +65,7 @@ from typing import Any
 from urllib.parse import urlparse
 
 import numpy as np
-
-from drivers.base import (
+from proprio.drivers.base import (
     DEFAULT_MAX_SPEED_RAD_S,
     DEFAULT_SETTLE_TIMEOUT_S,
     CameraFrame,
@@ -80,8 +79,8 @@ from drivers.base import (
     SettleReport,
     wait_until_settled,
 )
-from drivers.nao.shoes import DEFAULT_SHOE_SERVICE, SHOE_STALE_S, parse_shoe_reading
-from sensing.rig import N_CELLS, RigError, RigLayout, default_rig, load_rig
+from proprio.drivers.nao.shoes import DEFAULT_SHOE_SERVICE, SHOE_STALE_S, parse_shoe_reading
+from proprio.sensing.rig import N_CELLS, RigError, RigLayout, default_rig, load_rig
 
 __all__ = [
     "CAMERA_SERVICE_DEFAULT",
@@ -888,7 +887,7 @@ class NaoDriver:
         if self._last_shoe is None or t_src != self._last_shoe[0]:
             self._last_shoe = (t_src, t)
         elif t - self._last_shoe[1] > SHOE_STALE_S:
-            from drivers.nao.shoes import ShoeSourceError
+            from proprio.drivers.nao.shoes import ShoeSourceError
 
             raise ShoeSourceError(
                 f"shoe source {self._shoe_service!r} has returned the same sample (t={t_src}) for "

@@ -12,7 +12,7 @@ starts a standalone qi session and registers, backed by a simulated robot:
   AngleX / AngleY keys (key names as on a NAO V6);
 - ``ALAutonomousLife``: ``setState`` / ``getState``;
 - ``ProprioShoes``: ``read()`` -> the simulator's 8 raw shoe voltages and its
-  time (the interface of :mod:`drivers.nao.shoes`);
+  time (the interface of :mod:`proprio.drivers.nao.shoes`);
 - ``ProprioCamera``: ``frame()`` -> the rig camera's image, PNG-encoded;
 - ``ProprioEmulator``: test hooks (``setTemperature``, ``simTime``), so the
   driver's temperature guard can be exercised.  A real robot has no such service.
@@ -20,7 +20,7 @@ starts a standalone qi session and registers, backed by a simulated robot:
 Why it is built this way.  A robot moves by itself between two calls; the
 simulator only moves when told to step.  A background thread therefore steps
 the simulator continuously: while a ``setAngles`` is in progress it polls the
-simulator's :class:`~drivers.base.Move` (each poll advances about 0.1 s of
+simulator's :class:`~proprio.drivers.base.Move` (each poll advances about 0.1 s of
 simulated time), otherwise it lets time pass holding the command
 (``Driver.wait``).  The thread is paced so that simulated time never runs
 ahead of wall-clock time by more than ``emulator_realtime_factor`` (default 1:
@@ -71,10 +71,9 @@ from urllib.parse import urlparse
 import cv2
 import numpy as np
 import qi
-
-from drivers.base import Driver, DriverError, DriverOptionError, ImuSample, Move
-from drivers.nao.shoes import DEFAULT_SHOE_SERVICE
-from sensing.rig import CELL_NAMES
+from proprio.drivers.base import Driver, DriverError, DriverOptionError, ImuSample, Move
+from proprio.drivers.nao.shoes import DEFAULT_SHOE_SERVICE
+from proprio.sensing.rig import CELL_NAMES
 
 __all__ = [
     "AMBIENT_TEMPERATURE_C",
@@ -444,7 +443,10 @@ class EmulatedNao:
 
 @qi.multiThreaded()
 class _ShoeSource:
-    """``ProprioShoes``: the simulator's shoes behind the interface of :mod:`drivers.nao.shoes`."""
+    """``ProprioShoes``: the simulator's shoes.
+
+    Behind the interface of :mod:`proprio.drivers.nao.shoes`.
+    """
 
     def __init__(self, robot: EmulatedNao) -> None:
         self._robot = robot
@@ -620,7 +622,7 @@ def serve(
 
     ``options`` go to the simulator (``SimDriver(**options)``), except those in
     :data:`EMULATOR_OPTIONS`.  ``backend`` replaces the simulator by any
-    :class:`~drivers.base.Driver` (tests); ``stop`` ends serving when set;
+    :class:`~proprio.drivers.base.Driver` (tests); ``stop`` ends serving when set;
     ``on_ready`` receives the endpoint (with the real port when listening on
     port 0).  Returns 0 on a clean stop (Ctrl-C or SIGTERM).
     """
@@ -628,7 +630,7 @@ def serve(
     rate, sim_options = _split_options(options or {})
     owned = backend is None
     if backend is None:
-        from drivers.sim.driver import SimDriver
+        from proprio.drivers.sim.driver import SimDriver
 
         try:
             backend = SimDriver(**sim_options)
@@ -684,10 +686,10 @@ def serve(
 
 
 def _main(argv: Sequence[str] | None = None) -> int:
-    """``python -m drivers.nao.emulator``: the same as ``proprio naoqi-emulator``."""
+    """``python -m proprio.drivers.nao.emulator``: the same as ``proprio naoqi-emulator``."""
     import argparse
 
-    p = argparse.ArgumentParser(prog="python -m drivers.nao.emulator")
+    p = argparse.ArgumentParser(prog="python -m proprio.drivers.nao.emulator")
     p.add_argument("--listen", default="tcp://127.0.0.1:9559")
     p.add_argument("--driver-opt", action="append", default=[], metavar="KEY=VALUE")
     args = p.parse_args(argv)

@@ -13,7 +13,7 @@ The interface (``loadcells=service:NAME``, default name ``ProprioShoes``)
 ``read() -> [volts, t_s]``
     ``volts``: 8 floats, the raw cell voltages (V) in the rig's fixed cell
     order: cells 0-3 the left shoe, 4-7 the right shoe, each shoe front-left,
-    front-right, rear-left, rear-right (see :mod:`sensing.rig`).  Raw means
+    front-right, rear-left, rear-right (see :mod:`proprio.sensing.rig`).  Raw means
     *uncalibrated*: the controller fits ``f = a*S + b`` itself (MFSC), so the
     bridge must not apply its own calibration, tare or clipping.
 
@@ -30,7 +30,7 @@ within a few milliseconds and never block on the ADC for long.
 A bridge, in full::
 
     import qi, time
-    from drivers.nao.shoes import ShoeService
+    from proprio.drivers.nao.shoes import ShoeService
 
     def sample():                      # your ADC here
         return adc.read_8_channels_volts()
@@ -53,9 +53,8 @@ from collections.abc import Callable, Sequence
 from typing import Any, Protocol
 
 import numpy as np
-
-from drivers.base import DriverError
-from sensing.rig import N_CELLS
+from proprio.drivers.base import DriverError
+from proprio.sensing.rig import N_CELLS
 
 __all__ = [
     "DEFAULT_SHOE_SERVICE",

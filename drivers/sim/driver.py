@@ -1,6 +1,6 @@
 """SimDriver: a MuJoCo NAO V6 standing on force-sensing shoes, seen by one camera.
 
-It implements :class:`drivers.base.Driver` exactly as a robot on a bench
+It implements :class:`proprio.drivers.base.Driver` exactly as a robot on a bench
 would: joint angles in, quasi-static posture commands out, raw load-cell
 volts, camera frames, torso tilt, and driver time (simulated seconds).  The
 physical truth a controller must never see (contact forces, true shoe poses,
@@ -23,7 +23,7 @@ FALL_HEIGHT_FRACTION of its StandInit height.
 
 ``SimDriver.model`` / ``.data`` are the raw MuJoCo structures, public for
 tests and tools inside ``drivers/`` only; the controller never sees a driver
-beyond the :class:`drivers.base.Driver` protocol.
+beyond the :class:`proprio.drivers.base.Driver` protocol.
 """
 
 from __future__ import annotations
@@ -39,8 +39,7 @@ from typing import Any
 
 import mujoco
 import numpy as np
-
-from drivers.base import (
+from proprio.drivers.base import (
     DEFAULT_MAX_SPEED_RAD_S,
     DEFAULT_SETTLE_TIMEOUT_S,
     CameraFrame,
@@ -53,7 +52,7 @@ from drivers.base import (
     SettleReport,
     wait_until_settled,
 )
-from drivers.sim.model import (
+from proprio.drivers.sim.model import (
     CONTROL_PERIOD_S,
     JOINTS,
     RIG_CAMERA_NAME,
@@ -62,7 +61,7 @@ from drivers.sim.model import (
     build_mjcf,
     world_tag_pose_mj,
 )
-from drivers.sim.options import (
+from proprio.drivers.sim.options import (
     CAMERA_NOISE_STREAM,
     DRIFT_REFERENCE_LOAD_N,
     DRIFT_STREAM,
@@ -71,8 +70,8 @@ from drivers.sim.options import (
     options_help,
     parse_options,
 )
-from sensing.rig import N_CELLS, RigLayout, Side, default_rig
-from sensing.transforms import invert
+from proprio.sensing.rig import N_CELLS, RigLayout, Side, default_rig
+from proprio.sensing.transforms import invert
 
 __all__ = [
     "COMMAND_DELAY_CYCLES",
@@ -167,7 +166,7 @@ class SimGroundTruth:
 
 
 class SimMove:
-    """A posture command in progress; see :class:`drivers.base.Move`."""
+    """A posture command in progress; see :class:`proprio.drivers.base.Move`."""
 
     def __init__(self, driver: SimDriver, names: tuple[str, ...], timeout_s: float) -> None:
         self._d = driver
@@ -353,7 +352,7 @@ class SimDriver:
         return self._limits
 
     def rig(self) -> RigLayout:
-        """The rig layout the world was built from (``sensing.rig.default_rig()``)."""
+        """The rig layout the world was built from (``proprio.sensing.rig.default_rig()``)."""
         return self._rig
 
     def read_joints(self) -> dict[str, float]:
@@ -841,7 +840,7 @@ def _make_renderer(model: mujoco.MjModel, height: int, width: int) -> mujoco.Ren
         raise DriverError(
             f"cannot create an offscreen MuJoCo renderer ({exc}); MuJoCo chose its OpenGL "
             f"backend at its first import with MUJOCO_GL={os.environ.get('MUJOCO_GL')!r}: "
-            "import drivers.sim before mujoco, or run with MUJOCO_GL=egl"
+            "import proprio.drivers.sim before mujoco, or run with MUJOCO_GL=egl"
         ) from exc
 
 

@@ -32,9 +32,8 @@ from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
-
-from sensing.rig import CameraIntrinsics, RigLayout, TagMount
-from sensing.transforms import invert, pose_matrix
+from proprio.sensing.rig import CameraIntrinsics, RigLayout, TagMount
+from proprio.sensing.transforms import invert, pose_matrix
 
 __all__ = [
     "ARM_JOINTS",

@@ -24,8 +24,8 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any, Literal
 
-from drivers.base import DriverOptionError
-from drivers.sim.model import BODY_NAMES, DEFAULT_TIMESTEP_S
+from proprio.drivers.base import DriverOptionError
+from proprio.drivers.sim.model import BODY_NAMES, DEFAULT_TIMESTEP_S
 
 __all__ = [
     "CAMERA_NOISE_STREAM",

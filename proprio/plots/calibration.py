@@ -3,7 +3,7 @@
 ``plot(run_dir)`` reads ``calibration.json`` (the fitted parameters, the
 shared initial guess and the report) and ``calibration_data.json`` (the
 reference and replay samples and the train/test split), both written by
-:mod:`behaviours.calibration`, and writes three PNGs into the run directory:
+:mod:`proprio.behaviours.calibration`, and writes three PNGs into the run directory:
 
 - ``calibration_grf.png`` (Fig. 5b): GRF over the samples -- the reference
   (accurate shoes), the drifted cells read with the shared initial guess
@@ -15,10 +15,10 @@ reference and replay samples and the train/test split), both written by
   the poses vision measured, first and last sample) with the CoP path:
   reference circles, initial guess squares, calibrated triangles (training
   and test); in the right shoe's floating base, the frame of the fit
-  (:data:`behaviours.calibration.FIT_FRAME_SIDE`).
+  (:data:`proprio.behaviours.calibration.FIT_FRAME_SIDE`).
 
 Everything is recomputed from the recorded raw voltages and cell positions
-with :func:`sensing.calibration.predict`, so the curves are exactly what the
+with :func:`proprio.sensing.calibration.predict`, so the curves are exactly what the
 report's MAEs summarise.  A run whose fit was refused has no
 ``calibration.json``; its ``calibration_rejected.json`` (same layout) is drawn
 instead when asked for explicitly with :func:`plot_files`.
@@ -34,7 +34,7 @@ from typing import Any
 import numpy as np
 from matplotlib.axes import Axes
 
-from behaviours.calibration import (
+from proprio.behaviours.calibration import (
     CALIBRATION_FILE,
     DATA_FILE,
     CalibrationRecord,
@@ -42,8 +42,8 @@ from behaviours.calibration import (
     load_data_file,
 )
 from proprio.plots.style import SIDE_COLORS, new_figure, save_figure, styled
-from sensing.calibration import CalibrationDataset, predict
-from sensing.rig import CELLS_PER_SHOE, SIDES, RigLayout, default_rig
+from proprio.sensing.calibration import CalibrationDataset, predict
+from proprio.sensing.rig import CELLS_PER_SHOE, SIDES, RigLayout, default_rig
 
 __all__ = [
     "COP_FILE",
@@ -130,8 +130,15 @@ def _shade(ax: Axes, mask: np.ndarray, color: str, label: str) -> None:
             j = k
             while j + 1 < mask.size and mask[j + 1]:
                 j += 1
-            ax.axvspan(k - 0.5, j + 0.5, color=color, alpha=0.7, linewidth=0,
-                       zorder=0, label=label if k == int(np.argmax(mask)) else None)
+            ax.axvspan(
+                k - 0.5,
+                j + 0.5,
+                color=color,
+                alpha=0.7,
+                linewidth=0,
+                zorder=0,
+                label=label if k == int(np.argmax(mask)) else None,
+            )
             k = j + 1
         else:
             k += 1
@@ -157,23 +164,59 @@ def _mae_label(report: dict[str, Any], which: str, key: str, unit: str) -> str:
     return f" (MAE train {tr:.3g} / test {te:.3g} {unit})"
 
 
-def _series(ax: Axes, x: np.ndarray, run: CalibrationRun, values: dict[str, np.ndarray],
-            key: str, unit: str, scale: float = 1.0) -> None:
-    ax.plot(x, scale * values["reference"], color=REFERENCE_COLOR, linewidth=2.2,
-            label="reference (accurate shoes)", zorder=2)
-    ax.plot(x, scale * values["initial"], color=INITIAL_COLOR, marker="s", markersize=2.5,
-            linewidth=1.0, label="initial guess" + _mae_label(run.report, "initial", key, unit),
-            zorder=3)
-    ax.plot(x, scale * values["calibrated"], color=CALIBRATED_COLOR, marker="^",
-            markersize=3, linewidth=1.0,
-            label="calibrated" + _mae_label(run.report, "calibrated", key, unit), zorder=4)
+def _series(
+    ax: Axes,
+    x: np.ndarray,
+    run: CalibrationRun,
+    values: dict[str, np.ndarray],
+    key: str,
+    unit: str,
+    scale: float = 1.0,
+) -> None:
+    ax.plot(
+        x,
+        scale * values["reference"],
+        color=REFERENCE_COLOR,
+        linewidth=2.2,
+        label="reference (accurate shoes)",
+        zorder=2,
+    )
+    ax.plot(
+        x,
+        scale * values["initial"],
+        color=INITIAL_COLOR,
+        marker="s",
+        markersize=2.5,
+        linewidth=1.0,
+        label="initial guess" + _mae_label(run.report, "initial", key, unit),
+        zorder=3,
+    )
+    ax.plot(
+        x,
+        scale * values["calibrated"],
+        color=CALIBRATED_COLOR,
+        marker="^",
+        markersize=3,
+        linewidth=1.0,
+        label="calibrated" + _mae_label(run.report, "calibrated", key, unit),
+        zorder=4,
+    )
 
 
 def _errors(ax: Axes, x: np.ndarray, err: dict[str, np.ndarray], unit: str) -> None:
-    for name, color, marker in (("initial", INITIAL_COLOR, "s"),
-                                ("calibrated", CALIBRATED_COLOR, "^")):
-        ax.semilogy(x, np.maximum(err[name], _ERROR_FLOOR), color=color, marker=marker,
-                    markersize=2.5, linewidth=0.8, label=name)
+    for name, color, marker in (
+        ("initial", INITIAL_COLOR, "s"),
+        ("calibrated", CALIBRATED_COLOR, "^"),
+    ):
+        ax.semilogy(
+            x,
+            np.maximum(err[name], _ERROR_FLOOR),
+            color=color,
+            marker=marker,
+            markersize=2.5,
+            linewidth=0.8,
+            label=name,
+        )
     ax.set_ylabel(f"|error| [{unit}]")
 
 
@@ -209,14 +252,22 @@ def plot_cop(run: CalibrationRun, path: Path) -> Path:
         for ax in (ax_x, ax_y, ax_e):
             _shade_test(ax, run)
         for ax, d, name in ((ax_x, 0, "x"), (ax_y, 1, "y")):
-            _series(ax, x, run, {k: v[:, d] for k, v in run.cop.items()}, "cop_mae_mm", "mm",
-                    MM_PER_M)
+            _series(
+                ax, x, run, {k: v[:, d] for k, v in run.cop.items()}, "cop_mae_mm", "mm", MM_PER_M
+            )
             ax.set_ylabel(f"CoP {name} [mm]")
         ax_x.set_title(_title(run, "Centre of pressure"))
         ax_x.legend(loc="best")
         ref = run.cop["reference"]
-        _errors(ax_e, x, {k: MM_PER_M * np.linalg.norm(run.cop[k] - ref, axis=1)
-                          for k in ("initial", "calibrated")}, "mm")
+        _errors(
+            ax_e,
+            x,
+            {
+                k: MM_PER_M * np.linalg.norm(run.cop[k] - ref, axis=1)
+                for k in ("initial", "calibrated")
+            },
+            "mm",
+        )
         ax_e.set_xlabel("sample (replayed posture)")
         return save_figure(fig, path)
 
@@ -242,7 +293,7 @@ def plot_path(run: CalibrationRun, path: Path, rig: RigLayout | None = None) -> 
         ax = fig.add_subplot()
         for s, side in enumerate(SIDES):
             for k, style in ((0, ":"), (pos.shape[0] - 1, "-")):
-                cells = pos[k, s * CELLS_PER_SHOE:(s + 1) * CELLS_PER_SHOE]
+                cells = pos[k, s * CELLS_PER_SHOE : (s + 1) * CELLS_PER_SHOE]
                 rot, t = _shoe_pose_2d(rig, side, cells)
                 outline = np.asarray(rig.shoe(side).outline_m, dtype=float)[:, :2]
                 xy = MM_PER_M * (outline @ rot.T + t)
@@ -250,26 +301,56 @@ def plot_path(run: CalibrationRun, path: Path, rig: RigLayout | None = None) -> 
                 ax.plot(xy[:, 0], xy[:, 1], color="black", linestyle=style, linewidth=1.0)
                 if style == "-":
                     ax.fill(xy[:, 0], xy[:, 1], color=SIDE_COLORS[side], alpha=0.08, linewidth=0)
-            ax.plot(*(MM_PER_M * pos[-1, s * CELLS_PER_SHOE:(s + 1) * CELLS_PER_SHOE].T),
-                    linestyle="none", marker=".", color=SIDE_COLORS[side],
-                    label=f"{side} shoe cells")
+            ax.plot(
+                *(MM_PER_M * pos[-1, s * CELLS_PER_SHOE : (s + 1) * CELLS_PER_SHOE].T),
+                linestyle="none",
+                marker=".",
+                color=SIDE_COLORS[side],
+                label=f"{side} shoe cells",
+            )
         ref = MM_PER_M * run.cop["reference"]
         ax.plot(ref[:, 0], ref[:, 1], color="black", linewidth=0.8, zorder=2)
-        ax.plot(ref[:, 0], ref[:, 1], linestyle="none", marker="o", markersize=6,
-                markerfacecolor="none", markeredgecolor=REFERENCE_COLOR, label="reference",
-                zorder=3)
+        ax.plot(
+            ref[:, 0],
+            ref[:, 1],
+            linestyle="none",
+            marker="o",
+            markersize=6,
+            markerfacecolor="none",
+            markeredgecolor=REFERENCE_COLOR,
+            label="reference",
+            zorder=3,
+        )
         ini = MM_PER_M * run.cop["initial"]
-        ax.plot(ini[:, 0], ini[:, 1], linestyle="none", marker="s", markersize=4,
-                markerfacecolor="none", markeredgecolor=INITIAL_COLOR, label="initial guess",
-                zorder=3)
+        ax.plot(
+            ini[:, 0],
+            ini[:, 1],
+            linestyle="none",
+            marker="s",
+            markersize=4,
+            markerfacecolor="none",
+            markeredgecolor=INITIAL_COLOR,
+            label="initial guess",
+            zorder=3,
+        )
         cal = MM_PER_M * run.cop["calibrated"]
         train = ~run.test & ~run.excluded
-        for mask, color, label in ((train, CALIBRATED_COLOR, "calibrated (train)"),
-                                   (run.test, TEST_MARKER_COLOR, "calibrated (test)"),
-                                   (run.excluded, EXCLUDED_BACKGROUND, "left out")):
+        for mask, color, label in (
+            (train, CALIBRATED_COLOR, "calibrated (train)"),
+            (run.test, TEST_MARKER_COLOR, "calibrated (test)"),
+            (run.excluded, EXCLUDED_BACKGROUND, "left out"),
+        ):
             if mask.any():
-                ax.plot(cal[mask, 0], cal[mask, 1], linestyle="none", marker="^", markersize=4,
-                        color=color, label=label, zorder=4)
+                ax.plot(
+                    cal[mask, 0],
+                    cal[mask, 1],
+                    linestyle="none",
+                    marker="^",
+                    markersize=4,
+                    color=color,
+                    label=label,
+                    zorder=4,
+                )
         ax.set_aspect("equal", adjustable="datalim")
         ax.set_xlabel("x, right shoe's floating base [mm] (forward)")
         ax.set_ylabel("y, right shoe's floating base [mm] (left)")

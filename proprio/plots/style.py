@@ -41,8 +41,12 @@ TARGET_COLOR = "#333333"
 STATUS_MARKERS: dict[str, dict[str, Any]] = {
     "converged": {"marker": "o", "markersize": 8, "label": "converged"},
     "stopped": {"marker": "X", "markersize": 9, "label": "stopped (update budget)"},
-    "aborted": {"marker": "D", "markersize": 7, "markerfacecolor": "white",
-                "label": "unfinished (run stopped)"},
+    "aborted": {
+        "marker": "D",
+        "markersize": 7,
+        "markerfacecolor": "white",
+        "label": "unfinished (run stopped)",
+    },
 }
 #: rc settings applied while a figure is built (rcParams are read when an
 #: artist is created, so the whole drawing runs inside :func:`styled`).

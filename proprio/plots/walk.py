@@ -13,7 +13,7 @@ writes these PNGs into the run directory:
 - ``walk_feet.png`` (Fig. 3c): x and y of both shoes (world-tag frame) over
   every search of the run, with their targets;
 - ``walk_gap.png`` (not in the paper): the gap between the two shoe plates
-  over the searches, with the touching line (``sensing.clearance``).  A foot
+  over the searches, with the touching line (``proprio.sensing.clearance``).  A foot
   pressed against the other shoe hangs on it and cannot slide; this is where
   a stalled slide shows why.  Only for runs whose log has the gap.
 
@@ -52,9 +52,9 @@ from proprio.plots.style import (
     styled,
     transition_colors,
 )
-from sensing.clearance import SHOES_TOUCH_M
-from sensing.rig import SIDES, RigLayout, Side, default_rig
-from sensing.transforms import pose_matrix, transform_points, yaw_only
+from proprio.sensing.clearance import SHOES_TOUCH_M
+from proprio.sensing.rig import SIDES, RigLayout, Side, default_rig
+from proprio.sensing.transforms import pose_matrix, transform_points, yaw_only
 
 __all__ = [
     "COP_FILE",
@@ -406,16 +406,30 @@ def plot_cost(run: RunData, path: Path) -> Path | None:
             if end is not None:
                 style = {key: v for key, v in end.items() if key != "label"}
                 style.setdefault("markerfacecolor", colors[i])
-                ax.plot(k[-1], cost[-1], linestyle="none", color=colors[i],
-                        markeredgecolor=colors[i], markeredgewidth=1.5, **style)
+                ax.plot(
+                    k[-1],
+                    cost[-1],
+                    linestyle="none",
+                    color=colors[i],
+                    markeredgecolor=colors[i],
+                    markeredgewidth=1.5,
+                    **style,
+                )
         thresholds = {s.cost_threshold for s in segments if s.cost_threshold is not None}
         if len(thresholds) == 1:
             (threshold,) = thresholds
             ax.axhline(threshold, color=TARGET_COLOR, linestyle=":", linewidth=1.0)
-            ax.annotate(f"cost threshold {threshold:g}", (1.0, threshold),
-                        xycoords=("axes fraction", "data"), xytext=(-4, 3),
-                        textcoords="offset points", ha="right", va="bottom",
-                        fontsize=7.5, color=TARGET_COLOR)
+            ax.annotate(
+                f"cost threshold {threshold:g}",
+                (1.0, threshold),
+                xycoords=("axes fraction", "data"),
+                xytext=(-4, 3),
+                textcoords="offset points",
+                ha="right",
+                va="bottom",
+                fontsize=7.5,
+                color=TARGET_COLOR,
+            )
         ax.set_yscale("log")
         ax.xaxis.set_major_locator(MaxNLocator(integer=True))
         ax.set_xlabel("update k")
@@ -425,9 +439,17 @@ def plot_cost(run: RunData, path: Path) -> Path | None:
         statuses = {s.status for s in segments}
         for status, spec in STATUS_MARKERS.items():
             if status in statuses:
-                handles.append(Line2D([], [], linestyle="none", color="0.3",
-                                      markerfacecolor=spec.get("markerfacecolor", "0.3"),
-                                      marker=spec["marker"], markersize=7))
+                handles.append(
+                    Line2D(
+                        [],
+                        [],
+                        linestyle="none",
+                        color="0.3",
+                        markerfacecolor=spec.get("markerfacecolor", "0.3"),
+                        marker=spec["marker"],
+                        markersize=7,
+                    )
+                )
                 labels.append(spec["label"])
         fig.legend(handles, labels, loc="outside right upper", title="transition")
         return save_figure(fig, path)
@@ -436,8 +458,11 @@ def plot_cost(run: RunData, path: Path) -> Path | None:
 def plot_cop(run: RunData, path: Path, rig: RigLayout | None = None) -> Path | None:
     """Fig. 3b: shoes, measured CoP at the base points and CoP targets, top view (mm)."""
     rig = rig or default_rig()
-    if not any(_cop_world(r) is not None or _foot_world(r, "left") is not None
-               for s in run.segments for r in s.rows):
+    if not any(
+        _cop_world(r) is not None or _foot_world(r, "left") is not None
+        for s in run.segments
+        for r in s.rows
+    ):
         return None
     colors = _colors(run.segments)
     with styled():
@@ -453,24 +478,58 @@ def plot_cop(run: RunData, path: Path, rig: RigLayout | None = None) -> Path | N
                     if T is None or (side in drawn and _same_pose(drawn[side], T)):
                         continue  # a shoe that did not move is drawn once
                     xy = _outline_world(rig, side, T)
-                    ax.plot(xy[:, 0], xy[:, 1], color=colors[i], linestyle=linestyle,
-                            linewidth=1.2 if linestyle == "-" else 1.0)
+                    ax.plot(
+                        xy[:, 0],
+                        xy[:, 1],
+                        color=colors[i],
+                        linestyle=linestyle,
+                        linewidth=1.2 if linestyle == "-" else 1.0,
+                    )
                     if linestyle == "-":
-                        ax.fill(xy[:, 0], xy[:, 1], color=SIDE_COLORS[side],
-                                alpha=SHOE_FILL_ALPHA, linewidth=0)
+                        ax.fill(
+                            xy[:, 0],
+                            xy[:, 1],
+                            color=SIDE_COLORS[side],
+                            alpha=SHOE_FILL_ALPHA,
+                            linewidth=0,
+                        )
                     drawn[side] = T
             cops = [c for c in (_cop_world(r) for r in seg.base_rows) if c is not None]
             if cops:
                 xy = MM_PER_M * np.array(cops)
-                ax.plot(xy[:, 0], xy[:, 1], color=colors[i], marker="o", markersize=2.5,
-                        linewidth=1.0, label=seg.label, zorder=3)
-                ax.plot(xy[-1, 0], xy[-1, 1], color=colors[i], marker="o", markersize=6,
-                        markeredgecolor="black", markeredgewidth=0.6, zorder=4)
+                ax.plot(
+                    xy[:, 0],
+                    xy[:, 1],
+                    color=colors[i],
+                    marker="o",
+                    markersize=2.5,
+                    linewidth=1.0,
+                    label=seg.label,
+                    zorder=3,
+                )
+                ax.plot(
+                    xy[-1, 0],
+                    xy[-1, 1],
+                    color=colors[i],
+                    marker="o",
+                    markersize=6,
+                    markeredgecolor="black",
+                    markeredgewidth=0.6,
+                    zorder=4,
+                )
             target = _cop_target_world(seg)
             any_target = any_target or target is not None
             if target is not None:
-                ax.plot(MM_PER_M * target[0], MM_PER_M * target[1], linestyle="none",
-                        marker="x", markersize=10, markeredgewidth=2.2, color=colors[i], zorder=5)
+                ax.plot(
+                    MM_PER_M * target[0],
+                    MM_PER_M * target[1],
+                    linestyle="none",
+                    marker="x",
+                    markersize=10,
+                    markeredgewidth=2.2,
+                    color=colors[i],
+                    zorder=5,
+                )
         _label_shoes(ax, run, rig)
         ax.set_aspect("equal", adjustable="datalim")
         ax.set_xlabel("x, world-tag frame [mm] (forward)")
@@ -478,14 +537,36 @@ def plot_cop(run: RunData, path: Path, rig: RigLayout | None = None) -> Path | N
         ax.set_title(_title(run, "CoP over the shoes (top view)", targets=True))
         handles, labels = ax.get_legend_handles_labels()
         keys = [
-            (Line2D([], [], color="0.3", marker="o", markersize=2.5, linewidth=1.0),
-             "measured CoP, per update"),
-            (Line2D([], [], color="0.3", marker="o", markersize=6, linestyle="none",
-                    markeredgecolor="black", markeredgewidth=0.6), "CoP at the last update"),
-            (Line2D([], [], color="0.3", marker="x", markersize=9, markeredgewidth=2.2,
-                    linestyle="none"), "CoP target" if any_target else None),
-            (Line2D([], [], color="0.3", linestyle=":", linewidth=1.0),
-             "shoe at transition start"),
+            (
+                Line2D([], [], color="0.3", marker="o", markersize=2.5, linewidth=1.0),
+                "measured CoP, per update",
+            ),
+            (
+                Line2D(
+                    [],
+                    [],
+                    color="0.3",
+                    marker="o",
+                    markersize=6,
+                    linestyle="none",
+                    markeredgecolor="black",
+                    markeredgewidth=0.6,
+                ),
+                "CoP at the last update",
+            ),
+            (
+                Line2D(
+                    [],
+                    [],
+                    color="0.3",
+                    marker="x",
+                    markersize=9,
+                    markeredgewidth=2.2,
+                    linestyle="none",
+                ),
+                "CoP target" if any_target else None,
+            ),
+            (Line2D([], [], color="0.3", linestyle=":", linewidth=1.0), "shoe at transition start"),
             (Line2D([], [], color="0.3", linestyle="-", linewidth=1.2), "shoe at transition end"),
         ]
         handles += [h for h, label in keys if label]
@@ -503,10 +584,17 @@ def _label_shoes(ax: Axes, run: RunData, rig: RigLayout) -> None:
                 continue
             xy = _outline_world(rig, side, T)
             y = xy[:, 1].max() if side == "left" else xy[:, 1].min()
-            ax.annotate(SIDE_LABELS[side], (xy[:, 0].mean(), y), xytext=(0, 4 if side == "left"
-                        else -4), textcoords="offset points", ha="center",
-                        va="bottom" if side == "left" else "top", color=SIDE_COLORS[side],
-                        fontsize=8.5, fontweight="bold")
+            ax.annotate(
+                SIDE_LABELS[side],
+                (xy[:, 0].mean(), y),
+                xytext=(0, 4 if side == "left" else -4),
+                textcoords="offset points",
+                ha="center",
+                va="bottom" if side == "left" else "top",
+                color=SIDE_COLORS[side],
+                fontsize=8.5,
+                fontweight="bold",
+            )
 
 
 def _feet_panel(ax: Axes, run: RunData, side: Side, axis: int) -> None:
@@ -527,8 +615,10 @@ def _feet_panel(ax: Axes, run: RunData, side: Side, axis: int) -> None:
             p = None if side == seg.base_side else _foot_target_world(r, seg, side)
             if p is not None:
                 target.append((i, MM_PER_M * p[axis]))
-        for points, style in ((every, {"linewidth": 0.6, "alpha": PROBE_ALPHA}),
-                              (base, {"linewidth": 1.4, "marker": ".", "markersize": 3})):
+        for points, style in (
+            (every, {"linewidth": 0.6, "alpha": PROBE_ALPHA}),
+            (base, {"linewidth": 1.4, "marker": ".", "markersize": 3}),
+        ):
             if points:
                 xs, ys = zip(*points, strict=True)
                 ax.plot(xs, ys, color=SIDE_COLORS[side], **style)
@@ -540,15 +630,21 @@ def _feet_panel(ax: Axes, run: RunData, side: Side, axis: int) -> None:
 
 def plot_feet(run: RunData, path: Path) -> Path | None:
     """Fig. 3c: x and y of both shoes over the searches (world-tag frame, mm), with targets."""
-    if not any(_foot_world(r, s) is not None for seg in run.segments for r in seg.rows
-               for s in SIDES):
+    if not any(
+        _foot_world(r, s) is not None for seg in run.segments for r in seg.rows for s in SIDES
+    ):
         return None
     named = 1 < len(run.segments) <= MAX_NAMED_SPANS
     with styled():
         fig = new_figure(FEET_FIGSIZE)
         # a strip above the panels carries the transition names, so they never cover a curve
-        grid = fig.subplots(3 if named else 2, 2, sharex=True, squeeze=False,
-                            height_ratios=[NAME_STRIP_RATIO, 1, 1] if named else [1, 1])
+        grid = fig.subplots(
+            3 if named else 2,
+            2,
+            sharex=True,
+            squeeze=False,
+            height_ratios=[NAME_STRIP_RATIO, 1, 1] if named else [1, 1],
+        )
         axes = grid[1:] if named else grid
         for col, side in enumerate(SIDES):
             for row_i, (axis, name) in enumerate(((0, "x"), (1, "y"))):
@@ -560,8 +656,10 @@ def plot_feet(run: RunData, path: Path) -> Path | None:
             axes[1][col].set_xlabel("search number in the run (base points, probes, trials)")
             if named:
                 _name_strip(grid[0][col], run)
-        handles = [Line2D([], [], color="0.3", linewidth=1.4, marker=".", markersize=3),
-                   Line2D([], [], color="0.3", linewidth=0.6, alpha=PROBE_ALPHA)]
+        handles = [
+            Line2D([], [], color="0.3", linewidth=1.4, marker=".", markersize=3),
+            Line2D([], [], color="0.3", linewidth=0.6, alpha=PROBE_ALPHA),
+        ]
         labels = ["measured at the base points", "measured at every search (probes too)"]
         if run.has_plan:
             handles.append(Line2D([], [], color=TARGET_COLOR, linestyle="--", linewidth=1.0))
@@ -579,22 +677,33 @@ def _gap_mm(row: Mapping[str, Any]) -> float | None:
 
 def plot_gap(run: RunData, path: Path) -> Path | None:
     """The gap between the shoe plates over the searches (mm), with the touching line."""
-    points = [(seg.first_index + j, _gap_mm(r)) for seg in run.segments
-              for j, r in enumerate(seg.rows)]
+    points = [
+        (seg.first_index + j, _gap_mm(r)) for seg in run.segments for j, r in enumerate(seg.rows)
+    ]
     points = [(i, g) for i, g in points if g is not None]
     if not points:
         return None
     named = 1 < len(run.segments) <= MAX_NAMED_SPANS
     with styled():
         fig = new_figure(GAP_FIGSIZE)
-        grid = fig.subplots(2 if named else 1, 1, sharex=True, squeeze=False,
-                            height_ratios=[NAME_STRIP_RATIO, 1] if named else [1])
+        grid = fig.subplots(
+            2 if named else 1,
+            1,
+            sharex=True,
+            squeeze=False,
+            height_ratios=[NAME_STRIP_RATIO, 1] if named else [1],
+        )
         ax = grid[-1][0]
         _shade_spans(ax, run)
         xs, ys = zip(*points, strict=True)
         ax.plot(xs, ys, color="0.25", linewidth=1.0, label="gap between the shoe plates")
-        ax.axhline(MM_PER_M * SHOES_TOUCH_M, color=TARGET_COLOR, linestyle="--",
-                   linewidth=1.0, label="touching: a foot pressed here cannot slide")
+        ax.axhline(
+            MM_PER_M * SHOES_TOUCH_M,
+            color=TARGET_COLOR,
+            linestyle="--",
+            linewidth=1.0,
+            label="touching: a foot pressed here cannot slide",
+        )
         ax.set_ylim(bottom=0.0)
         ax.set_ylabel("gap [mm]")
         ax.set_xlabel("search number in the run (base points, probes, trials)")
@@ -617,8 +726,16 @@ def _name_strip(ax: Axes, run: RunData) -> None:
     _shade_spans(ax, run)
     for seg in run.segments:
         end = seg.first_index + len(seg.rows) - 0.5
-        ax.text(0.5 * (seg.first_index - 0.5 + end), 0.02, seg.label, rotation=90,
-                ha="center", va="bottom", fontsize=6.5, color="0.3")
+        ax.text(
+            0.5 * (seg.first_index - 0.5 + end),
+            0.02,
+            seg.label,
+            rotation=90,
+            ha="center",
+            va="bottom",
+            fontsize=6.5,
+            color="0.3",
+        )
 
 
 def _shade_spans(ax: Axes, run: RunData) -> None:
@@ -626,8 +743,13 @@ def _shade_spans(ax: Axes, run: RunData) -> None:
     if len(run.segments) < 2:
         return
     for seg in run.segments[1::2]:
-        ax.axvspan(seg.first_index - 0.5, seg.first_index + len(seg.rows) - 0.5,
-                   color="0.5", alpha=SPAN_SHADE_ALPHA, linewidth=0)
+        ax.axvspan(
+            seg.first_index - 0.5,
+            seg.first_index + len(seg.rows) - 0.5,
+            color="0.5",
+            alpha=SPAN_SHADE_ALPHA,
+            linewidth=0,
+        )
 
 
 def _ensure_span(ax: Axes, span: float) -> None:
