@@ -315,6 +315,9 @@ class TransitionResult:
     measurement did not report it.  ``replay_predicted_mm``: for a warm start
     whose replay was corrected (:mod:`proprio.behaviours.replay`), the goal error the
     plain replay was predicted to land at; None when it was not corrected.
+    ``met`` is True when the last base point meets the transition's goals
+    (:mod:`proprio.behaviours.goals`), whatever stopped the search; ``misses``
+    names the goals it missed ("foot 8.1 mm > 5").
     """
 
     name: str
@@ -333,9 +336,12 @@ class TransitionResult:
     duration_s: float = 0.0
     shoe_gap_mm: float | None = None
     replay_predicted_mm: float | None = None
+    met: bool = False
+    misses: tuple[str, ...] = ()
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
+        d["misses"] = list(self.misses)
         for k in ("cop_error_mm", "foot_error_mm", "shoe_gap_mm", "replay_predicted_mm"):
             d[k] = _finite_or_none(d[k])
         return d
@@ -343,7 +349,10 @@ class TransitionResult:
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> TransitionResult:
         names = set(cls.__dataclass_fields__)
-        return cls(**{k: v for k, v in d.items() if k in names})
+        kept = {k: v for k, v in d.items() if k in names}
+        if "misses" in kept:
+            kept["misses"] = tuple(kept["misses"])
+        return cls(**kept)
 
 
 def snapshot() -> dict[str, Any]:

@@ -22,6 +22,7 @@ from proprio.behaviours.collaborators import require
 from proprio.behaviours.convergence import REASON_COST_THRESHOLD
 from proprio.behaviours.cost import evaluate
 from proprio.behaviours.coupling import follower_path
+from proprio.behaviours.goals import goal_misses
 from proprio.behaviours.optimizers import state as memory_of
 from proprio.behaviours.optimizers.warm import StoredModel, inherited_jacobian, measured_motion
 from proprio.behaviours.store import StoredSolution, TrajectoryStore
@@ -37,12 +38,13 @@ TransitionCallback = Callable[[TransitionResult], None]
 
 def summarise(state: SearchState, t_end: float) -> TransitionResult:
     """The :class:`TransitionResult` of a transition's search state."""
-    cop_mm = foot_mm = gap_mm = None
+    cop_mm = foot_mm = gap_mm = b = None
     if state.base_measurement is not None:
         b = evaluate(state.base_measurement, state.spec.objective)
         cop_mm, foot_mm = b.cop_error_mm, b.foot_error_mm
         gap_m = state.base_measurement.extra.get("shoe_gap_m")
         gap_mm = None if gap_m is None else 1000.0 * float(gap_m)
+    misses = goal_misses(b, state.spec.goals)
     nan = float("nan")
     return TransitionResult(
         name=state.name,
@@ -61,6 +63,8 @@ def summarise(state: SearchState, t_end: float) -> TransitionResult:
         duration_s=float(t_end - state.t_start),
         shoe_gap_mm=gap_mm,
         replay_predicted_mm=state.replay_predicted_mm,
+        met=not misses,
+        misses=misses,
     )
 
 

@@ -14,9 +14,28 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-__all__ = ["main", "parse_driver_options"]
+__all__ = [
+    "EXIT_GOALS_MISSED",
+    "EXIT_INTERRUPTED",
+    "EXIT_OK",
+    "EXIT_STOPPED",
+    "EXIT_USAGE",
+    "main",
+    "parse_driver_options",
+]
 
-EXIT_USAGE = 2
+#: Exit statuses of ``proprio`` (``proprio run``: 0 only when every goal was met).
+EXIT_OK = 0
+EXIT_STOPPED = 1  # the run stopped before the end (a fall, a fault, Ctrl-C): --resume continues
+EXIT_USAGE = 2  # bad input (task file, option, command line): nothing moved
+EXIT_GOALS_MISSED = 3  # the run completed, but some transition missed its goals
+EXIT_INTERRUPTED = 130
+
+EXIT_STATUS_HELP = (
+    "exit status: 0 done, every goal met; 1 stopped before the end (a fall, a fault, "
+    "Ctrl-C; --resume continues); 2 bad input, nothing moved; 3 completed, some "
+    "transition missed its goals (see summary.json)"
+)
 
 
 class CliError(Exception):
@@ -51,6 +70,7 @@ def _parser() -> argparse.ArgumentParser:
         prog="proprio",
         description="Model-free, learning-free humanoid movement control (CoP + foot objectives).",
     )
+    parser.epilog = EXIT_STATUS_HELP
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     p = sub.add_parser("probe", help="one snapshot of everything the controller can see")
@@ -59,7 +79,11 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--image", type=Path, help="save the camera frame with detections (PNG)")
     p.add_argument("--base", choices=("left", "right"), default="right", help="floating base foot")
 
-    p = sub.add_parser("run", help="run a task file (walk, shift CoP, calibrate) on a driver")
+    p = sub.add_parser(
+        "run",
+        help="run a task file (walk, shift CoP, calibrate) on a driver",
+        epilog=EXIT_STATUS_HELP,
+    )
     p.add_argument("task", help="task file path or shipped task name (see `proprio tasks`)")
     _add_driver_args(p)
     p.add_argument("--out", type=Path, required=True, help="output directory")
@@ -116,7 +140,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_USAGE
     except KeyboardInterrupt:
         print("proprio: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
     except BrokenPipeError:
         # `proprio show FILE | head`: the reader left; not an error of ours.
         # Point stdout at /dev/null so the interpreter's final flush is quiet.

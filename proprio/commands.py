@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from proprio.cli import CliError, parse_driver_options
+from proprio.cli import EXIT_GOALS_MISSED, EXIT_STOPPED, CliError, parse_driver_options
 
 __all__ = [
     "cmd_drivers",
@@ -182,7 +182,9 @@ def cmd_run(args: argparse.Namespace) -> int:
         video_path=args.video,
         quiet=args.quiet,
     )
-    return 0 if summary.get("completed") else 1
+    if not summary.get("completed"):
+        return EXIT_STOPPED
+    return 0 if summary.get("all_goals_met") else EXIT_GOALS_MISSED
 
 
 def cmd_plot(args: argparse.Namespace) -> int:

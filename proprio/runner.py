@@ -45,6 +45,7 @@ from proprio.behaviours import (
     snapshot,
 )
 from proprio.behaviours.blackboard import KEY_SEARCH, absolute_key
+from proprio.behaviours.goals import misses_text
 from proprio.behaviours.parameters import measure_quantities
 from proprio.behaviours.store import SearchLog, TrajectoryStore, write_json_atomic
 from proprio.sensing.clearance import plates_touch
@@ -156,9 +157,9 @@ class _Progress:
     def transition_done(self, result: Any) -> None:
         self.done_searches += result.searches
         if self.stream:
-            flag = "converged" if result.converged else "stopped"
             print(
-                f"  {result.name}: {flag} ({result.reason}) after {result.updates} updates, "
+                f"  {result.name}: {misses_text(result.misses)}; stopped by {result.reason} "
+                f"after {result.updates} updates, "
                 f"{result.searches} searches, cost {result.initial_cost:.4g} -> "
                 f"{result.final_cost:.4g}, CoP error {result.cop_error_mm:.1f} mm, "
                 f"foot error {result.foot_error_mm:.1f} mm",
@@ -367,12 +368,17 @@ def _summary(
             distance = None
             abort = abort or {"kind": "sensing", "reason": f"final measurement failed: {exc}"}
     steps = sum(1 for t in plan.transitions if t.planned_advance_m > 0 and t.name in done)
+    completed = status == Status.SUCCESS and not interrupted
+    goals_met = sum(1 for r in results if r["met"])
     return {
         "task": plan.name,
         "source": plan.source,
         "driver": driver_name,
         "driver_options": dict(options),
-        "completed": status == Status.SUCCESS and not interrupted,
+        "completed": completed,
+        "goals_met": goals_met,
+        "goals_total": len(plan.transitions),
+        "all_goals_met": completed and goals_met == len(plan.transitions),
         "transitions": results,
         "total_searches": int(sum(r["searches"] for r in results)),
         "steps_completed": steps,
@@ -394,6 +400,12 @@ def _noise_level(sensor: Any) -> float | None:
 
 
 def _print_summary(summary: Mapping[str, Any], out: TextIO) -> None:
+    missed = [t for t in summary.get("transitions", []) if not t.get("met")]
+    if summary.get("goals_total"):
+        line = f"goals met: {summary.get('goals_met')} of {summary.get('goals_total')} transitions"
+        if missed:
+            line += "; missed: " + ", ".join(t["name"] for t in missed)
+        print(line, file=out)
     if summary.get("completed"):
         d = summary.get("distance_m")
         print(

@@ -53,6 +53,7 @@ from proprio.tasks.mirroring import mirror_joint_name, mirror_objective, mirror_
 from proprio.tasks.plan import (
     CalibrationSpec,
     ConvergenceSpec,
+    GoalSpec,
     HardwareChangeSpec,
     MirrorRule,
     Objective,
@@ -872,6 +873,7 @@ class _Resolver:
             max_step_rad=float(settings["max_step_rad"]),
             optimizer=OptimizerSpec(**settings["optimizer"]),
             convergence=_convergence(convergence),
+            goals=GoalSpec(**settings["goals"]),
             start_from=start_from,
             mirror=mirror,
             warm_start=settings["warm_start"],

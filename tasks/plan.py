@@ -25,6 +25,7 @@ __all__ = [
     "OptimizerSpec",
     "Plan",
     "PlanStep",
+    "GoalSpec",
     "ToleranceSpec",
     "TransitionSpec",
 ]
@@ -205,6 +206,27 @@ class ToleranceSpec:
     load: float | None = None
 
 
+#: Goals of a transition when the task states none (mm, mm, share).
+DEFAULT_GOAL_COP_MM = 5.0
+DEFAULT_GOAL_FOOT_MM = 5.0
+DEFAULT_GOAL_LOAD_SHARE = 0.05
+
+
+@dataclass(frozen=True)
+class GoalSpec:
+    """What a transition must reach to succeed (:mod:`proprio.behaviours.goals`).
+
+    Judged on its last base point, apart from the stopping rules:
+    ``cop_mm``: |C - C_d|; ``foot_mm``: the largest foot position error;
+    ``load``: every targeted shoe's |share - target|.  A term the objective
+    lacks is not judged.
+    """
+
+    cop_mm: float = DEFAULT_GOAL_COP_MM
+    foot_mm: float = DEFAULT_GOAL_FOOT_MM
+    load: float = DEFAULT_GOAL_LOAD_SHARE
+
+
 @dataclass(frozen=True)
 class ConvergenceSpec:
     """Stop when f < ``cost_threshold``, or when the last base point meets every
@@ -268,6 +290,8 @@ class TransitionSpec:
     #: ``(follower, leader, ratio)``: joints that follow a searched joint
     #: (:mod:`proprio.behaviours.coupling`); followers are not in ``joints``.
     coupled: tuple[tuple[str, str, float], ...] = ()
+    #: what the transition must reach to count as a success (judged, not a stopping rule)
+    goals: GoalSpec = field(default_factory=GoalSpec)
 
 
 @dataclass(frozen=True)

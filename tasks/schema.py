@@ -47,6 +47,7 @@ __all__ = [
     "Coupling",
     "ExprValue",
     "FeetTargets",
+    "GoalSettings",
     "HardwareChangeItem",
     "IncludeItem",
     "MeasuredParameter",
@@ -118,6 +119,7 @@ BUILTIN_SETTINGS: dict[str, Any] = {
         "spsa_gamma": 0.101,
         "spsa_seed": 0,
     },
+    "goals": {"cop_mm": 5.0, "foot_mm": 5.0, "load": 0.05},
     "convergence": {
         "cost_threshold": 0.01,
         "min_improvement": 1.0e-4,
@@ -490,6 +492,25 @@ class ToleranceSettings(_NoNull):
     )
 
 
+class GoalSettings(_NoNull):
+    """What a transition must reach to succeed, in the goals' own units.
+
+    Judged on the last base point, apart from the stopping rules: a search
+    that stopped off its goals is reported as missed.
+    """
+
+    cop_mm: Positive | None = Field(
+        default=None, description="CoP error |C - C_d| at most this, mm; default 5"
+    )
+    foot_mm: Positive | None = Field(
+        default=None, description="largest foot position error at most this, mm; default 5"
+    )
+    load: UnitOpen | None = Field(
+        default=None,
+        description="every targeted shoe's |share - target| at most this; default 0.05",
+    )
+
+
 class ConvergenceSettings(_NoNull):
     """When a transition's search stops (whichever comes first)."""
 
@@ -534,6 +555,12 @@ class Settings(_Strict):
     weights: Weights | None = None
     optimizer: OptimizerSettings | None = None
     convergence: ConvergenceSettings | None = None
+    goals: GoalSettings | None = Field(
+        default=None,
+        description="what the transition must reach to count as met (judged on its last "
+        "base point, whatever stopped the search): {cop_mm: 5, foot_mm: 5, load: 0.05} "
+        "unless the task says otherwise",
+    )
     warm_convergence: ConvergenceSettings | None = Field(
         default=None,
         description="convergence settings that replace convergence's (field by field) in a "

@@ -40,6 +40,28 @@ def test_shift_cop_converges_within_the_goals(shift_cop_run: tuple[Path, dict]) 
     assert t["cop_error_mm"] <= GOAL_MM
     assert t["foot_error_mm"] <= GOAL_MM
     assert summary["total_searches"] == t["searches"] > 0
+    assert t["met"] and t["misses"] == []
+    assert (summary["goals_met"], summary["goals_total"], summary["all_goals_met"]) == (1, 1, True)
+
+
+def test_a_run_that_misses_a_goal_says_so_and_exits_3(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A goal no search can reach (0.01 mm): the run completes, and still failed."""
+    task = tmp_path / "shift_cop_tight.yaml"
+    task.write_text(
+        f"name: shift_cop_tight\nsequence:\n  - include: {{task: {SHIFT_COP}}}\n"
+        "defaults:\n  goals: {cop_mm: 0.01}\n"
+    )
+    code = main(["run", str(task), "--out", str(tmp_path / "run")])
+    out = capsys.readouterr().out
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert summary["completed"] and not summary["all_goals_met"]
+    assert (summary["goals_met"], summary["goals_total"]) == (0, 1)
+    (t,) = summary["transitions"]
+    assert not t["met"] and t["misses"][0].startswith("CoP ")
+    assert "a_b: MISSED (CoP " in out and "goals met: 0 of 1 transitions; missed: a_b" in out
+    assert code == 3
 
 
 def test_the_run_directory_holds_what_the_readme_says(shift_cop_run: tuple[Path, dict]) -> None:

@@ -157,6 +157,7 @@ LOAD_ERRORS = [
     ("bad_perturbation.yaml", "defaults.perturbation_rad", "(value: 0)", "greater than 0"),
     ("bad_max_step.yaml", "sequence[0].transition.max_step_rad", "-0.05", "greater than 0"),
     ("bad_sensing_noise.yaml", "sensing.max_loadcell_noise_n", "-0.05", "greater than 0"),
+    ("bad_goal_load.yaml", "sequence[0].transition.goals.load", "1.5", "less than 1"),
     (
         "bad_null.yaml",
         "sequence[0].transition.warm_convergence.tolerance.cop_mm",
