@@ -115,6 +115,8 @@ from proprio.tasks.plan import (
     TransitionSpec,
 )
 
+from proprio.errors import UserError
+
 __all__ = [
     "CalibrationFactory",
     "MotionOptions",
@@ -130,7 +132,7 @@ __all__ = [
 CalibrationFactory = Callable[[CalibrationSpec], py_trees.behaviour.Behaviour]
 
 
-class PlanBuildError(ValueError):
+class PlanBuildError(UserError, ValueError):
     """The plan cannot become a tree (names the transition and the problem)."""
 
 

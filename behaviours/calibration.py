@@ -126,6 +126,8 @@ from proprio.sensing.vision import floating_base
 from proprio.tasks.plan import CalibrationSpec, Plan
 from py_trees.common import Status
 
+from proprio.errors import ProprioError
+
 __all__ = [
     "CALIBRATION_FILE",
     "DATA_FILE",
@@ -181,7 +183,7 @@ FIT_FRAME_SIDE: Side = "right"
 MAX_REPLAY_SHIFT_M = 0.002
 
 
-class CalibrationStepError(RuntimeError):
+class CalibrationStepError(ProprioError, RuntimeError):
     """A calibration leaf cannot go on; ``kind`` tags why (see AbortInfo)."""
 
     def __init__(self, kind: str, reason: str):

@@ -24,6 +24,8 @@ from typing import Any, Protocol, runtime_checkable
 from proprio.sensing.measurement import Measurement
 from proprio.sensing.rig import Side
 
+from proprio.errors import ProprioError
+
 __all__ = ["MissingCollaboratorError", "SearchLogger", "Sensor", "require"]
 
 
@@ -41,7 +43,7 @@ class SearchLogger(Protocol):
     def write(self, row: Mapping[str, Any]) -> None: ...
 
 
-class MissingCollaboratorError(TypeError):
+class MissingCollaboratorError(ProprioError, TypeError):
     """``setup()`` was not given an object a behaviour needs."""
 
 

@@ -27,6 +27,8 @@ from proprio.sensing.measurement import Measurement
 from proprio.sensing.rig import SIDES, Side
 from proprio.tasks.plan import Objective
 
+from proprio.errors import ProprioError
+
 __all__ = [
     "M_TO_MM",
     "CostBreakdown",
@@ -43,7 +45,7 @@ M_TO_MM = 1000.0
 _POSITION_DIM = 3
 
 
-class CostUndefinedError(ValueError):
+class CostUndefinedError(ProprioError, ValueError):
     """Eq. 1 cannot be evaluated: a term's measurement is missing, or the
     measurement is in another floating base than the objective."""
 

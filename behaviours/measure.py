@@ -39,6 +39,8 @@ from proprio.sensing.measurement import Measurement, SensingError, UndefinedCopE
 from proprio.tasks.plan import Objective
 from py_trees.common import Status
 
+from proprio.errors import ProprioError
+
 __all__ = [
     "Measure",
     "MeasureError",
@@ -49,7 +51,7 @@ __all__ = [
 ]
 
 
-class MeasureError(RuntimeError):
+class MeasureError(ProprioError, RuntimeError):
     """A search's measurement failed; ``kind`` tags why (see AbortInfo)."""
 
     def __init__(self, kind: str, reason: str):

@@ -38,6 +38,8 @@ from proprio.drivers.base import (
 )
 from py_trees.common import Status
 
+from proprio.errors import ProprioError
+
 __all__ = [
     "FALLEN_REASON",
     "MOVE_WATCHDOG_MARGIN_S",
@@ -55,7 +57,7 @@ FALLEN_REASON = "fallen"
 MOVE_WATCHDOG_MARGIN_S = 5.0
 
 
-class MoveWatchdogError(RuntimeError):
+class MoveWatchdogError(ProprioError, RuntimeError):
     """A move did not report within its driver-time budget."""
 
 

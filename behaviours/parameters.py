@@ -30,6 +30,8 @@ from proprio.tasks.loader import measured_key
 from proprio.tasks.plan import Plan, TransitionSpec
 from py_trees.common import Status
 
+from proprio.errors import ProprioError
+
 __all__ = [
     "MeasureParameters",
     "ReplanError",
@@ -43,7 +45,7 @@ __all__ = [
 Replanner = Callable[[Mapping[str, float]], Plan]
 
 
-class ReplanError(RuntimeError):
+class ReplanError(ProprioError, RuntimeError):
     """The re-resolved plan changed what the tree was built from (joints, optimizer...)."""
 
 

@@ -14,6 +14,8 @@ from proprio.behaviours.blackboard import (
 )
 from py_trees.common import Status
 
+from proprio.errors import ProprioError
+
 __all__ = ["DEFAULT_MAX_TICKS", "InitRun", "TickBudgetExceededError", "run_until_done"]
 
 #: Tick budget of :func:`run_until_done` (a whole walk needs a few thousand).
@@ -43,7 +45,7 @@ class InitRun(py_trees.behaviour.Behaviour):
         return Status.SUCCESS
 
 
-class TickBudgetExceededError(RuntimeError):
+class TickBudgetExceededError(ProprioError, RuntimeError):
     """The tree was still RUNNING after the allowed number of ticks."""
 
 

@@ -21,6 +21,8 @@ from proprio.drivers.base import ImuSample, JointLimit
 from proprio.sensing.measurement import Measurement
 from proprio.sensing.rig import Side
 
+from proprio.errors import ProprioError, UserError
+
 __all__ = [
     "FALL_TILT_RAD",
     "MIN_SUPPORT_LOAD_N",
@@ -43,7 +45,7 @@ FALL_TILT_RAD = 0.5
 MIN_SUPPORT_LOAD_N = 5.0
 
 
-class SafetyAbort(RuntimeError):  # noqa: N818 -- the name the design uses
+class SafetyAbort(UserError, RuntimeError):  # noqa: N818 -- the name the design uses
     """The search must stop; ``kind`` is "fallen", "cop_undefined" or
     "support_unloaded" and ``reason`` says what was measured."""
 
@@ -52,7 +54,7 @@ class SafetyAbort(RuntimeError):  # noqa: N818 -- the name the design uses
         super().__init__(f"{kind}: {reason}")
 
 
-class UnknownJointError(KeyError):
+class UnknownJointError(ProprioError, KeyError):
     """A posture names a joint the robot does not report limits for."""
 
 

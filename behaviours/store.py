@@ -27,6 +27,8 @@ import numpy as np
 from proprio.behaviours.blackboard import TransitionResult
 from proprio.sensing.measurement import Measurement
 
+from proprio.errors import ProprioError, UserError
+
 __all__ = [
     "SEARCH_LOG_FILE",
     "STORE_FORMAT_VERSION",
@@ -49,11 +51,11 @@ SEARCH_LOG_FILE = "searches.jsonl"
 STORE_FORMAT_VERSION = 1
 
 
-class StoreFormatError(ValueError):
+class StoreFormatError(UserError, ValueError):
     """trajectory.json is not a store this code can read."""
 
 
-class StoredSolutionMissingError(KeyError):
+class StoredSolutionMissingError(ProprioError, KeyError):
     """No solution is stored under the requested transition name."""
 
 

@@ -110,6 +110,8 @@ from proprio.drivers.base import (
 )
 from py_trees.common import Status
 
+from proprio.errors import ProprioError
+
 __all__ = [
     "MIN_DIFFERENCE_SPAN_RAD",
     "GradientError",
@@ -138,7 +140,7 @@ MODEL_POINTS_PER_JOINT = 3
 RECHECK_ABOVE = 2.0
 
 
-class GradientError(RuntimeError):
+class GradientError(ProprioError, RuntimeError):
     """The probes of an update do not cover every searched joint on both sides."""
 
 

@@ -21,6 +21,8 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 from proprio.sensing.rig import RigLayout
 
+from proprio.errors import UserError
+
 __all__ = [
     "CameraFrame",
     "Driver",
@@ -42,7 +44,7 @@ DEFAULT_MAX_SPEED_RAD_S = 0.5
 DEFAULT_SETTLE_TIMEOUT_S = 3.0
 
 
-class DriverError(RuntimeError):
+class DriverError(UserError, RuntimeError):
     """A driver cannot do what was asked (base class of driver failures)."""
 
 

@@ -14,6 +14,8 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from proprio.errors import UserError
+
 __all__ = [
     "EXIT_GOALS_MISSED",
     "EXIT_INTERRUPTED",
@@ -38,7 +40,7 @@ EXIT_STATUS_HELP = (
 )
 
 
-class CliError(Exception):
+class CliError(UserError):
     """A user-fixable problem; printed as one line, exit status 2."""
 
 
@@ -128,14 +130,12 @@ def _dispatch(args: argparse.Namespace) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
-    from proprio.errors import user_errors
-
     try:
         return _dispatch(args)
     except CliError as exc:
         print(f"proprio: {exc}", file=sys.stderr)
         return EXIT_USAGE
-    except user_errors() as exc:
+    except UserError as exc:
         print(f"proprio {args.command}: {exc}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:

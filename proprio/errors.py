@@ -1,33 +1,24 @@
-"""Which exceptions are the user's to fix (printed as one line, exit 2)."""
+"""The root of proprio's exceptions, and which of them are the user's to fix.
+
+Every exception proprio raises on purpose derives from :class:`ProprioError`.
+Those whose message is a complete, actionable sentence about something the
+user can change -- a task file, an option, a rig file, an unreachable robot,
+a robot that fell -- also derive from :class:`UserError`: the command line
+prints them as one line and exits with status 2, never with a traceback.
+The others mark a bug or a broken invariant and keep their traceback.
+
+Each keeps the built-in base it always had (``ValueError``, ``RuntimeError``,
+``KeyError``), so ``except ValueError`` still catches a bad task file.
+"""
 
 from __future__ import annotations
 
-__all__ = ["user_errors"]
+__all__ = ["ProprioError", "UserError"]
 
 
-def user_errors() -> tuple[type[BaseException], ...]:
-    """Exception types whose message is a complete, actionable sentence.
+class ProprioError(Exception):
+    """Base of every exception proprio raises."""
 
-    Collected lazily so the CLI does not import every package up front.
-    """
-    from proprio.drivers.base import DriverError
-    from proprio.sensing.measurement import SensingError
-    from proprio.sensing.rig import RigError
 
-    found: list[type[BaseException]] = [DriverError, SensingError, RigError]
-    for module, name in (
-        ("proprio.tasks.loader", "TaskError"),
-        ("proprio.sensing.calibration", "CalibrationFileError"),
-        ("proprio.sensing.calibration", "CalibrationDataError"),
-        ("proprio.behaviours.safety", "SafetyAbort"),
-        ("proprio.runner", "RunError"),
-        ("proprio.plotting", "PlotError"),
-        ("proprio.behaviours.builder", "PlanBuildError"),
-        ("proprio.behaviours.store", "StoreFormatError"),
-    ):
-        try:
-            mod = __import__(module, fromlist=[name])
-            found.append(getattr(mod, name))
-        except (ImportError, AttributeError):
-            continue
-    return tuple(found)
+class UserError(ProprioError):
+    """A problem the user can fix; the message says what and where (one line, exit 2)."""

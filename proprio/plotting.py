@@ -11,6 +11,8 @@ from pathlib import Path
 
 import matplotlib
 
+from proprio.errors import UserError
+
 matplotlib.use("Agg")
 
 __all__ = ["FIGURE_FAMILIES", "plot_run"]
@@ -22,7 +24,7 @@ FIGURE_FAMILIES: tuple[tuple[str, str], ...] = (
 )
 
 
-class PlotError(RuntimeError):
+class PlotError(UserError, RuntimeError):
     """The directory holds no run to plot."""
 
 

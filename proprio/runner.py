@@ -48,6 +48,7 @@ from proprio.behaviours.blackboard import KEY_SEARCH, absolute_key
 from proprio.behaviours.goals import misses_text
 from proprio.behaviours.parameters import measure_quantities
 from proprio.behaviours.store import SearchLog, TrajectoryStore, write_json_atomic
+from proprio.errors import UserError
 from proprio.sensing.clearance import plates_touch
 from proprio.tasks.loader import load_task, required_measurements, resolve
 from proprio.tasks.plan import Plan
@@ -80,7 +81,7 @@ def shoes_touch(result: Any) -> bool:
     return plates_touch(getattr(result, "shoe_gap_mm", None))
 
 
-class RunError(RuntimeError):
+class RunError(UserError, RuntimeError):
     """A run cannot start or continue as asked (the message says why and what to do)."""
 
 

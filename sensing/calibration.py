@@ -56,6 +56,8 @@ import numpy as np
 from proprio.sensing.rig import CELL_NAMES, CELLS_PER_SHOE, N_CELLS, SIDES
 from scipy.optimize import least_squares
 
+from proprio.errors import ProprioError, UserError
+
 __all__ = [
     "CALIBRATION_FORMAT",
     "DEFAULT_TEST_FRACTION",
@@ -145,15 +147,15 @@ SplitMode = Literal["block", "interleaved", "random"]
 # --------------------------------------------------------------------------- errors
 
 
-class CalibrationError(RuntimeError):
+class CalibrationError(ProprioError, RuntimeError):
     """Base class of everything the self-calibration refuses to do."""
 
 
-class CalibrationDataError(CalibrationError, ValueError):
+class CalibrationDataError(UserError, CalibrationError, ValueError):
     """The recorded data cannot support a calibration; the message says why."""
 
 
-class CalibrationFileError(CalibrationError):
+class CalibrationFileError(UserError, CalibrationError):
     """A calibration file cannot be read or written; the message names the path."""
 
 

@@ -12,10 +12,12 @@ from dataclasses import dataclass, field
 import numpy as np
 from proprio.sensing.rig import Side
 
+from proprio.errors import UserError
+
 __all__ = ["Measurement", "SensingError", "TagNotSeenError", "UndefinedCopError"]
 
 
-class SensingError(RuntimeError):
+class SensingError(UserError, RuntimeError):
     """Sensors gave data from which the requested quantity cannot be computed."""
 
 

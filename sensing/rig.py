@@ -35,6 +35,8 @@ import numpy as np
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
+from proprio.errors import UserError
+
 __all__ = [
     "CELLS_PER_SHOE",
     "CELL_NAMES",
@@ -60,7 +62,7 @@ CELL_NAMES: tuple[str, ...] = ("front_left", "front_right", "rear_left", "rear_r
 _RIG_DIR = Path(__file__).resolve().parent / "rigs"
 
 
-class RigError(ValueError):
+class RigError(UserError, ValueError):
     """A rig file is missing, malformed or physically inconsistent."""
 
 

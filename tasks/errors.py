@@ -13,6 +13,8 @@ import re
 from collections.abc import Sequence
 from pathlib import Path
 
+from proprio.errors import UserError
+
 __all__ = ["MISSING", "TaskError", "format_path"]
 
 #: Marks "no value to show" (a missing key, a missing file).
@@ -46,7 +48,7 @@ def _short_repr(value: object) -> str:
     return text
 
 
-class TaskError(ValueError):
+class TaskError(UserError, ValueError):
     """A task file is missing, malformed, or asks for something impossible.
 
     Raised by :func:`proprio.tasks.loader.load_task` (structure) and

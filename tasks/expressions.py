@@ -18,6 +18,8 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
+from proprio.errors import ProprioError
+
 __all__ = [
     "MAX_EXPRESSION_CHARS",
     "Expression",
@@ -67,7 +69,7 @@ _OPERATOR_NAMES = {
 }
 
 
-class ExpressionError(ValueError):
+class ExpressionError(ProprioError, ValueError):
     """An expression cannot be parsed or evaluated; ``expression`` is its text."""
 
     def __init__(self, message: str, expression: str) -> None:
