@@ -51,6 +51,7 @@ from typing import Any, Literal
 
 import numpy as np
 import py_trees
+
 from proprio.sensing.measurement import Measurement
 from proprio.tasks.plan import TransitionSpec
 

@@ -91,6 +91,7 @@ from dataclasses import dataclass
 from typing import get_args
 
 import py_trees
+
 from proprio.behaviours.convergence import CheckConvergence
 from proprio.behaviours.hardware import HardwareChange
 from proprio.behaviours.measure import Measure
@@ -105,7 +106,8 @@ from proprio.behaviours.safety import FALL_TILT_RAD, MIN_SUPPORT_LOAD_N
 from proprio.behaviours.solution import StoreSolution, TransitionCallback
 from proprio.behaviours.store import TrajectoryStore
 from proprio.behaviours.update import Update
-from proprio.drivers.base import DEFAULT_MAX_SPEED_RAD_S, DEFAULT_SETTLE_TIMEOUT_S
+from proprio.contracts import DEFAULT_MAX_SPEED_RAD_S, DEFAULT_SETTLE_TIMEOUT_S
+from proprio.errors import UserError
 from proprio.tasks.plan import (
     CalibrationSpec,
     MirrorRule,
@@ -114,8 +116,6 @@ from proprio.tasks.plan import (
     PlanStep,
     TransitionSpec,
 )
-
-from proprio.errors import UserError
 
 __all__ = [
     "CalibrationFactory",

@@ -76,6 +76,8 @@ from typing import Any
 
 import numpy as np
 import py_trees
+from py_trees.common import Status
+
 from proprio.behaviours.blackboard import (
     KEY_ABORT,
     KEY_COMMANDED,
@@ -100,12 +102,16 @@ from proprio.behaviours.store import (
     to_jsonable,
     write_json_atomic,
 )
-from proprio.drivers.base import (
+from proprio.contracts import (
     DEFAULT_MAX_SPEED_RAD_S,
     DEFAULT_SETTLE_TIMEOUT_S,
+    N_CELLS,
     Driver,
     JointLimitError,
+    RigLayout,
+    Side,
 )
+from proprio.errors import ProprioError
 from proprio.sensing.calibration import (
     MIN_REFERENCE_GRF_N,
     CalibrationDataError,
@@ -120,13 +126,9 @@ from proprio.sensing.calibration import (
 )
 from proprio.sensing.measurement import SensingError
 from proprio.sensing.pipeline import cells_in_frame
-from proprio.sensing.rig import N_CELLS, RigLayout, Side
 from proprio.sensing.sensor import RigSensor
 from proprio.sensing.vision import floating_base
 from proprio.tasks.plan import CalibrationSpec, Plan
-from py_trees.common import Status
-
-from proprio.errors import ProprioError
 
 __all__ = [
     "CALIBRATION_FILE",

@@ -5,7 +5,7 @@ keyword arguments to every behaviour's ``setup(**kwargs)`` (the py_trees
 idiom); each leaf takes what it needs with :func:`require` (or
 ``kwargs.get`` for optional ones) and ignores the rest.
 
-- ``driver``: a :class:`proprio.drivers.base.Driver` (joint names, limits, moves, IMU,
+- ``driver``: a :class:`proprio.contracts.Driver` (joint names, limits, moves, IMU,
   driver time).
 - ``sensor``: a :class:`Sensor`, anything with ``measure(base_side)``
   (``proprio.sensing.sensor.RigSensor`` on a rig, a fake in tests).
@@ -21,10 +21,9 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any, Protocol, runtime_checkable
 
-from proprio.sensing.measurement import Measurement
-from proprio.sensing.rig import Side
-
+from proprio.contracts import Side
 from proprio.errors import ProprioError
+from proprio.sensing.measurement import Measurement
 
 __all__ = ["MissingCollaboratorError", "SearchLogger", "Sensor", "require"]
 

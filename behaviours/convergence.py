@@ -27,10 +27,11 @@ from collections.abc import Sequence
 from typing import Literal
 
 import py_trees
+from py_trees.common import Status
+
 from proprio.behaviours.blackboard import KEY_SEARCH, SearchState, attach_client
 from proprio.behaviours.cost import CostBreakdown, CostUndefinedError, evaluate
 from proprio.tasks.plan import ConvergenceSpec, ToleranceSpec
-from py_trees.common import Status
 
 __all__ = [
     "CONVERGED_REASONS",

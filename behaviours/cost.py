@@ -23,11 +23,11 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from proprio.sensing.measurement import Measurement
-from proprio.sensing.rig import SIDES, Side
-from proprio.tasks.plan import Objective
 
+from proprio.contracts import SIDES, Side
 from proprio.errors import ProprioError
+from proprio.sensing.measurement import Measurement
+from proprio.tasks.plan import Objective
 
 __all__ = [
     "M_TO_MM",

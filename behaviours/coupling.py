@@ -28,7 +28,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 
-from proprio.drivers.base import JointLimit
+from proprio.contracts import JointLimit
 
 __all__ = ["Coupling", "expand_coupled", "follower_path"]
 

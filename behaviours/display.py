@@ -10,6 +10,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import py_trees
+
 from proprio.behaviours.builder import build_root
 from proprio.tasks.plan import CalibrationSpec, Plan
 

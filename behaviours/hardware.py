@@ -5,10 +5,11 @@ from __future__ import annotations
 from typing import Any
 
 import py_trees
+from py_trees.common import Status
+
 from proprio.behaviours.blackboard import KEY_ABORT, attach_client, write_abort
 from proprio.behaviours.collaborators import require
-from proprio.drivers.base import Driver, DriverError
-from py_trees.common import Status
+from proprio.contracts import Driver, DriverError
 
 __all__ = ["HardwareChange"]
 

@@ -15,6 +15,8 @@ from typing import Any, Literal
 
 import numpy as np
 import py_trees
+from py_trees.common import Status
+
 from proprio.behaviours.blackboard import (
     KEY_ABORT,
     KEY_SEARCH,
@@ -34,12 +36,10 @@ from proprio.behaviours.safety import (
     check_measurement,
 )
 from proprio.behaviours.store import measurement_to_dict
-from proprio.drivers.base import Driver, ImuSample
+from proprio.contracts import Driver, ImuSample
+from proprio.errors import ProprioError
 from proprio.sensing.measurement import Measurement, SensingError, UndefinedCopError
 from proprio.tasks.plan import Objective
-from py_trees.common import Status
-
-from proprio.errors import ProprioError
 
 __all__ = [
     "Measure",

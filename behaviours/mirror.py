@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 
-from proprio.sensing.rig import Side
+from proprio.contracts import Side
 from proprio.tasks.plan import MirrorRule
 
 __all__ = ["mirror_joint_name", "mirror_joints", "mirror_posture", "mirror_side", "mirror_sign"]

@@ -17,6 +17,8 @@ from collections.abc import Mapping
 from typing import Any
 
 import py_trees
+from py_trees.common import Status
+
 from proprio.behaviours.blackboard import (
     KEY_ABORT,
     KEY_COMMANDED,
@@ -28,7 +30,7 @@ from proprio.behaviours.blackboard import (
 from proprio.behaviours.collaborators import require
 from proprio.behaviours.coupling import Coupling, expand_coupled
 from proprio.behaviours.safety import clamp_to_limits
-from proprio.drivers.base import (
+from proprio.contracts import (
     DEFAULT_MAX_SPEED_RAD_S,
     DEFAULT_SETTLE_TIMEOUT_S,
     Driver,
@@ -36,8 +38,6 @@ from proprio.drivers.base import (
     Move,
     SettleReport,
 )
-from py_trees.common import Status
-
 from proprio.errors import ProprioError
 
 __all__ = [
@@ -130,7 +130,7 @@ def start_posture_command(
     Every leaf that moves the robot goes through here, so the commanded
     posture on the blackboard (what a safe stop holds, what the next probe
     starts from) is always the last one sent.  Raises
-    :class:`~proprio.drivers.base.JointLimitError` before anything moves, as
+    :class:`~proprio.contracts.JointLimitError` before anything moves, as
     PostureCommand does; ``blackboard`` is the leaf's client, which must have
     write access to ``/proprio/commanded``.  ``coupled`` (the transition's
     coupled joints, :mod:`proprio.behaviours.coupling`) adds a target for each

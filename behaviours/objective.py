@@ -8,6 +8,8 @@ rules), the base point q_0 and empty history/probes/counters.
 from __future__ import annotations
 
 import py_trees
+from py_trees.common import Status
+
 from proprio.behaviours.blackboard import (
     KEY_ABORT,
     KEY_COMMANDED,
@@ -20,10 +22,9 @@ from proprio.behaviours.blackboard import (
 )
 from proprio.behaviours.collaborators import require
 from proprio.behaviours.safety import clamp_to_limits
-from proprio.drivers.base import Driver
+from proprio.contracts import Driver
 from proprio.sensing.measurement import Measurement
 from proprio.tasks.plan import TransitionSpec
-from py_trees.common import Status
 
 __all__ = ["SetObjective"]
 

@@ -22,15 +22,15 @@ from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import py_trees
+from py_trees.common import Status
+
 from proprio.behaviours.blackboard import KEY_ABORT, KEY_REPLANNED, attach_client, write_abort
 from proprio.behaviours.collaborators import require
+from proprio.errors import ProprioError
 from proprio.sensing.measurement import SensingError
 from proprio.tasks.errors import TaskError
 from proprio.tasks.loader import measured_key
 from proprio.tasks.plan import Plan, TransitionSpec
-from py_trees.common import Status
-
-from proprio.errors import ProprioError
 
 __all__ = [
     "MeasureParameters",

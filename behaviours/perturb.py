@@ -19,6 +19,8 @@ have been raised above ``perturbation_rad`` against the measured noise
 from __future__ import annotations
 
 import py_trees
+from py_trees.common import Status
+
 from proprio.behaviours.blackboard import (
     KEY_ABORT,
     KEY_COMMANDED,
@@ -39,13 +41,12 @@ from proprio.behaviours.motion import (
 from proprio.behaviours.optimizers import state as memory_of
 from proprio.behaviours.optimizers.spsa import spsa_directions, spsa_gains
 from proprio.behaviours.safety import safe_targets
-from proprio.drivers.base import (
+from proprio.contracts import (
     DEFAULT_MAX_SPEED_RAD_S,
     DEFAULT_SETTLE_TIMEOUT_S,
     Driver,
     JointLimitError,
 )
-from py_trees.common import Status
 
 __all__ = ["MIN_PROBE_RAD", "Perturb", "PerturbAll", "perturbation_of"]
 

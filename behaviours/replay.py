@@ -34,6 +34,7 @@ from typing import Any, Literal
 
 import numpy as np
 import py_trees
+
 from proprio.behaviours.blackboard import KEY_COMMANDED, KEY_SEARCH, SearchState, read_optional
 from proprio.behaviours.collaborators import require
 from proprio.behaviours.cost import CostUndefinedError, evaluate
@@ -47,7 +48,7 @@ from proprio.behaviours.optimizers.warm import (
     replay_correction,
 )
 from proprio.behaviours.store import StoredSolutionMissingError, TrajectoryStore
-from proprio.drivers.base import DEFAULT_MAX_SPEED_RAD_S, DEFAULT_SETTLE_TIMEOUT_S
+from proprio.contracts import DEFAULT_MAX_SPEED_RAD_S, DEFAULT_SETTLE_TIMEOUT_S
 from proprio.tasks.plan import MirrorRule
 
 __all__ = ["MirrorStoredTrajectory", "ReplayPath", "ReplayStored"]

@@ -5,6 +5,8 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import py_trees
+from py_trees.common import Status
+
 from proprio.behaviours.blackboard import (
     KEY_ABORT,
     KEY_COMMANDED,
@@ -12,8 +14,6 @@ from proprio.behaviours.blackboard import (
     KEY_RESULTS,
     attach_client,
 )
-from py_trees.common import Status
-
 from proprio.errors import ProprioError
 
 __all__ = ["DEFAULT_MAX_TICKS", "InitRun", "TickBudgetExceededError", "run_until_done"]

@@ -17,11 +17,9 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 
-from proprio.drivers.base import ImuSample, JointLimit
-from proprio.sensing.measurement import Measurement
-from proprio.sensing.rig import Side
-
+from proprio.contracts import ImuSample, JointLimit, Side
 from proprio.errors import ProprioError, UserError
+from proprio.sensing.measurement import Measurement
 
 __all__ = [
     "FALL_TILT_RAD",

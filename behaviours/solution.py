@@ -7,6 +7,8 @@ from dataclasses import replace
 from typing import Any
 
 import py_trees
+from py_trees.common import Status
+
 from proprio.behaviours.blackboard import (
     KEY_ABORT,
     KEY_COMMANDED,
@@ -26,9 +28,8 @@ from proprio.behaviours.goals import goal_misses
 from proprio.behaviours.optimizers import state as memory_of
 from proprio.behaviours.optimizers.warm import StoredModel, inherited_jacobian, measured_motion
 from proprio.behaviours.store import StoredSolution, TrajectoryStore
-from proprio.drivers.base import Driver
+from proprio.contracts import Driver
 from proprio.tasks.plan import MirrorRule
-from py_trees.common import Status
 
 __all__ = ["StoreSolution", "TransitionCallback", "summarise"]
 

@@ -24,10 +24,10 @@ from types import TracebackType
 from typing import Any
 
 import numpy as np
-from proprio.behaviours.blackboard import TransitionResult
-from proprio.sensing.measurement import Measurement
 
+from proprio.behaviours.blackboard import TransitionResult
 from proprio.errors import ProprioError, UserError
+from proprio.sensing.measurement import Measurement
 
 __all__ = [
     "SEARCH_LOG_FILE",

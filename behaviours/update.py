@@ -66,6 +66,8 @@ from typing import Any
 
 import numpy as np
 import py_trees
+from py_trees.common import Status
+
 from proprio.behaviours.blackboard import (
     KEY_ABORT,
     KEY_COMMANDED,
@@ -102,14 +104,12 @@ from proprio.behaviours.optimizers.trust_region import (
 from proprio.behaviours.optimizers.warm import StoredModel
 from proprio.behaviours.perturb import perturbation_of
 from proprio.behaviours.safety import FALL_TILT_RAD, MIN_SUPPORT_LOAD_N, safe_targets
-from proprio.drivers.base import (
+from proprio.contracts import (
     DEFAULT_MAX_SPEED_RAD_S,
     DEFAULT_SETTLE_TIMEOUT_S,
     Driver,
     JointLimitError,
 )
-from py_trees.common import Status
-
 from proprio.errors import ProprioError
 
 __all__ = [

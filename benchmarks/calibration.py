@@ -45,6 +45,8 @@ from typing import Any
 
 import numpy as np
 from _common import bench_main, stats
+from py_trees.common import Status
+
 from proprio.behaviours.calibration import (
     DATA_FILE,
     CalibrationRecord,
@@ -60,7 +62,6 @@ from proprio.sensing.calibration import (
     split_train_test,
 )
 from proprio.sensing.rig import default_rig
-from py_trees.common import Status
 
 TASK = "calibrate_shoes"
 #: The task's defaults: the sim's drift and noise (see tasks/calibrate_shoes.yaml).
@@ -77,12 +78,11 @@ def record(keep: Path | None) -> tuple[CalibrationRecord, dict[str, Any]]:
     from proprio.behaviours.run import run_until_done
     from proprio.behaviours.store import TrajectoryStore
     from proprio.drivers.sim.driver import SimDriver
+    from proprio.runner import measure_start_parameters
     from proprio.sensing.sensor import RigSensor
     from proprio.tasks.loader import load_task, required_measurements, resolve
     from proprio.tasks.plan import Plan
     from proprio.tasks.registry import find_task
-
-    from proprio.runner import measure_start_parameters
 
     out = Path(tempfile.mkdtemp(prefix="bench_calibration_"))
     t0 = time.perf_counter()

@@ -32,6 +32,7 @@ from typing import Any
 
 import _common  # noqa: F401  (sys.path, MUJOCO_GL)
 import numpy as np
+
 from proprio.drivers.sim.driver import SimDriver
 
 #: m -> mm.

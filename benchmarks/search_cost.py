@@ -35,8 +35,9 @@ from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from typing import Any
 
-import proprio.sensing.pipeline as pipeline
 from _common import bench_main, stats
+
+import proprio.sensing.pipeline as pipeline
 from proprio.drivers.sim.driver import SimDriver
 from proprio.sensing.sensor import RigSensor
 

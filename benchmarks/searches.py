@@ -46,6 +46,7 @@ from typing import Any
 
 import yaml
 from _common import bench_main, run_quietly
+
 from proprio.drivers.sim.options import SimOptions
 
 ROOT = Path(__file__).resolve().parents[1]

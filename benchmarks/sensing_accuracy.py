@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 from _common import bench_main, stats
+
 from proprio.drivers.sim.driver import SimDriver
 from proprio.sensing.sensor import RigSensor
 

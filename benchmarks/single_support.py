@@ -36,10 +36,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import proprio.drivers.registry
 from _common import bench_main, run_quietly
+
+import proprio.drivers.registry
 from proprio.behaviours.blackboard import KEY_SEARCH, absolute_key
-from proprio.drivers.base import SettleReport
+from proprio.contracts import SettleReport
 from proprio.drivers.sim.driver import SimDriver, SimMove
 from proprio.drivers.sim.model import LEG_JOINTS
 

@@ -26,6 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from _common import bench_main, run_quietly, stats
+
 from proprio.sensing.clearance import plates_touch
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -9,7 +9,7 @@ from __future__ import annotations
 import importlib
 from collections.abc import Callable, Mapping
 
-from proprio.drivers.base import Driver, DriverError
+from proprio.contracts import Driver, DriverError
 
 __all__ = ["DRIVERS", "UnknownDriverError", "make_driver", "driver_options_help"]
 

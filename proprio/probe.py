@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from proprio.sensing.rig import SIDES
+from proprio.contracts import SIDES
 from proprio.sensing.transforms import pose_vector
 
 __all__ = ["ground_truth_dict", "probe_snapshot"]

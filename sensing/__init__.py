@@ -1,9 +1,11 @@
 """Sensing: raw load-cell voltages, camera images and the rig layout -> measurements.
 
 This package never imports MuJoCo or a simulator module and never uses a
-robot model; from ``drivers`` it uses only the types in ``proprio.drivers.base``.
+robot model; it knows a robot only through :mod:`proprio.contracts` (the
+driver protocol, the samples and the rig layout).
 """
 
+from proprio.contracts import RigLayout, Side
 from proprio.sensing.loadcells import (
     MIN_LOAD_N,
     UNLOADED_FOOT_N,
@@ -25,7 +27,7 @@ from proprio.sensing.measurement import (
     UndefinedCopError,
 )
 from proprio.sensing.pipeline import cells_in_frame, measure, measurement_to_dict
-from proprio.sensing.rig import RigError, RigLayout, Side, default_rig, load_rig
+from proprio.sensing.rig import RigError, default_rig, load_rig
 from proprio.sensing.sensor import RigSensor
 from proprio.sensing.vision import (
     CORNER_REFINEMENTS,

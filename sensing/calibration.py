@@ -53,9 +53,9 @@ from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
-from proprio.sensing.rig import CELL_NAMES, CELLS_PER_SHOE, N_CELLS, SIDES
 from scipy.optimize import least_squares
 
+from proprio.contracts import CELL_NAMES, CELLS_PER_SHOE, N_CELLS, SIDES
 from proprio.errors import ProprioError, UserError
 
 __all__ = [

@@ -19,7 +19,8 @@ from __future__ import annotations
 from collections.abc import Mapping
 
 import numpy as np
-from proprio.sensing.rig import SIDES, RigLayout, Side
+
+from proprio.contracts import SIDES, RigLayout, Side
 from proprio.sensing.transforms import transform_points
 
 __all__ = [

@@ -21,8 +21,9 @@ front-right, rear-left, rear-right.
 from __future__ import annotations
 
 import numpy as np
+
+from proprio.contracts import CELLS_PER_SHOE, N_CELLS, SIDES, Side
 from proprio.sensing.measurement import UndefinedCopError
-from proprio.sensing.rig import CELLS_PER_SHOE, N_CELLS, SIDES, Side
 
 __all__ = [
     "MIN_LOAD_N",

@@ -10,8 +10,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from proprio.sensing.rig import Side
 
+from proprio.contracts import Side
 from proprio.errors import UserError
 
 __all__ = ["Measurement", "SensingError", "TagNotSeenError", "UndefinedCopError"]

@@ -32,6 +32,7 @@ from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
+
 from proprio.sensing.loadcells import validate_calibration
 
 __all__ = [

@@ -13,6 +13,8 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+
+from proprio.contracts import N_CELLS, SIDES, RigLayout, Side
 from proprio.sensing.clearance import shoe_gap_m
 from proprio.sensing.loadcells import (
     average_raw,
@@ -24,7 +26,6 @@ from proprio.sensing.loadcells import (
     validate_calibration,
 )
 from proprio.sensing.measurement import Measurement, UndefinedCopError
-from proprio.sensing.rig import N_CELLS, SIDES, RigLayout, Side
 from proprio.sensing.transforms import invert, transform_points
 from proprio.sensing.vision import (
     DEFAULT_CORNER_REFINEMENT,

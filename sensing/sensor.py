@@ -6,23 +6,19 @@ few load-cell readings of the settled robot, spaced in driver time, then
 takes one camera frame.  With a :class:`~proprio.sensing.noise.LoadCellAveraging`
 it reads more samples while the cells read noisier than the task was tuned
 at (:mod:`proprio.sensing.noise`).  It talks to the robot only through the
-:class:`proprio.drivers.base.Driver` protocol, so the simulator, a real NAO and a test
+:class:`proprio.contracts.Driver` protocol, so the simulator, a real NAO and a test
 fake are interchangeable.
 """
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import numpy as np
+
+from proprio.contracts import N_CELLS, Driver, RigLayout, Side
 from proprio.sensing.loadcells import validate_calibration
 from proprio.sensing.measurement import Measurement
 from proprio.sensing.noise import LoadCellAveraging, NoiseTracker, cell_noise_n, readings_for
 from proprio.sensing.pipeline import measure
-from proprio.sensing.rig import N_CELLS, RigLayout, Side
-
-if TYPE_CHECKING:  # drivers.base imports sensing.rig; only the types are needed here
-    from proprio.drivers.base import Driver
 
 __all__ = ["DEFAULT_SAMPLE_GAP_S", "DEFAULT_SAMPLES", "RigSensor"]
 
@@ -34,7 +30,7 @@ DEFAULT_SAMPLE_GAP_S = 0.01
 
 
 class RigSensor:
-    """Measures the robot on its rig through any :class:`~proprio.drivers.base.Driver`."""
+    """Measures the robot on its rig through any :class:`~proprio.contracts.Driver`."""
 
     def __init__(
         self,

@@ -31,8 +31,9 @@ from typing import Literal
 
 import cv2
 import numpy as np
+
+from proprio.contracts import SIDES, RigLayout, Side, TagMount
 from proprio.sensing.measurement import TagNotSeenError
-from proprio.sensing.rig import SIDES, RigLayout, Side, TagMount
 from proprio.sensing.transforms import invert, pose_vector, yaw_only
 
 __all__ = [

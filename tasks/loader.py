@@ -45,8 +45,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from pydantic import BaseModel, ValidationError
+
+from proprio.contracts import SIDES, RigLayout, Side
 from proprio.sensing.noise import LoadCellAveraging
-from proprio.sensing.rig import SIDES, RigLayout, Side
 from proprio.tasks.errors import MISSING, TaskError, format_path
 from proprio.tasks.expressions import ExpressionError, parse_expression
 from proprio.tasks.mirroring import mirror_joint_name, mirror_objective, mirror_posture
@@ -76,7 +78,6 @@ from proprio.tasks.schema import (
 )
 from proprio.tasks.source import PathKey, SourceMap, read_yaml
 from proprio.tasks.support import support_polygon
-from pydantic import BaseModel, ValidationError
 
 __all__ = [
     "CONTACT_Z_TOLERANCE_M",

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 
-from proprio.sensing.rig import Side
+from proprio.contracts import Side
 from proprio.tasks.plan import MirrorRule, Objective
 
 __all__ = [

@@ -12,8 +12,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
+from proprio.contracts import Side
 from proprio.sensing.noise import LoadCellAveraging
-from proprio.sensing.rig import Side
 
 __all__ = [
     "CalibrationSpec",

@@ -23,7 +23,6 @@ import math
 import re
 from typing import Annotated, Any, Literal
 
-from proprio.tasks.expressions import ExpressionError, parse_expression
 from pydantic import (
     AfterValidator,
     BaseModel,
@@ -37,6 +36,8 @@ from pydantic import (
     field_validator,
     model_validator,
 )
+
+from proprio.tasks.expressions import ExpressionError, parse_expression
 
 __all__ = [
     "BUILTIN_SETTINGS",

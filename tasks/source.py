@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import yaml
+
 from proprio.tasks.errors import MISSING, TaskError
 
 __all__ = ["PathKey", "SourceMap", "TaskYamlLoader", "read_yaml"]

@@ -14,7 +14,7 @@ import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
-from proprio.sensing.rig import RigLayout, Side
+from proprio.contracts import RigLayout, Side
 
 __all__ = ["SupportPolygon", "convex_hull", "support_polygon"]
 

@@ -1,6 +1,6 @@
 """Scripted stand-ins for a robot, for testing the behaviour tree without MuJoCo.
 
-- :class:`FakeDriver` satisfies :class:`proprio.drivers.base.Driver`.  A move's
+- :class:`FakeDriver` satisfies :class:`proprio.contracts.Driver`.  A move's
   ``poll()`` returns None ``polls`` times, then its SettleReport (so a move
   scripted with 2 polls makes a waiting leaf tick RUNNING, RUNNING, SUCCESS).
   Moves follow ``move_script`` entries ``(polls, reason)`` in order, then the
@@ -21,7 +21,8 @@ from typing import Any
 
 import numpy as np
 import py_trees
-from proprio.drivers.base import (
+
+from proprio.contracts import (
     DEFAULT_MAX_SPEED_RAD_S,
     DEFAULT_SETTLE_TIMEOUT_S,
     CameraFrame,
@@ -29,11 +30,13 @@ from proprio.drivers.base import (
     JointLimit,
     JointLimitError,
     LoadCellSample,
+    RigLayout,
     SettleReport,
+    Side,
     wait_until_settled,
 )
 from proprio.sensing.measurement import Measurement
-from proprio.sensing.rig import RigLayout, Side, default_rig
+from proprio.sensing.rig import default_rig
 from proprio.tasks.plan import (
     ConvergenceSpec,
     Objective,

@@ -15,7 +15,8 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
-from proprio.sensing.rig import RigLayout, Side
+
+from proprio.contracts import RigLayout, Side
 from proprio.sensing.transforms import invert, pose_matrix
 
 __all__ = ["TagInScene", "look_at", "render_rig", "render_tags"]

@@ -19,6 +19,8 @@ from fakes import (
     roll_plan,
     roll_spec,
 )
+from py_trees.common import Status
+
 from proprio.behaviours import (
     MotionOptions,
     PlanBuildError,
@@ -34,7 +36,6 @@ from proprio.behaviours import (
     snapshot,
 )
 from proprio.tasks.plan import CalibrationSpec, HardwareChangeSpec, MirrorRule, Plan, PlanStep
-from py_trees.common import Status
 
 BEHAVIOURS_DIR = Path(__file__).resolve().parents[1] / "behaviours"
 N_ROLL = len(ROLL_JOINTS)

@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import pytest
 from fakes import FakeDriver, bb, roll_spec, start_search
+from py_trees.common import Status
+
 from proprio.behaviours.convergence import CheckConvergence, convergence_reason
 from proprio.tasks.plan import ConvergenceSpec
-from py_trees.common import Status
 
 SPEC = ConvergenceSpec(cost_threshold=0.01, min_improvement=1e-3, max_updates=5)
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from fakes import make_measurement
+
 from proprio.behaviours.cost import CostUndefinedError, cost, evaluate, residual, wrap_angle
 from proprio.tasks.plan import Objective
 

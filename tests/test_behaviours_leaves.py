@@ -17,6 +17,8 @@ from fakes import (
     start_search,
     tick_statuses,
 )
+from py_trees.common import Status
+
 from proprio.behaviours.blackboard import KEY_COMMANDED, KEY_SEARCH, attach_client
 from proprio.behaviours.collaborators import MissingCollaboratorError
 from proprio.behaviours.measure import Measure
@@ -25,7 +27,6 @@ from proprio.behaviours.objective import SetObjective
 from proprio.behaviours.replay import MirrorStoredTrajectory, ReplayStored
 from proprio.behaviours.solution import StoreSolution
 from proprio.behaviours.store import TRAJECTORY_FILE, StoredSolution, TrajectoryStore
-from py_trees.common import Status
 
 R, F, S = Status.RUNNING, Status.FAILURE, Status.SUCCESS
 

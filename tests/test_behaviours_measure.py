@@ -4,12 +4,13 @@ from __future__ import annotations
 
 import pytest
 from fakes import FakeDriver, FakeSensor, bb, roll_model, roll_spec, start_search
+from py_trees.common import Status
+
 from proprio.behaviours.cost import cost
 from proprio.behaviours.measure import Measure
 from proprio.behaviours.perturb import Perturb
 from proprio.behaviours.store import SearchLog
 from proprio.sensing.measurement import TagNotSeenError, UndefinedCopError
-from py_trees.common import Status
 
 
 class ListLog:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import pytest
+
 from proprio.behaviours.mirror import mirror_joint_name, mirror_posture, mirror_side
 from proprio.tasks.plan import MirrorRule
 

@@ -11,9 +11,10 @@ from fakes import (
     start_search,
     tick_statuses,
 )
-from proprio.behaviours.perturb import Perturb
-from proprio.drivers.base import Driver, JointLimitError
 from py_trees.common import Status
+
+from proprio.behaviours.perturb import Perturb
+from proprio.contracts import Driver, JointLimitError
 
 R, F, S = Status.RUNNING, Status.FAILURE, Status.SUCCESS
 

@@ -6,6 +6,7 @@ import math
 
 import pytest
 from fakes import make_measurement
+
 from proprio.behaviours.safety import (
     FALL_TILT_RAD,
     MIN_SUPPORT_LOAD_N,
@@ -17,7 +18,7 @@ from proprio.behaviours.safety import (
     safe_targets,
     tilt_rad,
 )
-from proprio.drivers.base import ImuSample, JointLimit
+from proprio.contracts import ImuSample, JointLimit
 
 LIMITS = {"A": JointLimit("A", -0.5, 0.3, 5.0), "B": JointLimit("B", -1.0, 1.0, 5.0)}
 

@@ -5,9 +5,10 @@ from __future__ import annotations
 import json
 
 import numpy as np
-import proprio.behaviours.store as store_mod
 import pytest
 from fakes import make_measurement
+
+import proprio.behaviours.store as store_mod
 from proprio.behaviours.blackboard import TransitionResult
 from proprio.behaviours.store import (
     TRAJECTORY_FILE,

@@ -17,6 +17,8 @@ from fakes import (
     start_search,
     tick_statuses,
 )
+from py_trees.common import Status
+
 from proprio.behaviours.blackboard import Probe
 from proprio.behaviours.convergence import convergence_reason
 from proprio.behaviours.cost import evaluate
@@ -27,7 +29,6 @@ from proprio.behaviours.update import (
     central_difference_gradient,
     descent_step,
 )
-from py_trees.common import Status
 
 R, F, S = Status.RUNNING, Status.FAILURE, Status.SUCCESS
 

@@ -22,6 +22,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from scipy.optimize import lsq_linear
+
 from proprio.sensing import calibration as cal
 from proprio.sensing.calibration import (
     CALIBRATION_FORMAT,
@@ -39,7 +41,6 @@ from proprio.sensing.calibration import (
     split_indices,
     split_train_test,
 )
-from scipy.optimize import lsq_linear
 
 G = 9.81  # m/s^2
 ROBOT_MASS_KG = 5.36

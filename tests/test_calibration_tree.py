@@ -13,10 +13,12 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
-import proprio.behaviours.calibration as calmod
 import py_trees
 import pytest
 from fakes import FakeDriver, bb, reset_blackboard, tick_statuses
+from py_trees.common import Status
+
+import proprio.behaviours.calibration as calmod
 from proprio.behaviours.blackboard import KEY_COMMANDED
 from proprio.behaviours.builder import PlanBuildError, build_tree
 from proprio.behaviours.calibration import (
@@ -40,7 +42,6 @@ from proprio.sensing.calibration import CalibrationFileError, load_calibration
 from proprio.sensing.measurement import Measurement, TagNotSeenError
 from proprio.sensing.rig import default_rig
 from proprio.tasks.plan import CalibrationSpec, HardwareChangeSpec, Plan, PlanStep
-from py_trees.common import Status
 
 R, F, S = Status.RUNNING, Status.FAILURE, Status.SUCCESS
 LAT, SAG = "LHipRoll", "LAnklePitch"
@@ -488,7 +489,6 @@ def test_plan_checks_order_and_sources_before_anything_moves():
 
 def test_shipped_calibration_tasks_build_trees(tmp_path):
     from proprio.behaviours.display import ascii_tree
-
     from proprio.runner import plan_for_display
 
     for task in ("calibrate_shoes", "walk_and_calibrate"):

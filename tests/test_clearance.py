@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from synthetic_tags import look_at, render_rig, shoe_pose
+
 from proprio.behaviours.blackboard import TransitionResult
+from proprio.runner import shoes_touch
 from proprio.sensing.clearance import SHOES_TOUCH_M, polygon_gap_m, shoe_gap_m
 from proprio.sensing.pipeline import measure
 from proprio.sensing.rig import default_rig
-from synthetic_tags import look_at, render_rig, shoe_pose
-
-from proprio.runner import shoes_touch
 
 RIG = default_rig()
 #: The simulated rig's plates: 170 x 100 mm, centred on the shoe frame.

@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from fakes import make_measurement, resolve_text
+
 from proprio.behaviours.cost import CostUndefinedError, evaluate
 from proprio.behaviours.optimizers.warm import residual_layout, transfer_jacobian
 from proprio.tasks.plan import MirrorRule, Objective

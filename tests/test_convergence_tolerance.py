@@ -21,10 +21,11 @@ from fakes import (
     roll_spec,
     start_search,
 )
+from py_trees.common import Status
+
 from proprio.behaviours.convergence import CheckConvergence, convergence_reason, within_tolerance
 from proprio.behaviours.cost import evaluate
 from proprio.tasks.plan import ConvergenceSpec, Objective, ToleranceSpec
-from py_trees.common import Status
 
 TOL = ToleranceSpec(cop_mm=3.0, foot_mm=3.0, load=0.01)
 

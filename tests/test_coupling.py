@@ -9,15 +9,16 @@ from pathlib import Path
 import py_trees
 import pytest
 from fakes import FakeDriver, bb, roll_spec, start_search, tick_statuses
+from py_trees.common import Status
+
 from proprio.behaviours.blackboard import KEY_COMMANDED, absolute_key
 from proprio.behaviours.coupling import expand_coupled, follower_path
 from proprio.behaviours.perturb import Perturb
 from proprio.behaviours.solution import StoreSolution
 from proprio.behaviours.store import StoredSolution, TrajectoryStore
-from proprio.drivers.base import JointLimit
+from proprio.contracts import JointLimit
 from proprio.sensing.rig import default_rig
 from proprio.tasks import TaskError, load_task, resolve
-from py_trees.common import Status
 
 #: The NAO's lateral sway, searched with LHipRoll alone.
 SWAY = (

@@ -46,7 +46,7 @@ def test_every_exception_of_the_project_derives_from_proprio_error() -> None:
     ("module", "name", "builtin"),
     [
         ("proprio.tasks.errors", "TaskError", ValueError),
-        ("proprio.drivers.base", "DriverError", RuntimeError),
+        ("proprio.contracts", "DriverError", RuntimeError),
         ("proprio.sensing.rig", "RigError", ValueError),
         ("proprio.runner", "RunError", RuntimeError),
     ],

@@ -12,6 +12,7 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 
 import foot_drag  # noqa: E402
+
 from proprio.drivers.sim.driver import SimDriver  # noqa: E402
 
 

@@ -7,12 +7,13 @@ import dataclasses
 import numpy as np
 import pytest
 from fakes import FakeDriver, FakeSensor, bb, roll_model, roll_plan, roll_spec
+from py_trees.common import Status
+
 from proprio.behaviours import TrajectoryStore, build_tree, run_until_done
 from proprio.behaviours.blackboard import TransitionResult
 from proprio.behaviours.cost import CostBreakdown
 from proprio.behaviours.goals import goal_misses, misses_text
 from proprio.tasks.plan import GoalSpec
-from py_trees.common import Status
 
 
 def breakdown(cop_mm=None, foot_mm=None, load=None) -> CostBreakdown:

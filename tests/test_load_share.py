@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from fakes import make_measurement
+
 from proprio.behaviours.cost import CostUndefinedError, evaluate
 from proprio.drivers.nao_joints import NAO_JOINT_LIMITS
 from proprio.sensing.rig import default_rig
@@ -93,7 +94,7 @@ def test_a_share_outside_zero_one_is_refused_with_its_path(tmp_path: Path, share
 
 
 def test_shoe_friction_is_a_documented_world_option() -> None:
-    from proprio.drivers.base import DriverOptionError
+    from proprio.contracts import DriverOptionError
     from proprio.drivers.sim.options import options_help, parse_options
 
     assert parse_options({"shoe_friction": "0.4"}).shoe_friction == 0.4

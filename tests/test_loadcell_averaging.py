@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 from proprio.drivers.nao_joints import NAO_JOINT_LIMITS
 from proprio.drivers.sim.driver import SimDriver
 from proprio.sensing.noise import LoadCellAveraging, NoiseTracker, cell_noise_n, readings_for

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+
 from proprio.sensing.loadcells import (
     MIN_LOAD_N,
     UNLOADED_FOOT_N,

@@ -21,6 +21,8 @@ from fakes import (
     roll_spec,
     tick_statuses,
 )
+from py_trees.common import Status
+
 from proprio.behaviours.builder import build_root
 from proprio.behaviours.objective import SetObjective
 from proprio.behaviours.parameters import MeasureParameters
@@ -38,7 +40,6 @@ from proprio.tasks.loader import (
     resolve,
 )
 from proprio.tasks.plan import Plan
-from py_trees.common import Status
 
 TASK = """\
 name: two_parts

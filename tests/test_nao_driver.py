@@ -27,12 +27,7 @@ import pytest
 pytestmark = pytest.mark.nao
 qi = pytest.importorskip("qi")
 
-from proprio.drivers.base import (  # noqa: E402
-    Driver,
-    DriverOptionError,
-    JointLimitError,
-    RobotConnectionError,
-)
+from proprio.contracts import Driver, DriverOptionError, JointLimitError, RobotConnectionError  # noqa: E402
 from proprio.drivers.nao.driver import (  # noqa: E402
     JointOverheatError,
     NaoDriver,
@@ -385,7 +380,8 @@ def test_fsr_load_cells_and_fall_manager(emulator: Emulator) -> None:
 def test_opencv_camera_and_missing_services(emulator: Emulator, tmp_path: Path) -> None:
     """camera=<file or stream URL> goes through OpenCV; a missing service is named."""
     import cv2
-    from proprio.drivers.base import DriverError
+
+    from proprio.contracts import DriverError
     from proprio.sensing.rig import default_rig
 
     cam = default_rig().camera

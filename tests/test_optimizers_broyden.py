@@ -8,11 +8,12 @@ import numpy as np
 import py_trees
 import pytest
 from fakes import FakeDriver, FakeSensor, reset_blackboard, roll_model, roll_plan, roll_spec
+from py_trees.common import Status
+
 from proprio.behaviours import TrajectoryStore, ascii_tree, build_tree, run_until_done
 from proprio.behaviours.optimizers.broyden import broyden_update, needs_jacobian
 from proprio.behaviours.optimizers.leaves import NeedJacobian
 from proprio.tasks.plan import OptimizerSpec
-from py_trees.common import Status
 
 
 class RowLog:

@@ -15,6 +15,8 @@ from fakes import (
     roll_plan,
     roll_spec,
 )
+from py_trees.common import Status
+
 from proprio.behaviours import TrajectoryStore, ascii_tree, build_tree, run_until_done
 from proprio.behaviours.optimizers.noise import (
     MAX_GROWTH,
@@ -26,7 +28,6 @@ from proprio.behaviours.optimizers.noise import (
 )
 from proprio.tasks.plan import NoiseSpec, OptimizerSpec
 from proprio.tasks.schema import BUILTIN_SETTINGS, OptimizerSettings
-from py_trees.common import Status
 
 # --- pure functions -----------------------------------------------------------
 

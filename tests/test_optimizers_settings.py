@@ -6,6 +6,7 @@ from dataclasses import replace
 
 import pytest
 from fakes import roll_plan, roll_spec
+
 from proprio.behaviours import PlanBuildError, build_tree
 from proprio.drivers.nao_joints import NAO_JOINT_LIMITS
 from proprio.sensing.rig import default_rig

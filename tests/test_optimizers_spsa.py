@@ -18,11 +18,12 @@ from fakes import (
     start_search,
     tick_statuses,
 )
+from py_trees.common import Status
+
 from proprio.behaviours import TrajectoryStore, ascii_tree, build_tree, run_until_done
 from proprio.behaviours.optimizers.spsa import spsa_directions, spsa_gains, spsa_gradient
 from proprio.behaviours.perturb import PerturbAll
 from proprio.tasks.plan import OptimizerSpec
-from py_trees.common import Status
 
 
 def spsa_spec(step=0.01, **kw):

@@ -21,6 +21,8 @@ from fakes import (
     start_search,
     tick_statuses,
 )
+from py_trees.common import Status
+
 from proprio.behaviours import TrajectoryStore, ascii_tree, build_tree, run_until_done
 from proprio.behaviours.blackboard import Probe
 from proprio.behaviours.convergence import convergence_reason
@@ -38,7 +40,6 @@ from proprio.behaviours.optimizers.trust_region import (
 )
 from proprio.behaviours.update import Update
 from proprio.tasks.plan import OptimizerSpec
-from py_trees.common import Status
 
 
 class RowLog:

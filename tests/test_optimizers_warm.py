@@ -15,13 +15,14 @@ from fakes import (
     roll_spec,
 )
 from fakes import feet_objective as objective
+from py_trees.common import Status
+
 from proprio.behaviours import TrajectoryStore, ascii_tree, build_tree, run_until_done
 from proprio.behaviours.builder import MotionOptions
 from proprio.behaviours.mirror import mirror_posture
 from proprio.behaviours.optimizers.warm import residual_layout, transfer_jacobian
 from proprio.tasks.mirroring import mirror_objective
 from proprio.tasks.plan import MirrorRule, OptimizerSpec
-from py_trees.common import Status
 
 RULE = MirrorRule()
 
@@ -38,6 +39,7 @@ def test_layout_follows_the_cost_order():
 
 def test_layout_matches_the_cost_residual():
     from fakes import make_measurement
+
     from proprio.behaviours.cost import evaluate
 
     obj = objective(load_targets={"left": 0.0}, w_load=100.0)

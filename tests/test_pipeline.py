@@ -6,14 +6,15 @@ import json
 
 import numpy as np
 import pytest
-from proprio.drivers.base import CameraFrame, Driver, LoadCellSample
+from synthetic_tags import look_at, render_rig, shoe_pose
+
+from proprio.contracts import CameraFrame, Driver, LoadCellSample
 from proprio.sensing import RigSensor
 from proprio.sensing.measurement import Measurement, TagNotSeenError
 from proprio.sensing.pipeline import cells_in_frame, measure, measurement_to_dict
 from proprio.sensing.rig import default_rig
 from proprio.sensing.transforms import invert, pose_vector
 from proprio.sensing.vision import floating_base
-from synthetic_tags import look_at, render_rig, shoe_pose
 
 RIG = default_rig()
 CAL = RIG.nominal_calibration()

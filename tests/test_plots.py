@@ -17,14 +17,14 @@ from typing import Any
 import numpy as np
 import pytest
 from matplotlib.image import imread
-from proprio.behaviours.store import SearchLog, measurement_to_dict, write_json_atomic
-from proprio.sensing.measurement import Measurement
-from proprio.sensing.rig import SIDES, Side
-from proprio.sensing.transforms import pose_matrix, pose_vector, yaw_only
 
+from proprio.behaviours.store import SearchLog, measurement_to_dict, write_json_atomic
 from proprio.cli import main
+from proprio.contracts import SIDES, Side
 from proprio.plots import walk
 from proprio.plotting import PlotError, plot_run
+from proprio.sensing.measurement import Measurement
+from proprio.sensing.transforms import pose_matrix, pose_vector, yaw_only
 
 #: The PNG file signature.
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"

@@ -23,6 +23,7 @@ from fakes import (
     roll_spec,
     start_search,
 )
+
 from proprio.behaviours.cost import CostUndefinedError, evaluate
 from proprio.behaviours.measure import Measure
 from proprio.behaviours.optimizers.warm import residual_layout, transfer_jacobian

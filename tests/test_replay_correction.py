@@ -16,6 +16,8 @@ from fakes import (
     roll_spec,
 )
 from fakes import feet_objective as objective
+from py_trees.common import Status
+
 from proprio.behaviours import TrajectoryStore, build_tree, run_until_done
 from proprio.behaviours.cost import evaluate
 from proprio.behaviours.mirror import mirror_posture
@@ -28,7 +30,6 @@ from proprio.behaviours.optimizers.warm import (
 )
 from proprio.tasks.mirroring import mirror_objective
 from proprio.tasks.plan import MirrorRule, OptimizerSpec
-from py_trees.common import Status
 
 RULE = MirrorRule()
 

@@ -12,12 +12,18 @@ from collections.abc import Iterator
 
 import numpy as np
 import pytest
-from proprio.drivers.base import DEFAULT_SETTLE_TIMEOUT_S, Driver, DriverError, JointLimitError
+
+from proprio.contracts import (
+    DEFAULT_SETTLE_TIMEOUT_S,
+    N_CELLS,
+    Driver,
+    DriverError,
+    JointLimitError,
+)
 from proprio.drivers.sim.driver import LOADCELL_PERIOD_S, SimDriver, SimGroundTruth
 from proprio.drivers.sim.model import LEG_JOINTS, SERVO_FORCE_LIMIT_NM, STAND_INIT
 from proprio.drivers.sim.options import DRIFT_REFERENCE_LOAD_N
 from proprio.drivers.sim.vision_check import detect_tag_poses, foot_poses_from_image, pose_error
-from proprio.sensing.rig import N_CELLS
 from proprio.sensing.transforms import invert, transform_points
 
 pytestmark = pytest.mark.sim

@@ -8,7 +8,8 @@ keyword options through the same validation.
 from __future__ import annotations
 
 import pytest
-from proprio.drivers.base import DriverOptionError
+
+from proprio.contracts import DriverOptionError
 from proprio.drivers.sim.model import BODY_NAMES, DEFAULT_TIMESTEP_S
 from proprio.drivers.sim.options import (
     DRIFT_REFERENCE_LOAD_N,

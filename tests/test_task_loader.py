@@ -13,8 +13,10 @@ import textwrap
 from pathlib import Path
 
 import pytest
+
 from proprio.behaviours import ascii_tree, build_tree
-from proprio.sensing.rig import RigLayout, default_rig
+from proprio.contracts import RigLayout
+from proprio.sensing.rig import default_rig
 from proprio.tasks import (
     LoadedTask,
     MirrorRule,
@@ -204,7 +206,7 @@ def test_parameter_cycle_through_an_include_is_reported(tmp_path: Path, rig: Rig
 
 
 def test_limits_accept_joint_limit_objects(rig: RigLayout) -> None:
-    from proprio.drivers.base import JointLimit
+    from proprio.contracts import JointLimit
 
     limits = {"LHipRoll": JointLimit("LHipRoll", -0.3, 0.7, 4.0)}
     task = load_task(DATA / "bad_start_posture.yaml")

@@ -12,6 +12,7 @@ import json
 from pathlib import Path
 
 import pytest
+
 from proprio.tasks import TaskError, json_schema, load_task
 from proprio.tasks.expressions import (
     ExpressionSyntaxError,
@@ -322,6 +323,7 @@ def test_json_schema_is_valid_json_and_documents_the_format() -> None:
 def test_json_schema_accepts_the_shipped_tasks_structurally() -> None:
     """A light self-check without a JSON-Schema validator: required top keys exist."""
     import yaml
+
     from proprio.tasks import shipped_tasks
 
     required = set(json_schema()["required"])
@@ -333,6 +335,7 @@ def test_json_schema_accepts_the_shipped_tasks_structurally() -> None:
 def test_json_schema_validates_the_shipped_tasks_when_jsonschema_is_installed() -> None:
     jsonschema = pytest.importorskip("jsonschema")
     import yaml
+
     from proprio.tasks import shipped_tasks
     from proprio.tasks.source import TaskYamlLoader
 

@@ -13,17 +13,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 from fakes import ROLL_JOINTS, FakeDriver, make_measurement
+
 from proprio.behaviours.cost import CostUndefinedError, evaluate
 from proprio.behaviours.measure import with_imu
 from proprio.behaviours.optimizers.warm import residual_layout, transfer_jacobian
-from proprio.drivers.base import ImuSample
+from proprio.contracts import ImuSample
 from proprio.drivers.nao_joints import NAO_JOINT_LIMITS
+from proprio.runner import measure_start_parameters
 from proprio.sensing.rig import default_rig
 from proprio.tasks.loader import load_task, required_measurements, resolve
 from proprio.tasks.mirroring import mirror_objective
 from proprio.tasks.plan import MirrorRule, Objective
-
-from proprio.runner import measure_start_parameters
 
 
 def _objective(**kw: object) -> Objective:

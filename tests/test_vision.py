@@ -4,8 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from synthetic_tags import look_at, render_rig, shoe_pose
+
+from proprio.contracts import RigLayout
 from proprio.sensing.measurement import SensingError, TagNotSeenError
-from proprio.sensing.rig import RigLayout, default_rig
+from proprio.sensing.rig import default_rig
 from proprio.sensing.transforms import (
     euler_zyx_from_matrix,
     invert,
@@ -27,7 +30,6 @@ from proprio.sensing.vision import (
     tag_pose,
     to_gray,
 )
-from synthetic_tags import look_at, render_rig, shoe_pose
 
 #: Shoe tag edge (m) the tests pin: the brief's small 0.04 m tags are the
 #: hard case, whatever the shipped rig file uses.

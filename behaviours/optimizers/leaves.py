@@ -21,6 +21,8 @@ from typing import Any
 
 import numpy as np
 import py_trees
+from py_trees.common import Status
+
 from proprio.behaviours.blackboard import (
     KEY_ABORT,
     KEY_SEARCH,
@@ -48,10 +50,9 @@ from proprio.behaviours.safety import (
     SafetyAbort,
     check_measurement,
 )
-from proprio.drivers.base import Driver
+from proprio.contracts import Driver
 from proprio.sensing.measurement import SensingError
 from proprio.tasks.plan import MirrorRule, ToleranceSpec
-from py_trees.common import Status
 
 __all__ = [
     "AveragingMeasure",

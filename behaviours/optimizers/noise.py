@@ -21,8 +21,9 @@ from collections.abc import Callable, Sequence
 from dataclasses import replace
 
 import numpy as np
+
+from proprio.contracts import Side
 from proprio.sensing.measurement import Measurement
-from proprio.sensing.rig import Side
 
 __all__ = [
     "MAX_GROWTH",

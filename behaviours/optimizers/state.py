@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import py_trees
+
 from proprio.behaviours.blackboard import SearchState, read_optional
 
 __all__ = [

@@ -27,8 +27,9 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 
 import numpy as np
-from proprio.behaviours.optimizers.state import ModelPoint
 from scipy.optimize import lsq_linear
+
+from proprio.behaviours.optimizers.state import ModelPoint
 
 __all__ = [
     "MIN_DISPLACEMENT_RAD",

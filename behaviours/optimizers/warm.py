@@ -36,11 +36,12 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from scipy.optimize import lsq_linear
+
 from proprio.behaviours.cost import M_TO_MM, CostUndefinedError, evaluate
 from proprio.behaviours.mirror import mirror_joint_name, mirror_side, mirror_sign
-from proprio.sensing.rig import SIDES
+from proprio.contracts import SIDES
 from proprio.tasks.plan import MirrorRule, Objective, TransitionSpec
-from scipy.optimize import lsq_linear
 
 if TYPE_CHECKING:
     from proprio.behaviours.blackboard import SearchState

@@ -1,7 +1,7 @@
-"""NaoDriver: a real NAO V6 over libqi, behind the :class:`proprio.drivers.base.Driver` contract.
+"""NaoDriver: a real NAO V6 over libqi, behind the :class:`proprio.contracts.Driver` contract.
 
 What it talks to, and why.  Joints go through ``ALMotion`` (``setAngles`` is
-non-blocking, so a :class:`~proprio.drivers.base.Move` can be polled, cancelled and
+non-blocking, so a :class:`~proprio.contracts.Move` can be polled, cancelled and
 timed out by the driver rather than by NAOqi), sensors through ``ALMemory``.
 The rig's force-sensing shoes are not NAOqi devices: they are read from an
 external qi service (:mod:`proprio.drivers.nao.shoes`), or, with ``loadcells=fsr``,
@@ -10,7 +10,7 @@ another qi service.  Driver time is the wall clock (``time.monotonic``) with
 thermal pauses cut out (see below).
 
 Every remote call carries a timeout, because a robot that has gone away must
-surface as :class:`~proprio.drivers.base.RobotConnectionError` on the next call, not
+surface as :class:`~proprio.contracts.RobotConnectionError` on the next call, not
 as a hang; ``close()`` is bounded for the same reason.
 
 Quasi-static moves: ``begin_move`` checks every target against the limits the
@@ -65,9 +65,11 @@ from typing import Any
 from urllib.parse import urlparse
 
 import numpy as np
-from proprio.drivers.base import (
+
+from proprio.contracts import (
     DEFAULT_MAX_SPEED_RAD_S,
     DEFAULT_SETTLE_TIMEOUT_S,
+    N_CELLS,
     CameraFrame,
     DriverError,
     DriverOptionError,
@@ -75,12 +77,13 @@ from proprio.drivers.base import (
     JointLimit,
     JointLimitError,
     LoadCellSample,
+    RigLayout,
     RobotConnectionError,
     SettleReport,
     wait_until_settled,
 )
 from proprio.drivers.nao.shoes import DEFAULT_SHOE_SERVICE, SHOE_STALE_S, parse_shoe_reading
-from proprio.sensing.rig import N_CELLS, RigError, RigLayout, default_rig, load_rig
+from proprio.sensing.rig import RigError, default_rig, load_rig
 
 __all__ = [
     "CAMERA_SERVICE_DEFAULT",

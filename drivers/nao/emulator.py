@@ -20,7 +20,7 @@ starts a standalone qi session and registers, backed by a simulated robot:
 Why it is built this way.  A robot moves by itself between two calls; the
 simulator only moves when told to step.  A background thread therefore steps
 the simulator continuously: while a ``setAngles`` is in progress it polls the
-simulator's :class:`~proprio.drivers.base.Move` (each poll advances about 0.1 s of
+simulator's :class:`~proprio.contracts.Move` (each poll advances about 0.1 s of
 simulated time), otherwise it lets time pass holding the command
 (``Driver.wait``).  The thread is paced so that simulated time never runs
 ahead of wall-clock time by more than ``emulator_realtime_factor`` (default 1:
@@ -71,9 +71,9 @@ from urllib.parse import urlparse
 import cv2
 import numpy as np
 import qi
-from proprio.drivers.base import Driver, DriverError, DriverOptionError, ImuSample, Move
+
+from proprio.contracts import CELL_NAMES, Driver, DriverError, DriverOptionError, ImuSample, Move
 from proprio.drivers.nao.shoes import DEFAULT_SHOE_SERVICE
-from proprio.sensing.rig import CELL_NAMES
 
 __all__ = [
     "AMBIENT_TEMPERATURE_C",
@@ -622,7 +622,7 @@ def serve(
 
     ``options`` go to the simulator (``SimDriver(**options)``), except those in
     :data:`EMULATOR_OPTIONS`.  ``backend`` replaces the simulator by any
-    :class:`~proprio.drivers.base.Driver` (tests); ``stop`` ends serving when set;
+    :class:`~proprio.contracts.Driver` (tests); ``stop`` ends serving when set;
     ``on_ready`` receives the endpoint (with the real port when listening on
     port 0).  Returns 0 on a clean stop (Ctrl-C or SIGTERM).
     """

@@ -53,8 +53,8 @@ from collections.abc import Callable, Sequence
 from typing import Any, Protocol
 
 import numpy as np
-from proprio.drivers.base import DriverError
-from proprio.sensing.rig import N_CELLS
+
+from proprio.contracts import N_CELLS, DriverError
 
 __all__ = [
     "DEFAULT_SHOE_SERVICE",

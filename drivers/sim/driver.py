@@ -1,6 +1,6 @@
 """SimDriver: a MuJoCo NAO V6 standing on force-sensing shoes, seen by one camera.
 
-It implements :class:`proprio.drivers.base.Driver` exactly as a robot on a bench
+It implements :class:`proprio.contracts.Driver` exactly as a robot on a bench
 would: joint angles in, quasi-static posture commands out, raw load-cell
 volts, camera frames, torso tilt, and driver time (simulated seconds).  The
 physical truth a controller must never see (contact forces, true shoe poses,
@@ -23,7 +23,7 @@ FALL_HEIGHT_FRACTION of its StandInit height.
 
 ``SimDriver.model`` / ``.data`` are the raw MuJoCo structures, public for
 tests and tools inside ``drivers/`` only; the controller never sees a driver
-beyond the :class:`proprio.drivers.base.Driver` protocol.
+beyond the :class:`proprio.contracts.Driver` protocol.
 """
 
 from __future__ import annotations
@@ -39,9 +39,11 @@ from typing import Any
 
 import mujoco
 import numpy as np
-from proprio.drivers.base import (
+
+from proprio.contracts import (
     DEFAULT_MAX_SPEED_RAD_S,
     DEFAULT_SETTLE_TIMEOUT_S,
+    N_CELLS,
     CameraFrame,
     DriverError,
     DriverOptionError,
@@ -49,7 +51,9 @@ from proprio.drivers.base import (
     JointLimit,
     JointLimitError,
     LoadCellSample,
+    RigLayout,
     SettleReport,
+    Side,
     wait_until_settled,
 )
 from proprio.drivers.sim.model import (
@@ -70,7 +74,7 @@ from proprio.drivers.sim.options import (
     options_help,
     parse_options,
 )
-from proprio.sensing.rig import N_CELLS, RigLayout, Side, default_rig
+from proprio.sensing.rig import default_rig
 from proprio.sensing.transforms import invert
 
 __all__ = [
@@ -166,7 +170,7 @@ class SimGroundTruth:
 
 
 class SimMove:
-    """A posture command in progress; see :class:`proprio.drivers.base.Move`."""
+    """A posture command in progress; see :class:`proprio.contracts.Move`."""
 
     def __init__(self, driver: SimDriver, names: tuple[str, ...], timeout_s: float) -> None:
         self._d = driver

@@ -32,7 +32,8 @@ from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
-from proprio.sensing.rig import CameraIntrinsics, RigLayout, TagMount
+
+from proprio.contracts import CameraIntrinsics, RigLayout, TagMount
 from proprio.sensing.transforms import invert, pose_matrix
 
 __all__ = [

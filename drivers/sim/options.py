@@ -24,7 +24,7 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any, Literal
 
-from proprio.drivers.base import DriverOptionError
+from proprio.contracts import DriverOptionError
 from proprio.drivers.sim.model import BODY_NAMES, DEFAULT_TIMESTEP_S
 
 __all__ = [

@@ -14,7 +14,8 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
-from proprio.sensing.rig import RigLayout, Side
+
+from proprio.contracts import RigLayout, Side
 from proprio.sensing.transforms import invert
 
 __all__ = ["PoseError", "detect_tag_poses", "foot_poses_from_image", "pose_error"]

@@ -41,9 +41,10 @@ from proprio.behaviours.calibration import (
     dataset_from_record,
     load_data_file,
 )
+from proprio.contracts import CELLS_PER_SHOE, SIDES, RigLayout
 from proprio.plots.style import SIDE_COLORS, new_figure, save_figure, styled
 from proprio.sensing.calibration import CalibrationDataset, predict
-from proprio.sensing.rig import CELLS_PER_SHOE, SIDES, RigLayout, default_rig
+from proprio.sensing.rig import default_rig
 
 __all__ = [
     "COP_FILE",

@@ -42,6 +42,7 @@ from matplotlib.axes import Axes
 from matplotlib.lines import Line2D
 from matplotlib.ticker import MaxNLocator
 
+from proprio.contracts import SIDES, RigLayout, Side
 from proprio.plots.style import (
     SIDE_COLORS,
     SIDE_LABELS,
@@ -53,7 +54,7 @@ from proprio.plots.style import (
     transition_colors,
 )
 from proprio.sensing.clearance import SHOES_TOUCH_M
-from proprio.sensing.rig import SIDES, RigLayout, Side, default_rig
+from proprio.sensing.rig import default_rig
 from proprio.sensing.transforms import pose_matrix, transform_points, yaw_only
 
 __all__ = [
