@@ -14,45 +14,14 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from proprio.errors import UserError
-
-__all__ = [
-    "EXIT_GOALS_MISSED",
-    "EXIT_INTERRUPTED",
-    "EXIT_OK",
-    "EXIT_STOPPED",
-    "EXIT_USAGE",
-    "main",
-    "parse_driver_options",
-]
-
-#: Exit statuses of ``proprio`` (``proprio run``: 0 only when every goal was met).
-EXIT_OK = 0
-EXIT_STOPPED = 1  # the run stopped before the end (a fall, a fault, Ctrl-C): --resume continues
-EXIT_USAGE = 2  # bad input (task file, option, command line): nothing moved
-EXIT_GOALS_MISSED = 3  # the run completed, but some transition missed its goals
-EXIT_INTERRUPTED = 130
-
-EXIT_STATUS_HELP = (
-    "exit status: 0 done, every goal met; 1 stopped before the end (a fall, a fault, "
-    "Ctrl-C; --resume continues); 2 bad input, nothing moved; 3 completed, some "
-    "transition missed its goals (see summary.json)"
+from proprio.errors import (
+    EXIT_INTERRUPTED,
+    EXIT_STATUS_HELP,
+    EXIT_USAGE,
+    UserError,
 )
 
-
-class CliError(UserError):
-    """A user-fixable problem; printed as one line, exit status 2."""
-
-
-def parse_driver_options(items: Sequence[str] | None) -> dict[str, str]:
-    """``["seed=3", "payload_kg=0.3"]`` -> ``{"seed": "3", "payload_kg": "0.3"}``."""
-    options: dict[str, str] = {}
-    for item in items or ():
-        key, sep, value = item.partition("=")
-        if not sep or not key.strip():
-            raise CliError(f"--driver-opt {item!r}: expected KEY=VALUE")
-        options[key.strip()] = value.strip()
-    return options
+__all__ = ["main"]
 
 
 def _add_driver_args(p: argparse.ArgumentParser) -> None:
@@ -132,9 +101,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
         return _dispatch(args)
-    except CliError as exc:
-        print(f"proprio: {exc}", file=sys.stderr)
-        return EXIT_USAGE
     except UserError as exc:
         print(f"proprio {args.command}: {exc}", file=sys.stderr)
         return EXIT_USAGE

@@ -8,9 +8,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
-from proprio.cli import EXIT_GOALS_MISSED, EXIT_STOPPED, CliError, parse_driver_options
+from proprio.connection import calibration_for, open_driver, parse_driver_options
+from proprio.errors import EXIT_GOALS_MISSED, EXIT_STOPPED
 
 __all__ = [
     "cmd_drivers",
@@ -24,25 +23,6 @@ __all__ = [
     "cmd_tasks",
     "cmd_validate",
 ]
-
-
-def open_driver(name: str, options: dict[str, str], url: str | None = None) -> Any:
-    """Build a driver; ``--url`` is passed to drivers that take one."""
-    from proprio.drivers.registry import make_driver
-
-    if url is not None:
-        if name == "sim":
-            raise CliError("--url is for --driver nao; the simulator needs no address")
-        options = {**options, "url": url}
-    return make_driver(name, options)
-
-
-def _calibration_for(rig: Any, path: Path | None) -> np.ndarray:
-    if path is None:
-        return rig.nominal_calibration()
-    from proprio.sensing.calibration import load_calibration
-
-    return load_calibration(path)
 
 
 def _fmt(v: Any, nd: int = 4) -> str:
@@ -61,7 +41,7 @@ def cmd_probe(args: argparse.Namespace) -> int:
 
     driver = open_driver(args.driver, parse_driver_options(args.driver_opt), args.url)
     try:
-        calibration = _calibration_for(driver.rig(), args.calibration)
+        calibration = calibration_for(driver.rig(), args.calibration)
         snap = probe_snapshot(driver, calibration, base_side=args.base, image_path=args.image)
     finally:
         driver.close()
@@ -137,12 +117,14 @@ def cmd_tasks(args: argparse.Namespace) -> int:
 
 
 def cmd_drivers(args: argparse.Namespace) -> int:
-    from proprio.drivers.registry import DRIVERS, driver_options_help
+    from proprio.drivers.registry import DRIVERS, UnknownDriverError, driver_options_help
 
     names = [args.name] if args.name else sorted(DRIVERS)
     for name in names:
         if name not in DRIVERS:
-            raise CliError(f"unknown driver {name!r}; known drivers: {', '.join(sorted(DRIVERS))}")
+            raise UnknownDriverError(
+                f"unknown driver {name!r}; known drivers: {', '.join(sorted(DRIVERS))}"
+            )
         print(f"{name}: {DRIVERS[name][2]}")
         if args.name:
             print(driver_options_help(name))

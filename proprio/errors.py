@@ -5,7 +5,8 @@ Those whose message is a complete, actionable sentence about something the
 user can change -- a task file, an option, a rig file, an unreachable robot,
 a robot that fell -- also derive from :class:`UserError`: the command line
 prints them as one line and exits with status 2, never with a traceback.
-The others mark a bug or a broken invariant and keep their traceback.
+The others mark a bug or a broken invariant and keep their traceback.  The
+exit statuses the command line returns are defined here too.
 
 Each keeps the built-in base it always had (``ValueError``, ``RuntimeError``,
 ``KeyError``), so ``except ValueError`` still catches a bad task file.
@@ -13,7 +14,33 @@ Each keeps the built-in base it always had (``ValueError``, ``RuntimeError``,
 
 from __future__ import annotations
 
-__all__ = ["ProprioError", "UserError"]
+__all__ = [
+    "EXIT_GOALS_MISSED",
+    "EXIT_INTERRUPTED",
+    "EXIT_OK",
+    "EXIT_STATUS_HELP",
+    "EXIT_STOPPED",
+    "EXIT_USAGE",
+    "ProprioError",
+    "UserError",
+]
+
+#: Exit statuses of ``proprio`` (``proprio run``: 0 only when every goal was met).
+EXIT_OK = 0
+#: The run stopped before the end (a fall, a fault, Ctrl-C); ``--resume`` continues.
+EXIT_STOPPED = 1
+#: Bad input (a task file, an option, the command line): nothing moved.
+EXIT_USAGE = 2
+#: The run completed, but some transition missed its goals.
+EXIT_GOALS_MISSED = 3
+#: Interrupted before a run began (Ctrl-C outside a run).
+EXIT_INTERRUPTED = 130
+
+EXIT_STATUS_HELP = (
+    "exit status: 0 done, every goal met; 1 stopped before the end (a fall, a fault, "
+    "Ctrl-C; --resume continues); 2 bad input, nothing moved; 3 completed, some "
+    "transition missed its goals (see summary.json)"
+)
 
 
 class ProprioError(Exception):

@@ -48,6 +48,7 @@ from proprio.behaviours.blackboard import KEY_SEARCH, absolute_key
 from proprio.behaviours.goals import misses_text
 from proprio.behaviours.parameters import measure_quantities
 from proprio.behaviours.store import SearchLog, TrajectoryStore, write_json_atomic
+from proprio.connection import calibration_for, open_driver
 from proprio.errors import UserError
 from proprio.sensing.clearance import plates_touch
 from proprio.tasks.loader import load_task, required_measurements, resolve
@@ -229,7 +230,6 @@ def run_task(
 ) -> dict[str, Any]:
     """Run ``task`` and return the summary (also written to ``out_dir/summary.json``)."""
     from proprio.behaviours.calibration import calibration_factory
-    from proprio.commands import _calibration_for, open_driver
     from proprio.sensing.sensor import RigSensor
 
     wall0 = time.perf_counter()
@@ -265,7 +265,7 @@ def run_task(
         sensor = RigSensor(
             driver,
             rig,
-            calibration=_calibration_for(rig, calibration_path),
+            calibration=calibration_for(rig, calibration_path),
             averaging=nominal.loadcell_averaging,
         )
         measured = _start_parameters(sensor, required_measurements(loaded), driver, resume_dir)

@@ -63,7 +63,8 @@ def test_an_internal_error_is_not_a_user_error() -> None:
 
 
 def test_the_cli_prints_a_user_error_as_one_line(capsys: pytest.CaptureFixture[str]) -> None:
-    from proprio.cli import EXIT_USAGE, main
+    from proprio.cli import main
+    from proprio.errors import EXIT_USAGE
 
     assert main(["show", "no/such/task.yaml"]) == EXIT_USAGE
     err = capsys.readouterr().err.strip().splitlines()

@@ -173,10 +173,10 @@ class _FallsAfter:
 def test_a_fall_stops_the_run_and_says_where(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    import proprio.commands as commands
+    import proprio.runner as runner
     from proprio.drivers.sim.driver import SimDriver
 
-    monkeypatch.setattr(commands, "open_driver", lambda *a, **k: _FallsAfter(SimDriver(), 6))
+    monkeypatch.setattr(runner, "open_driver", lambda *a, **k: _FallsAfter(SimDriver(), 6))
     summary = run_task(SHIFT_COP, out_dir=tmp_path, quiet=True)
     assert not summary["completed"]
     assert summary["fell"]

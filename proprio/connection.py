@@ -1,0 +1,54 @@
+"""Opening a robot: driver options as the command line gives them, the driver, its shoes.
+
+Every command that moves or reads a robot (``run``, ``probe``, ``render``, the
+runner behind them) goes through here, so an option is parsed, a driver
+opened and a calibration file chosen the same way everywhere.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from proprio.contracts import Driver, RigLayout
+from proprio.errors import UserError
+
+__all__ = ["OptionError", "calibration_for", "open_driver", "parse_driver_options"]
+
+
+class OptionError(UserError, ValueError):
+    """A malformed ``--driver-opt`` or an option the chosen driver cannot take."""
+
+
+def parse_driver_options(items: Sequence[str] | None) -> dict[str, str]:
+    """``["seed=3", "payload_kg=0.3"]`` -> ``{"seed": "3", "payload_kg": "0.3"}``."""
+    options: dict[str, str] = {}
+    for item in items or ():
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            raise OptionError(f"--driver-opt {item!r}: expected KEY=VALUE")
+        options[key.strip()] = value.strip()
+    return options
+
+
+def open_driver(name: str, options: dict[str, str], url: str | None = None) -> Driver:
+    """Build a driver by name (:mod:`proprio.drivers.registry`); ``--url`` is passed to
+    drivers that take one."""
+    from proprio.drivers.registry import make_driver
+
+    if url is not None:
+        if name == "sim":
+            raise OptionError("--url is for --driver nao; the simulator needs no address")
+        options = {**options, "url": url}
+    return make_driver(name, options)
+
+
+def calibration_for(rig: RigLayout, path: Path | None) -> np.ndarray:
+    """The (8, 2) shoe calibration: the file at ``path``, else the rig's nominal one."""
+    if path is None:
+        return rig.nominal_calibration()
+    from proprio.sensing.calibration import load_calibration
+
+    return load_calibration(path)
