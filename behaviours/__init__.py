@@ -43,7 +43,6 @@ from proprio.behaviours.display import (
 )
 from proprio.behaviours.hardware import HardwareChange
 from proprio.behaviours.measure import Measure, take_measurement
-from proprio.behaviours.mirror import mirror_joint_name, mirror_posture, mirror_side
 from proprio.behaviours.motion import MoveToPosture, MoveWatchdogError, PostureCommand, WaypointMove
 from proprio.behaviours.objective import SetObjective
 from proprio.behaviours.parameters import MeasureParameters, Replanner, measure_quantities
@@ -134,9 +133,6 @@ __all__ = [
     "evaluate",
     "measure_quantities",
     "measurement_to_dict",
-    "mirror_joint_name",
-    "mirror_posture",
-    "mirror_side",
     "residual",
     "resume_skip",
     "run_until_done",

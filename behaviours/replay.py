@@ -2,7 +2,7 @@
 
 "The other leg mirrors the stored configuration trajectories": the base
 points of a solved transition (its searched joints) are replayed one after
-another -- mirrored left/right with :mod:`proprio.behaviours.mirror` when asked --
+another -- mirrored left/right with :mod:`proprio.tasks.mirroring` when asked --
 and the transition being started then refines from where the replay ended.
 ``path="final"`` moves straight to the solved posture instead.
 
@@ -39,7 +39,6 @@ from proprio.behaviours.blackboard import KEY_COMMANDED, KEY_SEARCH, SearchState
 from proprio.behaviours.collaborators import require
 from proprio.behaviours.cost import CostUndefinedError, evaluate
 from proprio.behaviours.coupling import Coupling
-from proprio.behaviours.mirror import mirror_posture
 from proprio.behaviours.motion import WaypointMove
 from proprio.behaviours.optimizers.state import KEY_MODELS
 from proprio.behaviours.optimizers.warm import (
@@ -49,6 +48,7 @@ from proprio.behaviours.optimizers.warm import (
 )
 from proprio.behaviours.store import StoredSolutionMissingError, TrajectoryStore
 from proprio.contracts import DEFAULT_MAX_SPEED_RAD_S, DEFAULT_SETTLE_TIMEOUT_S
+from proprio.tasks.mirroring import mirror_posture
 from proprio.tasks.plan import MirrorRule
 
 __all__ = ["MirrorStoredTrajectory", "ReplayPath", "ReplayStored"]

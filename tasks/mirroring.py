@@ -13,13 +13,13 @@ signs, given a :class:`proprio.tasks.plan.MirrorRule`:
   roll and yaw negated (x, z and pitch are unchanged by a reflection in the
   sagittal plane).
 
-The loader uses this for ``mirror`` items; the tree builder can use
-:func:`mirror_posture` to replay a stored solution on the other side.
+The loader uses this for ``mirror`` items, the behaviours to replay a stored
+solution and its model on the other side.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 
 from proprio.contracts import Side
 from proprio.tasks.plan import MirrorRule, Objective
@@ -28,14 +28,22 @@ __all__ = [
     "mirror_cop",
     "mirror_foot_target",
     "mirror_joint_name",
+    "mirror_joints",
     "mirror_objective",
     "mirror_posture",
+    "mirror_side",
+    "mirror_sign",
     "other_side",
 ]
 
 
-def other_side(side: Side) -> Side:
+def mirror_side(side: Side) -> Side:
+    """``"left"`` <-> ``"right"``."""
     return "right" if side == "left" else "left"
+
+
+#: The other foot (the same as :func:`mirror_side`).
+other_side = mirror_side
 
 
 def _neg(value: float) -> float:
@@ -43,28 +51,50 @@ def _neg(value: float) -> float:
     return 0.0 - value
 
 
-def _suffix(name: str, rule: MirrorRule) -> str:
-    for prefix in (rule.left_prefix, rule.right_prefix):
-        if name.startswith(prefix):
-            return name[len(prefix) :]
-    return name
+def _split(name: str, rule: MirrorRule) -> tuple[str | None, str]:
+    """(side prefix or None, suffix X)."""
+    if rule.left_prefix and name.startswith(rule.left_prefix):
+        return rule.left_prefix, name[len(rule.left_prefix) :]
+    if rule.right_prefix and name.startswith(rule.right_prefix):
+        return rule.right_prefix, name[len(rule.right_prefix) :]
+    return None, name
 
 
 def mirror_joint_name(name: str, rule: MirrorRule) -> str:
-    """``LHipRoll`` <-> ``RHipRoll``; an unsided name maps to itself."""
-    if name.startswith(rule.left_prefix):
-        return rule.right_prefix + name[len(rule.left_prefix) :]
-    if name.startswith(rule.right_prefix):
-        return rule.left_prefix + name[len(rule.right_prefix) :]
-    return name
+    """``LHipRoll`` <-> ``RHipRoll``; an unsided name (``HeadYaw``) maps to itself."""
+    prefix, suffix = _split(name, rule)
+    if prefix is None:
+        return name
+    other = rule.right_prefix if prefix == rule.left_prefix else rule.left_prefix
+    return other + suffix
+
+
+def mirror_joints(names: Sequence[str], rule: MirrorRule) -> tuple[str, ...]:
+    """Mirror every name, keeping the order."""
+    return tuple(mirror_joint_name(n, rule) for n in names)
+
+
+def mirror_sign(name: str, rule: MirrorRule) -> float:
+    """-1.0 when mirroring negates joint ``name``'s angle (roll, yaw), else 1.0.
+
+    The suffix X decides (the whole name for an unsided joint).
+    """
+    return -1.0 if _split(name, rule)[1] in rule.negate else 1.0
 
 
 def mirror_posture(posture: Mapping[str, float], rule: MirrorRule) -> dict[str, float]:
-    """The posture of the other side: names swapped, roll/yaw joints negated."""
+    """The posture of the other side: names swapped, roll/yaw joints negated.
+
+    Raises ValueError when two joints mirror onto the same name (a rule whose
+    prefixes do not separate the sides).
+    """
     out: dict[str, float] = {}
     for name, angle in posture.items():
-        negate = _suffix(name, rule) in rule.negate
-        out[mirror_joint_name(name, rule)] = _neg(float(angle)) if negate else float(angle)
+        target = mirror_joint_name(name, rule)
+        if target in out:
+            raise ValueError(f"mirror rule maps two joints onto {target!r}")
+        negate = _split(name, rule)[1] in rule.negate
+        out[target] = _neg(float(angle)) if negate else float(angle)
     return out
 
 

@@ -31,10 +31,10 @@ from proprio.behaviours import (
     build_tree,
     dot_source,
     dot_tree,
-    mirror_posture,
     run_until_done,
     snapshot,
 )
+from proprio.tasks.mirroring import mirror_posture
 from proprio.tasks.plan import CalibrationSpec, HardwareChangeSpec, MirrorRule, Plan, PlanStep
 
 BEHAVIOURS_DIR = Path(__file__).resolve().parents[1] / "behaviours"

@@ -19,9 +19,8 @@ from py_trees.common import Status
 
 from proprio.behaviours import TrajectoryStore, ascii_tree, build_tree, run_until_done
 from proprio.behaviours.builder import MotionOptions
-from proprio.behaviours.mirror import mirror_posture
 from proprio.behaviours.optimizers.warm import residual_layout, transfer_jacobian
-from proprio.tasks.mirroring import mirror_objective
+from proprio.tasks.mirroring import mirror_objective, mirror_posture
 from proprio.tasks.plan import MirrorRule, OptimizerSpec
 
 RULE = MirrorRule()

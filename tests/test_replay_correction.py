@@ -20,7 +20,6 @@ from py_trees.common import Status
 
 from proprio.behaviours import TrajectoryStore, build_tree, run_until_done
 from proprio.behaviours.cost import evaluate
-from proprio.behaviours.mirror import mirror_posture
 from proprio.behaviours.optimizers.warm import (
     predicted_goal_errors_mm,
     replay_correction,
@@ -28,7 +27,7 @@ from proprio.behaviours.optimizers.warm import (
     transfer_jacobian,
     transfer_residual,
 )
-from proprio.tasks.mirroring import mirror_objective
+from proprio.tasks.mirroring import mirror_objective, mirror_posture
 from proprio.tasks.plan import MirrorRule, OptimizerSpec
 
 RULE = MirrorRule()

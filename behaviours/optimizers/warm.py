@@ -39,8 +39,8 @@ import numpy as np
 from scipy.optimize import lsq_linear
 
 from proprio.behaviours.cost import M_TO_MM, CostUndefinedError, evaluate
-from proprio.behaviours.mirror import mirror_joint_name, mirror_side, mirror_sign
 from proprio.contracts import SIDES
+from proprio.tasks.mirroring import mirror_joint_name, mirror_side, mirror_sign
 from proprio.tasks.plan import MirrorRule, Objective, TransitionSpec
 
 if TYPE_CHECKING:

@@ -1,10 +1,10 @@
-"""Mirroring postures with a MirrorRule (behaviours.mirror)."""
+"""Mirroring joint names and postures with a MirrorRule (proprio.tasks.mirroring)."""
 
 from __future__ import annotations
 
 import pytest
 
-from proprio.behaviours.mirror import mirror_joint_name, mirror_posture, mirror_side
+from proprio.tasks.mirroring import mirror_joint_name, mirror_posture, mirror_side
 from proprio.tasks.plan import MirrorRule
 
 RULE = MirrorRule()
