@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 
-from proprio.contracts import ImuSample, JointLimit, Side
+from proprio.contracts import FALL_TILT_RAD, ImuSample, JointLimit, Side
 from proprio.errors import ProprioError, UserError
 from proprio.sensing.measurement import Measurement
 
@@ -36,9 +36,6 @@ __all__ = [
     "tilt_rad",
 ]
 
-#: Torso tilt from vertical beyond which the robot is taken to be falling
-#: (rad, about 29 deg: far beyond any quasi-static gait posture on the bench).
-FALL_TILT_RAD = 0.5
 #: Least vertical load the support foot must carry (N; NAO weighs about 53 N).
 MIN_SUPPORT_LOAD_N = 5.0
 

@@ -48,6 +48,7 @@ __all__ = [
     "CELL_NAMES",
     "DEFAULT_MAX_SPEED_RAD_S",
     "DEFAULT_SETTLE_TIMEOUT_S",
+    "FALL_TILT_RAD",
     "N_CELLS",
     "SIDES",
     "CameraFrame",
@@ -175,6 +176,11 @@ class RigLayout(_Strict):
 
 # ------------------------------------------------------------------------ drivers
 
+#: Torso tilt from vertical beyond which a robot counts as fallen (rad, about
+#: 29 deg: far beyond any quasi-static gait posture on the bench).  Drivers
+#: end a move "fallen" there; the behaviours stop a search on a measurement
+#: that tilts so far.  One threshold for every layer.
+FALL_TILT_RAD = 0.5
 #: Default bounded joint speed for quasi-static moves (rad/s).
 DEFAULT_MAX_SPEED_RAD_S = 0.5
 #: Default time a posture command may take to settle (s, driver time).

@@ -83,3 +83,17 @@ def test_tilt_is_reported_before_other_problems():
     with pytest.raises(SafetyAbort) as e:
         check_measurement(m, ImuSample(0.0, 1.0, 0.0), "right")
     assert e.value.kind == "fallen"
+
+
+def test_one_fall_threshold_for_every_layer() -> None:
+    """The drivers end a move "fallen" at the tilt the behaviours stop a search at."""
+    import re
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    defined = [
+        str(p.relative_to(root))
+        for p in root.rglob("*.py")
+        if "tests" not in p.parts and re.search(r"^\s*FALL_TILT_RAD\s*=", p.read_text(), re.M)
+    ]
+    assert defined == ["proprio/contracts.py"], defined

@@ -69,6 +69,7 @@ import numpy as np
 from proprio.contracts import (
     DEFAULT_MAX_SPEED_RAD_S,
     DEFAULT_SETTLE_TIMEOUT_S,
+    FALL_TILT_RAD,
     N_CELLS,
     CameraFrame,
     DriverError,
@@ -119,8 +120,6 @@ POLL_INTERVAL_S = 0.05
 STEADY_SPREAD_RAD = 0.004
 #: NAOqi rejects fractionMaxSpeed <= 0; below this a move would take minutes.
 MIN_SPEED_FRACTION = 0.01
-#: Tilt (rad, from AngleX/AngleY) beyond which a Move reports "fallen".
-FALL_TILT_RAD = 0.6
 #: How much below temperature_pause_c every leg joint must be to resume (deg C).
 TEMPERATURE_HYSTERESIS_C = 2.0
 #: How often temperatures are re-read during a thermal pause (s).

@@ -43,6 +43,7 @@ import numpy as np
 from proprio.contracts import (
     DEFAULT_MAX_SPEED_RAD_S,
     DEFAULT_SETTLE_TIMEOUT_S,
+    FALL_TILT_RAD,
     N_CELLS,
     CameraFrame,
     DriverError,
@@ -80,7 +81,6 @@ from proprio.sensing.transforms import invert
 __all__ = [
     "COMMAND_DELAY_CYCLES",
     "FALL_HEIGHT_FRACTION",
-    "FALL_TILT_RAD",
     "LOADCELL_PERIOD_S",
     "POLL_SLICE_S",
     "SETTLE_FORCE_BAND_N",
@@ -104,9 +104,8 @@ LOADCELL_PERIOD_S = 0.01
 SETTLE_WINDOW_S = 0.1
 SETTLE_VELOCITY_RAD_S = 0.01
 SETTLE_FORCE_BAND_N = 0.02
-#: Fallen = torso tilt above FALL_TILT_RAD, or torso below this fraction of
-#: its StandInit height.
-FALL_TILT_RAD = 0.7
+#: Fallen = torso tilt above FALL_TILT_RAD (proprio.contracts), or torso below
+#: this fraction of its StandInit height.
 FALL_HEIGHT_FRACTION = 0.6
 #: Driver time the robot is let settle in StandInit before the clock starts (s).
 INITIAL_SETTLE_S = 1.5
