@@ -19,6 +19,7 @@ from fakes import FakeDriver, bb, reset_blackboard, tick_statuses
 from py_trees.common import Status
 
 import proprio.behaviours.calibration as calmod
+import proprio.behaviours.calibration.leaves as calleaves
 from proprio.behaviours.blackboard import KEY_COMMANDED
 from proprio.behaviours.builder import PlanBuildError, build_tree
 from proprio.behaviours.calibration import (
@@ -347,13 +348,13 @@ def test_no_cop_variation_is_an_error(tmp_path):
 def test_a_rejected_fit_leaves_the_calibration_in_use_untouched(tmp_path, monkeypatch):
     existing = tmp_path / CALIBRATION_FILE
     existing.write_text("previous calibration\n")
-    real = calmod.calibrate
+    real = calleaves.calibrate
 
     def failing(*args, **kwargs):
         report = real(*args, **kwargs)
         return replace(report, fit=replace(report.fit, success=False, message="forced"))
 
-    monkeypatch.setattr(calmod, "calibrate", failing)
+    monkeypatch.setattr(calleaves, "calibrate", failing)
     reason = _fit_fails(tmp_path, {}, kind="calibration_rejected")
     assert "left unchanged" in reason and "forced" in reason
     assert existing.read_text() == "previous calibration\n"

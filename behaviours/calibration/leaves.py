@@ -1,76 +1,11 @@
-"""MFSC as behaviour-tree leaves: record a reference, replay it, fit the shoes.
-
-Model-free self-calibration (seed paper Sec. V, method.md section 5) in the
-style of the rest of the tree.  A calibration task is a plan such as::
-
-    <transitions that sweep the CoP across the double-support polygon>
-    RecordReference     walk the solved postures again, measure with the
-                        calibration in use (accurate shoes): GRF, CoP,
-                        per-cell forces, raw voltages, cell positions
-    HardwareChange      the shoes drift (a repair, temperature, ...)
-    Replay              walk the same postures again, record raw voltages
-                        and cell positions
-    Fit                 Eq. 12 fit of all 8 cells (sensing.calibration),
-                        DIR/calibration.json, and the sensor uses the result
-
-Postures.  ``RecordReference`` walks the *base points* of the solved
-transitions named by its ``source`` (comma- or space-separated; empty: every
-transition stored so far, in the order they were solved): base point k of
-transition T is ``T``'s stored full posture with its searched joints set to
-``T.trajectory[k]`` and its coupled joints where the coupling put them
-(the other joints do not move during a transition; a warm-started T's
-trajectory begins with the path its replay drove).
-Every base point is one sample, so a few transitions of ~10 updates give
-the ~60 samples a fit wants.  ``Replay`` walks exactly the postures the
-reference recorded, in the same order and starting from where the reference
-ended, so both walks follow the same path and meet the same (possibly
-slipping) contacts.
-
-Samples.  At each settled posture the leaf averages ``samples_per_posture``
-load-cell readings (a :class:`proprio.sensing.sensor.RigSensor` is asked for exactly
-that many; another sensor gives what its ``measure`` gives) and takes one
-camera frame.  The cells are placed by the measured shoe poses in the
-floating base of the right shoe (:data:`FIT_FRAME_SIDE`: its frame with roll
-and pitch removed, as the cost uses it), measured again at every sample; the
-reference GRF and CoP are Eq. 2 over the averaged forces and those
-positions.  Not the world-tag frame: in double support the feet can slip a
-few millimetres between the two phases, and the whole robot with them.
-Where the robot stands on the bench changes neither its loads nor its CoP
-relative to its feet, but a world-frame reference CoP would be off by the
-slip (on the simulated rig this alone tripled the calibrated GRF error).
-
-Shared state.  ``/proprio/calibration`` holds a :class:`CalibrationRecord`
-(reference, replay, report); with a run directory every phase also rewrites
-``DIR/calibration_data.json`` (:data:`DATA_FILE`) atomically, so a failed
-fit leaves its data behind for diagnosis and ``proprio plot`` can draw it.
-
-Files.  ``Fit`` writes ``DIR/calibration.json`` (:data:`CALIBRATION_FILE`)
-through :func:`proprio.sensing.calibration.commit_calibration` -- atomic, and refused
-(the file left untouched) when the optimiser failed or the fit does worse
-than the shared initial guess on the held-out samples -- and then adds the
-report (``train``/``test`` with ``initial``/``calibrated`` MAEs, ``n_train``,
-``n_test``, ``initial_guess``, ``weights``, ``fit``) at the top level of the
-same file, again atomically.  :func:`proprio.sensing.calibration.load_calibration`
-(``proprio probe --calibration``, ``proprio run --calibration``) reads it.
-A rejected report goes to ``DIR/calibration_rejected.json`` instead.
-
-Resume.  ``--resume`` skips solved transitions but never calibration steps:
-a resumed calibration task records its reference again.  Do not resume a
-calibration task after its hardware change (the reference would be recorded
-with the drifted shoes).
-"""
+"""MFSC leaves: record the reference, replay it, fit the shoes."""
 
 from __future__ import annotations
 
 import contextlib
 import difflib
-import json
-import math
-import os
 import re
-import tempfile
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -85,7 +20,23 @@ from proprio.behaviours.blackboard import (
     read_optional,
     write_abort,
 )
-from proprio.behaviours.builder import PlanBuildError
+from proprio.behaviours.calibration.records import (
+    CALIBRATION_FILE,
+    DATA_FILE,
+    FIT_FRAME_SIDE,
+    KEY_CALIBRATION,
+    MAX_REPLAY_SHIFT_M,
+    REJECTED_FILE,
+    SPLIT_MODE,
+    SPLIT_SEED,
+    CalibrationRecord,
+    CalibrationStepError,
+    PostureSample,
+    _save_data,
+    dataset_from_record,
+    usable_samples,
+    write_report_file,
+)
 from proprio.behaviours.collaborators import Sensor, require
 from proprio.behaviours.coupling import follower_path
 from proprio.behaviours.motion import (
@@ -96,12 +47,7 @@ from proprio.behaviours.motion import (
 )
 from proprio.behaviours.safety import FALL_TILT_RAD, SafetyAbort, UnknownJointError, check_tilt
 from proprio.behaviours.safety import clamp_to_limits as _clamp
-from proprio.behaviours.store import (
-    StoredSolutionMissingError,
-    TrajectoryStore,
-    to_jsonable,
-    write_json_atomic,
-)
+from proprio.behaviours.store import StoredSolutionMissingError, TrajectoryStore, write_json_atomic
 from proprio.contracts import (
     DEFAULT_MAX_SPEED_RAD_S,
     DEFAULT_SETTLE_TIMEOUT_S,
@@ -109,287 +55,21 @@ from proprio.contracts import (
     Driver,
     JointLimitError,
     RigLayout,
-    Side,
 )
-from proprio.errors import ProprioError
 from proprio.sensing.calibration import (
     MIN_REFERENCE_GRF_N,
     CalibrationDataError,
-    CalibrationDataset,
     CalibrationError,
     CalibrationFileError,
     CalibrationRejectedError,
     CalibrationReport,
     calibrate,
-    commit_calibration,
     split_indices,
 )
 from proprio.sensing.measurement import SensingError
 from proprio.sensing.pipeline import cells_in_frame
 from proprio.sensing.sensor import RigSensor
 from proprio.sensing.vision import floating_base
-from proprio.tasks.plan import CalibrationSpec, Plan
-
-__all__ = [
-    "CALIBRATION_FILE",
-    "DATA_FILE",
-    "DATA_FORMAT",
-    "KEY_CALIBRATION",
-    "MAX_REPLAY_SHIFT_M",
-    "REJECTED_FILE",
-    "SPLIT_MODE",
-    "SPLIT_SEED",
-    "FIT_FRAME_SIDE",
-    "CalibrationRecord",
-    "CalibrationStepError",
-    "Fit",
-    "PostureSample",
-    "RecordReference",
-    "Replay",
-    "calibration_factory",
-    "check_calibration_steps",
-    "dataset_from_record",
-    "load_data_file",
-    "measure_posture",
-    "parse_source",
-    "replay_shifts_m",
-    "usable_samples",
-    "write_report_file",
-]
-
-#: Blackboard key (under ``/proprio``) of the run's :class:`CalibrationRecord`.
-KEY_CALIBRATION = "calibration"
-#: The fitted calibration and its report, in the run directory.
-CALIBRATION_FILE = "calibration.json"
-#: Reference and replay samples (and the fit's split), in the run directory.
-DATA_FILE = "calibration_data.json"
-#: Report of a fit that was refused (calibration.json left untouched).
-REJECTED_FILE = "calibration_rejected.json"
-#: ``format`` tag of :data:`DATA_FILE`.
-DATA_FORMAT = "proprio-calibration-data/1"
-#: Held-out test samples: one contiguous block of the trajectory (see
-#: :func:`proprio.sensing.calibration.split_indices`), its start drawn from this seed.
-SPLIT_MODE = "block"
-SPLIT_SEED = 0
-#: The fit's frame: the floating base of this shoe (its frame with roll and
-#: pitch removed), re-measured at every sample (see the module docstring).
-FIT_FRAME_SIDE: Side = "right"
-#: A replayed posture whose load cells the camera sees farther than this (m)
-#: from where the reference saw them is another stance: a shoe slipped in
-#: between, and the same joint angles no longer give the reference's GRF and
-#: CoP.  The fit leaves such samples out.  Why 2 mm: the camera's cell
-#: positions repeat within ~0.6 mm (median), the simulated replays within
-#: 0.1-0.9 mm; one noise-free simulated recording slipped 12.8 mm in the
-#: second left excursion and stood 4.3-4.6 mm off for the rest of the path,
-#: which put a 2.4 mm floor under the CoP error of any fit.
-MAX_REPLAY_SHIFT_M = 0.002
-
-
-class CalibrationStepError(ProprioError, RuntimeError):
-    """A calibration leaf cannot go on; ``kind`` tags why (see AbortInfo)."""
-
-    def __init__(self, kind: str, reason: str):
-        self.kind, self.reason = kind, reason
-        super().__init__(f"{kind}: {reason}")
-
-
-# --------------------------------------------------------------------------- records
-
-
-@dataclass(frozen=True)
-class PostureSample:
-    """One settled posture, measured.
-
-    ``posture``: the commanded joints (rad).  ``source``/``index``: the
-    transition and base point it comes from.  ``raw_v`` (8,) mean raw
-    voltages; ``forces_n`` (8,) the same through the calibration in use;
-    ``positions_m`` (8, 2) cell positions in the right shoe's floating base
-    (see :data:`FIT_FRAME_SIDE`); ``grf_n``
-    and ``cop_m`` (2,) Eq. 2 over those (``cop_m`` None below
-    MIN_REFERENCE_GRF_N); ``readings`` load-cell readings averaged; ``t``
-    driver time of the camera frame; ``settled`` False when the move timed
-    out before settling.
-    """
-
-    posture: dict[str, float]
-    source: str
-    index: int
-    t: float
-    raw_v: np.ndarray
-    forces_n: np.ndarray
-    positions_m: np.ndarray
-    grf_n: float
-    cop_m: np.ndarray | None
-    readings: int
-    settled: bool = True
-
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "source": self.source,
-            "index": self.index,
-            "t": self.t,
-            "posture": dict(self.posture),
-            "raw_v": to_jsonable(self.raw_v),
-            "forces_n": to_jsonable(self.forces_n),
-            "positions_m": to_jsonable(self.positions_m),
-            "grf_n": self.grf_n,
-            "cop_m": to_jsonable(self.cop_m),
-            "readings": self.readings,
-            "settled": self.settled,
-        }
-
-    @classmethod
-    def from_dict(cls, d: Mapping[str, Any]) -> PostureSample:
-        cop = d.get("cop_m")
-        return cls(
-            posture={str(k): float(v) for k, v in d["posture"].items()},
-            source=str(d.get("source", "")),
-            index=int(d.get("index", 0)),
-            t=float(d.get("t", 0.0)),
-            raw_v=np.asarray(d["raw_v"], dtype=float),
-            forces_n=np.asarray(d["forces_n"], dtype=float),
-            positions_m=np.asarray(d["positions_m"], dtype=float),
-            grf_n=float(d["grf_n"]),
-            cop_m=None if cop is None else np.asarray(cop, dtype=float),
-            readings=int(d.get("readings", 1)),
-            settled=bool(d.get("settled", True)),
-        )
-
-
-@dataclass
-class CalibrationRecord:
-    """What the calibration leaves of one run share (``/proprio/calibration``).
-
-    ``sources``: the transitions whose base points were walked.
-    ``reference``: phase-1 samples (accurate shoes).  ``replay``: phase-2
-    samples of the same postures, same order.  ``report``: the
-    :meth:`CalibrationReport.to_dict` of the last fit, and ``split`` its
-    ``{"train": [...], "test": [...], "excluded": [...]}`` sample indices
-    (excluded: left out of the fit, :data:`MAX_REPLAY_SHIFT_M`).
-    """
-
-    sources: tuple[str, ...] = ()
-    reference: list[PostureSample] = field(default_factory=list)
-    replay: list[PostureSample] = field(default_factory=list)
-    report: dict[str, Any] | None = None
-    split: dict[str, list[int]] | None = None
-
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "format": DATA_FORMAT,
-            "sources": list(self.sources),
-            "reference": [s.to_dict() for s in self.reference],
-            "replay": [s.to_dict() for s in self.replay],
-            "split": self.split,
-            "report": self.report,
-        }
-
-    @classmethod
-    def from_dict(cls, d: Mapping[str, Any]) -> CalibrationRecord:
-        return cls(
-            sources=tuple(str(s) for s in d.get("sources", [])),
-            reference=[PostureSample.from_dict(s) for s in d.get("reference", [])],
-            replay=[PostureSample.from_dict(s) for s in d.get("replay", [])],
-            report=d.get("report"),
-            split=d.get("split"),
-        )
-
-
-def load_data_file(path: str | Path) -> CalibrationRecord:
-    """Read a :data:`DATA_FILE` back (for plots and benchmarks)."""
-    path = Path(path)
-    try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, json.JSONDecodeError) as exc:
-        raise CalibrationFileError(f"{path}: cannot read calibration data ({exc})") from exc
-    if not isinstance(doc, dict) or doc.get("format") != DATA_FORMAT:
-        raise CalibrationFileError(f"{path}: not a {DATA_FORMAT!r} file")
-    try:
-        return CalibrationRecord.from_dict(doc)
-    except (KeyError, TypeError, ValueError) as exc:
-        raise CalibrationFileError(f"{path}: malformed calibration data ({exc})") from exc
-
-
-def replay_shifts_m(record: CalibrationRecord) -> np.ndarray:
-    """Per sample, how far (m) the camera saw any load cell move between the
-    reference and the replay (the largest coordinate difference in the fit's frame)."""
-    return np.array(
-        [
-            float(np.max(np.abs(np.asarray(a.positions_m) - np.asarray(b.positions_m))))
-            for a, b in zip(record.reference, record.replay, strict=True)
-        ]
-    )
-
-
-def usable_samples(
-    record: CalibrationRecord, max_shift_m: float = MAX_REPLAY_SHIFT_M
-) -> tuple[np.ndarray, np.ndarray]:
-    """``(kept, excluded)`` sample indices: excluded are the replayed postures
-    that stood more than ``max_shift_m`` elsewhere (:data:`MAX_REPLAY_SHIFT_M`)."""
-    shifts = replay_shifts_m(record)
-    return np.flatnonzero(shifts <= max_shift_m), np.flatnonzero(shifts > max_shift_m)
-
-
-def dataset_from_record(
-    record: CalibrationRecord,
-    *,
-    check_fittable: bool = True,
-    samples: Sequence[int] | np.ndarray | None = None,
-) -> CalibrationDataset:
-    """The Eq. 12 data set: phase-2 raw voltages and cell positions paired with
-    the phase-1 reference GRF, CoP and cell forces of the same postures.
-
-    ``samples``: only these sample indices (e.g. :func:`usable_samples`'s
-    kept ones); None takes all.  Raises :class:`CalibrationDataError`
-    (message says what is wrong) when a phase is missing, the phases do not
-    pair up, or the data cannot identify the 16 parameters.
-    """
-    ref, rep = record.reference, record.replay
-    if not ref:
-        raise CalibrationDataError(
-            "no reference was recorded: put a record_reference step (with the shoes accurate) "
-            "before the fit"
-        )
-    if not rep:
-        raise CalibrationDataError(
-            "no replay was recorded: put a replay step (after the hardware change) before the fit"
-        )
-    if len(ref) != len(rep):
-        raise CalibrationDataError(
-            f"the replay has {len(rep)} samples but the reference {len(ref)}: the replay must "
-            "walk exactly the recorded postures"
-        )
-    for k, (a, b) in enumerate(zip(ref, rep, strict=True)):
-        if a.posture != b.posture:
-            raise CalibrationDataError(
-                f"sample {k}: the replayed posture differs from the reference posture "
-                f"({a.source}[{a.index}]); the two phases do not belong together"
-            )
-    undefined = [k for k, s in enumerate(ref) if s.cop_m is None]
-    if undefined:
-        raise CalibrationDataError(
-            f"the reference CoP is undefined in {len(undefined)} sample(s) (first: sample "
-            f"{undefined[0]}, GRF {ref[undefined[0]].grf_n:.3g} N): the robot was not standing "
-            "on the shoes"
-        )
-    if samples is not None:
-        chosen = [int(k) for k in samples]
-        if not chosen:
-            raise CalibrationDataError(
-                f"no usable sample: in every one of the {len(ref)} replayed postures a shoe "
-                f"stood more than {MAX_REPLAY_SHIFT_M * 1000:.0f} mm from where the reference "
-                "saw it (it slipped); record the reference again"
-            )
-        ref, rep = [ref[k] for k in chosen], [rep[k] for k in chosen]
-    return CalibrationDataset(
-        raw_v=np.array([s.raw_v for s in rep]),
-        positions_m=np.array([s.positions_m for s in rep]),
-        grf_ref_n=np.array([s.grf_n for s in ref]),
-        cop_ref_m=np.array([s.cop_m for s in ref]),
-        forces_ref_n=np.array([s.forces_n for s in ref]),
-        check_fittable=check_fittable,
-    )
-
 
 # --------------------------------------------------------------------------- measuring
 
@@ -649,17 +329,6 @@ class _PostureWalk(py_trees.behaviour.Behaviour):
         return Status.FAILURE
 
 
-def _save_data(out_dir: Path | None, record: CalibrationRecord) -> None:
-    if out_dir is None:
-        return
-    try:
-        write_json_atomic(out_dir / DATA_FILE, record.to_dict())
-    except OSError as exc:
-        raise CalibrationStepError(
-            "store", f"cannot write {out_dir / DATA_FILE}: {exc.strerror or exc}"
-        ) from exc
-
-
 class RecordReference(_PostureWalk):
     """MFSC phase 1: walk the solved postures and record the reference.
 
@@ -773,45 +442,6 @@ class Replay(_PostureWalk):
         record.replay = list(self.samples)
         record.report, record.split = None, None
         self._publish(record)
-
-
-def write_report_file(
-    path: str | Path, report: CalibrationReport, *, meta: Mapping[str, Any] | None = None
-) -> Path:
-    """``commit_calibration`` then the report at the top level of the same file.
-
-    The first write is :func:`proprio.sensing.calibration.commit_calibration` (the
-    gate: a failed or worse-than-initial fit raises CalibrationRejectedError
-    and nothing is written; atomic replace otherwise), which nests the report
-    under ``meta``.  The second atomic replace lifts it to the top level
-    (``train``, ``test``, ``n_train``, ``n_test``, ...), the layout of
-    ``calibration.json``; a crash between the two leaves a valid calibration
-    file.  :func:`proprio.sensing.calibration.load_calibration` reads either.
-    """
-    path = Path(path)
-    commit_calibration(path, report, meta=meta)
-    try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-        doc["meta"].pop("report", None)
-        full = {**report.to_dict(), **doc}  # format, params, meta from the committed file
-        text = json.dumps(full, indent=2, allow_nan=False) + "\n"
-        mode = path.stat().st_mode & 0o777
-        fd, tmp_name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-        tmp = Path(tmp_name)
-        try:
-            with os.fdopen(fd, "w", encoding="utf-8") as fh:
-                fh.write(text)
-                fh.flush()
-                os.fsync(fh.fileno())
-            os.chmod(tmp, mode)
-            os.replace(tmp, path)
-        except BaseException:
-            with contextlib.suppress(OSError):
-                tmp.unlink()
-            raise
-    except (OSError, ValueError, KeyError, TypeError) as exc:
-        raise CalibrationFileError(f"{path}: cannot add the report ({exc})") from exc
-    return path
 
 
 class Fit(py_trees.behaviour.Behaviour):
@@ -941,123 +571,3 @@ class Fit(py_trees.behaviour.Behaviour):
         )
         self.feedback_message = f"{kind}: {reason}"
         return Status.FAILURE
-
-
-# --------------------------------------------------------------------------- factory
-
-
-def check_calibration_steps(plan: Plan) -> None:
-    """Raise PlanBuildError unless the plan's calibration steps can work.
-
-    Checked before anything moves: every ``record_reference`` source names a
-    transition that comes earlier in the plan, and there is at least one
-    transition before it; a ``replay`` has a ``record_reference`` before it;
-    a ``fit`` has a ``replay`` after the last ``record_reference`` before it.
-    """
-    seen: list[str] = []
-    recorded = replayed = False
-    for i, step in enumerate(plan.steps):
-        if step.transition is not None:
-            seen.append(step.transition.name)
-            continue
-        spec = step.calibration
-        if spec is None:
-            continue
-        where = f"plan {plan.name!r}, step {i + 1} ({spec.kind})"
-        if spec.kind == "record_reference":
-            names = parse_source(spec.source)
-            for name in names:
-                if name not in seen:
-                    close = difflib.get_close_matches(name, seen, n=3)
-                    hint = f"; did you mean {', '.join(close)}?" if close else ""
-                    raise PlanBuildError(
-                        f"{where}: source {name!r} is not a transition before this step{hint} "
-                        f"(earlier transitions: {', '.join(seen) or 'none'})"
-                    )
-            if not seen:
-                raise PlanBuildError(
-                    f"{where}: no transition comes before it, so there are no postures to record"
-                )
-            recorded, replayed = True, False
-        elif spec.kind == "replay":
-            if not recorded:
-                raise PlanBuildError(f"{where}: needs a record_reference step before it")
-            replayed = True
-        elif spec.kind == "fit" and not replayed:
-            raise PlanBuildError(
-                f"{where}: needs a replay step (after a record_reference) before it"
-            )
-
-
-def calibration_factory(
-    spec: CalibrationSpec,
-    out_dir: Path | str | None,
-    *,
-    plan: Plan | None = None,
-    max_speed_rad_s: float = DEFAULT_MAX_SPEED_RAD_S,
-    timeout_s: float = DEFAULT_SETTLE_TIMEOUT_S,
-) -> py_trees.behaviour.Behaviour:
-    """The leaf of one calibration step (``build_tree(calibration_factory=...)``).
-
-    - ``record_reference``: :class:`RecordReference` over the transitions in
-      ``source`` (all solved so far when empty), ``samples_per_posture``
-      readings averaged per posture, after an unmeasured lead-in back to the
-      first posture (see the posture walk);
-    - ``replay``: :class:`Replay` (``source`` must be empty: it replays the
-      reference recorded before it);
-    - ``fit``: :class:`Fit` with ``test_fraction`` and ``weights`` (``source``
-      must be empty), writing into ``out_dir`` (required).
-
-    Raises PlanBuildError for a step that cannot work, before anything moves;
-    with ``plan`` the step order and source names are checked too
-    (:func:`check_calibration_steps`).  Use it as
-    ``calibration_factory=lambda spec: calibration_factory(spec, out_dir, plan=plan)``.
-    """
-    where = f"calibration step {spec.kind!r}"
-    if plan is not None:
-        check_calibration_steps(plan)
-    moves = {
-        "max_speed_rad_s": max_speed_rad_s,
-        "timeout_s": timeout_s,
-    }
-    out = None if out_dir is None else Path(out_dir)
-    if spec.kind in ("replay", "fit") and spec.source.strip():
-        raise PlanBuildError(
-            f"{where}: source must be empty ({spec.source!r} given): it works on the reference "
-            "recorded by the record_reference step before it"
-        )
-    if spec.kind == "record_reference":
-        return RecordReference(
-            parse_source(spec.source), readings=spec.samples_per_posture, out_dir=out, **moves
-        )
-    if spec.kind == "replay":
-        return Replay(readings=spec.samples_per_posture, out_dir=out, **moves)
-    if spec.kind == "fit":
-        if out is None:
-            raise PlanBuildError(f"{where}: needs a run directory to write {CALIBRATION_FILE}")
-        if not 0.0 < spec.test_fraction < 1.0:
-            raise PlanBuildError(
-                f"{where}: test_fraction must be in (0, 1), got {spec.test_fraction}: the fit "
-                "is judged (and committed) on held-out samples"
-            )
-        try:
-            fit_weights = tuple(float(w) for w in spec.weights)
-            if len(fit_weights) != 3 or not all(math.isfinite(w) for w in fit_weights):
-                raise ValueError(f"weights must be three numbers, got {spec.weights!r}")
-            _check_fit_weights(fit_weights)
-        except ValueError as exc:
-            raise PlanBuildError(f"{where}: {exc}") from exc
-        return Fit(out, test_fraction=spec.test_fraction, weights=fit_weights)
-    raise PlanBuildError(f"unknown calibration step kind {spec.kind!r}")
-
-
-def _check_fit_weights(weights: tuple[float, ...]) -> None:
-    """The weight checks of :func:`proprio.sensing.calibration.fit`, before anything moves."""
-    if any(w < 0.0 for w in weights):
-        raise ValueError(f"weights must be >= 0, got {list(weights)}")
-    if weights[0] == 0.0 and weights[2] == 0.0:
-        # Same rule as sensing.calibration.fit: a CoP-only fit has no scale.
-        raise ValueError(
-            "w_n and w_f are both zero: the CoP alone does not change when every (a, b) is "
-            "scaled together, so the fit would have no scale"
-        )
