@@ -45,6 +45,12 @@ from proprio.behaviours.hardware import HardwareChange
 from proprio.behaviours.measure import Measure, take_measurement
 from proprio.behaviours.motion import MoveToPosture, MoveWatchdogError, PostureCommand, WaypointMove
 from proprio.behaviours.objective import SetObjective
+from proprio.behaviours.optimizers.armijo import armijo_sufficient_decrease
+from proprio.behaviours.optimizers.base import GradientError
+from proprio.behaviours.optimizers.gradient_descent import (
+    central_difference_gradient,
+    descent_step,
+)
 from proprio.behaviours.parameters import MeasureParameters, Replanner, measure_quantities
 from proprio.behaviours.perturb import Perturb
 from proprio.behaviours.replay import MirrorStoredTrajectory, ReplayStored
@@ -65,12 +71,13 @@ from proprio.behaviours.store import (
     TrajectoryStore,
     measurement_to_dict,
 )
-from proprio.behaviours.update import (
-    GradientError,
-    Update,
-    armijo_sufficient_decrease,
-    central_difference_gradient,
-    descent_step,
+from proprio.behaviours.trial import (
+    JudgeTrial,
+    MeasureTrial,
+    MoveToTrial,
+    ProposeStep,
+    Returning,
+    UpdateOver,
 )
 
 __all__ = [
@@ -115,7 +122,12 @@ __all__ = [
     "TrajectoryStore",
     "TransitionResult",
     "UnsupportedStepError",
-    "Update",
+    "JudgeTrial",
+    "MeasureTrial",
+    "MoveToTrial",
+    "ProposeStep",
+    "Returning",
+    "UpdateOver",
     "WaypointMove",
     "armijo_sufficient_decrease",
     "ascii_tree",

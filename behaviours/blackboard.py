@@ -198,7 +198,6 @@ class SearchState:
     searches: int = 0
     armijo_trials: int = 0
     armijo_failures: int = 0
-    lm_lambda: float | None = None
     gradients: list[dict[str, float]] = field(default_factory=list)
     one_sided: list[dict[str, Any]] = field(default_factory=list)
     timeouts: list[dict[str, Any]] = field(default_factory=list)

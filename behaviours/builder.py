@@ -12,46 +12,52 @@ One transition::
         Converged?
         SuccessIsRunning "iterate"
           Sequence "update" (memory=True)
-            Perturb j +, Measure j +, Perturb j -, Measure j -    for each searched joint j
-            Update
-            Measure f(q_k)                                       not for Armijo
+            <the probes the optimizer asks for>
+            Propose <kind> step
+            <the step: taken, or tried and judged>
       StoreSolution <name>
 
-The update sequence depends on the optimizer kind:
+The update depends on the optimizer kind (:mod:`proprio.behaviours.optimizers`,
+its leaves :mod:`proprio.behaviours.trial`):
 
-- ``gradient_descent``, ``armijo``, ``levenberg_marquardt``: as above (2n
-  probes per update).
-- ``levenberg_marquardt`` with ``jacobian_refresh`` > 1: the probes are
-  guarded, so an update that Broyden-updates J costs only its base
-  measurement::
+- ``gradient_descent``, ``levenberg_marquardt``, ``spsa`` take their step
+  as proposed::
 
-      Selector "Jacobian" (memory=True)
-        Inverter "Broyden update"
-          NeedJacobian?
-        Sequence "measure J" (memory=True)
-          Perturb j +, Measure j +, Perturb j -, Measure j -
-      Update
+      Perturb j +, Measure j +, Perturb j -, Measure j -    each searched joint j
+                                                            (spsa: all joints at once)
+      Propose <kind> step
+      Move to step
+      Take step
       Measure f(q_k)
 
-- ``trust_region``: the same guard around n forward probes (a probe at a
-  limit goes to the other side; ``tr_probes: central``: 2n probes, + and -),
-  then Update, whose accepted trial is the new base point (no separate base
-  measurement)::
+- ``armijo`` and ``trust_region`` try it, one search per trial, and the
+  accepted trial is the new base point (no separate base measurement)::
 
-      Selector "model" (memory=True)
-        Inverter "model from the measured points"
-          NeedJacobian?
-        Sequence "probe model" (memory=True)
-          Perturb j +, Measure j +                              for each searched joint j
-      Update
+      <probes>
+      Propose <kind> step
+      Selector "trials" (memory=False)
+        Update over?
+        SuccessIsRunning "next trial"
+          Sequence "trial" (memory=True)
+            Move to trial
+            Selector "measure unless returning" (memory=False)
+              Returning?
+              Measure trial
+            Judge trial
 
-- ``spsa``: two probes of all joints at once::
+- The methods that keep a model between updates guard their probes: the
+  trust region (n forward probes, a probe at a limit going to the other
+  side; ``probes: central``: 2n, + and -) and ``levenberg_marquardt`` with
+  ``jacobian_refresh`` > 1 (whose update between refreshes costs only its
+  base measurement)::
 
-      Perturb all +, Measure all +, Perturb all -, Measure all -
-      Update
-      Measure f(q_k)
+      Selector "model" | "Jacobian" (memory=True)
+        Inverter "model from the measured points" | "Broyden update"
+          NeedProbes?
+        Sequence "probe model" | "measure J" (memory=True)
+          <probes>
 
-In a warm-started transition (``start_from``) NeedJacobian first inherits
+In a warm-started transition (``start_from``) NeedProbes first inherits
 the source's measured Jacobian (mirrored for a mirror step,
 :mod:`proprio.behaviours.optimizers.warm`), so a warm step that only refines never
 probes.
@@ -88,7 +94,6 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import get_args
 
 import py_trees
 
@@ -97,7 +102,8 @@ from proprio.behaviours.hardware import HardwareChange
 from proprio.behaviours.measure import Measure
 from proprio.behaviours.motion import MoveToPosture
 from proprio.behaviours.objective import SetObjective
-from proprio.behaviours.optimizers.leaves import AveragingMeasure, EstimateNoise, NeedJacobian
+from proprio.behaviours.optimizers import OPTIMIZERS, Optimizer, optimizer_for
+from proprio.behaviours.optimizers.leaves import AveragingMeasure, EstimateNoise, NeedProbes
 from proprio.behaviours.parameters import MeasureParameters
 from proprio.behaviours.perturb import Perturb, PerturbAll
 from proprio.behaviours.replay import ReplayPath, ReplayStored
@@ -105,13 +111,19 @@ from proprio.behaviours.run import InitRun
 from proprio.behaviours.safety import FALL_TILT_RAD, MIN_SUPPORT_LOAD_N
 from proprio.behaviours.solution import StoreSolution, TransitionCallback
 from proprio.behaviours.store import TrajectoryStore
-from proprio.behaviours.update import Update
+from proprio.behaviours.trial import (
+    JudgeTrial,
+    MeasureTrial,
+    MoveToTrial,
+    ProposeStep,
+    Returning,
+    UpdateOver,
+)
 from proprio.contracts import DEFAULT_MAX_SPEED_RAD_S, DEFAULT_SETTLE_TIMEOUT_S
 from proprio.errors import UserError
 from proprio.tasks.plan import (
     CalibrationSpec,
     MirrorRule,
-    OptimizerKind,
     Plan,
     PlanStep,
     TransitionSpec,
@@ -126,6 +138,7 @@ __all__ = [
     "build_transition",
     "build_tree",
     "resume_skip",
+    "step_leaves",
 ]
 
 #: Makes the subtree of a calibration step.
@@ -168,6 +181,8 @@ def _perturb_name(spec: TransitionSpec, joint: str, mark: str) -> str:
 
 
 def _validate(spec: TransitionSpec) -> None:
+    """What the tree needs beyond what the spec's own types check (the optimizer
+    settings validate themselves, :mod:`proprio.tasks.optimizers`)."""
     problems = []
     if not spec.joints:
         problems.append("searches no joints")
@@ -177,58 +192,12 @@ def _validate(spec: TransitionSpec) -> None:
         problems.append(f"perturbation_rad must be > 0, got {spec.perturbation_rad}")
     if not spec.max_step_rad > 0.0:
         problems.append(f"max_step_rad must be > 0, got {spec.max_step_rad}")
-    if spec.optimizer.kind not in get_args(OptimizerKind):
+    if spec.optimizer.kind not in OPTIMIZERS:
         problems.append(f"unknown optimizer {spec.optimizer.kind!r}")
-    if not spec.optimizer.step > 0.0:
-        problems.append(f"optimizer step must be > 0, got {spec.optimizer.step}")
-    if spec.optimizer.kind == "armijo" and not (
-        0.0 < spec.optimizer.armijo_shrink < 1.0 and spec.optimizer.armijo_max_trials >= 1
-    ):
-        problems.append("armijo needs 0 < armijo_shrink < 1 and armijo_max_trials >= 1")
-    problems += _optimizer_problems(spec)
     if spec.convergence.max_updates < 0:
         problems.append(f"max_updates must be >= 0, got {spec.convergence.max_updates}")
     if problems:
         raise PlanBuildError(f"transition {spec.name!r}: " + "; ".join(problems))
-
-
-def _optimizer_problems(spec: TransitionSpec) -> list[str]:
-    """Settings of the optimizers in :mod:`proprio.behaviours.optimizers` that cannot work."""
-    opt, problems = spec.optimizer, []
-    if opt.jacobian_refresh < 1:
-        problems.append(f"jacobian_refresh must be >= 1, got {opt.jacobian_refresh}")
-    if opt.kind == "trust_region" and not (
-        opt.tr_radius > 0.0
-        and 0.0 < opt.tr_accept < 1.0
-        and opt.tr_max_trials >= 1
-        and opt.tr_min_radius > 0.0
-        and opt.tr_forced_steps >= 0
-    ):
-        problems.append(
-            "trust_region needs tr_radius > 0, 0 < tr_accept < 1, tr_max_trials >= 1, "
-            "tr_min_radius > 0 and tr_forced_steps >= 0"
-        )
-    if opt.warm_replay_correct_mm is not None and opt.kind not in (
-        "trust_region",
-        "levenberg_marquardt",
-    ):
-        problems.append(
-            f"warm_replay_correct_mm needs a measured model to correct with (kind "
-            f"trust_region or levenberg_marquardt), got kind {opt.kind!r}"
-        )
-    if opt.kind == "spsa" and not (opt.spsa_alpha > 0.0 and opt.spsa_stability >= 0.0):
-        problems.append("spsa needs spsa_alpha > 0 and spsa_stability >= 0")
-    noise = opt.noise_handling
-    if noise is not None and not (
-        noise.samples >= 2
-        and noise.max_repeats >= 1
-        and noise.k > 0.0
-        and 0.0 < noise.cost_fraction < 1.0
-    ):
-        problems.append(
-            "noise needs samples >= 2, max_repeats >= 1, k > 0 and 0 < cost_fraction < 1"
-        )
-    return problems
 
 
 def _guarded_probes(
@@ -238,7 +207,7 @@ def _guarded_probes(
     probes: list[py_trees.behaviour.Behaviour],
     rule: MirrorRule | None,
 ) -> py_trees.composites.Selector:
-    """Probes that run only when NeedJacobian? says so.
+    """Probes that run only when NeedProbes? says so.
 
     Selector(memory=True): the condition is decided once per update.  Its
     Inverter makes "no refresh needed" a SUCCESS that skips the probes;
@@ -248,68 +217,99 @@ def _guarded_probes(
     probe_seq.add_children(probes)
     guard = py_trees.composites.Selector(name=name, memory=True)
     guard.add_children(
-        [py_trees.decorators.Inverter(name=skip_label, child=NeedJacobian(rule=rule)), probe_seq]
+        [py_trees.decorators.Inverter(name=skip_label, child=NeedProbes(rule=rule)), probe_seq]
     )
     return guard
+
+
+def _probe_leaves(
+    spec: TransitionSpec, optimizer: Optimizer, opts: MotionOptions
+) -> list[py_trees.behaviour.Behaviour]:
+    """A Perturb and a Measure for each probe the optimizer asks for."""
+    measure = AveragingMeasure if spec.optimizer.noise_handling is not None else Measure
+    probes = optimizer.probes(spec)
+    two_sided = {p.joint for p in probes if p.sign < 0}
+    leaves: list[py_trees.behaviour.Behaviour] = []
+    for p in probes:
+        mark = "+" if p.sign > 0 else "-"
+        if p.joint is None:  # every joint at once (SPSA)
+            leaves.append(PerturbAll(p.sign, **opts.moves()))
+            leaves.append(measure("probe", name=f"Measure all {mark}", **opts.checks()))
+            continue
+        label = f"{p.joint} {mark}" if p.joint in two_sided else p.joint
+        leaves.append(
+            Perturb(
+                p.joint,
+                p.sign,
+                flip_at_limit=p.flip_at_limit,
+                name=_perturb_name(spec, p.joint, mark),
+                **opts.moves(),
+            )
+        )
+        leaves.append(measure("probe", name=f"Measure {label}", **opts.checks()))
+    return leaves
+
+
+def _trials(optimizer: Optimizer, opts: MotionOptions) -> py_trees.composites.Selector:
+    """The loop of a judged method's trials (see :mod:`proprio.behaviours.trial`).
+
+    Selector(memory=False): "Update over?" is asked on every tick, so the
+    loop ends as soon as a verdict ends the update; the trial Sequence has
+    memory=True, so a RUNNING move resumes where it is.
+    """
+    measure = py_trees.composites.Selector(name="measure unless returning", memory=False)
+    measure.add_children([Returning(), MeasureTrial(**opts.checks())])
+    trial = py_trees.composites.Sequence(name="trial", memory=True)
+    trial.add_children([MoveToTrial(**opts.moves()), measure, JudgeTrial()])
+    loop = py_trees.composites.Selector(name="trials", memory=False)
+    loop.add_children(
+        [UpdateOver(), py_trees.decorators.SuccessIsRunning(name="next trial", child=trial)]
+    )
+    return loop
 
 
 def _update_sequence(
     spec: TransitionSpec, opts: MotionOptions, rule: MirrorRule | None
 ) -> py_trees.composites.Sequence:
     """One update's leaves for the optimizer kind of ``spec`` (see the module docstring)."""
-    opt = spec.optimizer
-    measure = AveragingMeasure if opt.noise_handling is not None else Measure
+    optimizer = optimizer_for(spec)
     # memory=True: each probe/measure runs once per update, in order; a RUNNING
     # move resumes where it is instead of restarting the update from the top.
     update_seq = py_trees.composites.Sequence(name="update", memory=True)
-    update = Update(**opts.moves(), **opts.checks())
-    base = measure("base", name="Measure f(q_k)", **opts.checks())
-    if opt.kind == "spsa":
-        for sign, mark in ((1, "+"), (-1, "-")):
-            update_seq.add_child(PerturbAll(sign, **opts.moves()))
-            update_seq.add_child(measure("probe", name=f"Measure all {mark}", **opts.checks()))
-        update_seq.add_children([update, base])
-        return update_seq
-    if opt.kind == "trust_region":
-        model_probes: list[py_trees.behaviour.Behaviour] = []
-        for j in spec.joints:
-            if opt.tr_probes == "central":
-                for sign, mark in ((1, "+"), (-1, "-")):
-                    model_probes.append(
-                        Perturb(j, sign, name=_perturb_name(spec, j, mark), **opts.moves())
-                    )
-                    model_probes.append(
-                        measure("probe", name=f"Measure {j} {mark}", **opts.checks())
-                    )
-            else:
-                model_probes.append(
-                    Perturb(
-                        j, 1, flip_at_limit=True, name=_perturb_name(spec, j, "+"), **opts.moves()
-                    )
-                )
-                model_probes.append(measure("probe", name=f"Measure {j}", **opts.checks()))
-        update_seq.add_child(
-            _guarded_probes(
-                "model", "probe model", "model from the measured points", model_probes, rule
-            )
-        )
-        update_seq.add_child(update)  # its accepted trial is the new base point
-        return update_seq
-    central: list[py_trees.behaviour.Behaviour] = []
-    for j in spec.joints:
-        for sign, mark in ((1, "+"), (-1, "-")):
-            central.append(Perturb(j, sign, name=_perturb_name(spec, j, mark), **opts.moves()))
-            central.append(measure("probe", name=f"Measure {j} {mark}", **opts.checks()))
-    if opt.kind == "levenberg_marquardt" and opt.jacobian_refresh > 1:
-        update_seq.add_child(
-            _guarded_probes("Jacobian", "measure J", "Broyden update", central, rule)
-        )
+    probes = _probe_leaves(spec, optimizer, opts)
+    if optimizer.guarded(spec):
+        if optimizer.judged:
+            labels = ("model", "probe model", "model from the measured points")
+        else:
+            labels = ("Jacobian", "measure J", "Broyden update")
+        update_seq.add_child(_guarded_probes(*labels, probes, rule))
     else:
-        update_seq.add_children(central)
-    update_seq.add_child(update)
-    if opt.kind != "armijo":  # Armijo's accepted trial is the new base point
-        update_seq.add_child(base)
+        update_seq.add_children(probes)
+    update_seq.add_children(step_leaves(spec, opts))
     return update_seq
+
+
+def step_leaves(
+    spec: TransitionSpec, options: MotionOptions | None = None
+) -> list[py_trees.behaviour.Behaviour]:
+    """The leaves of an update after its probes: propose, then take or try the step.
+
+    A direct method: Propose, Move to step, Take step, Measure f(q_k); a
+    judged one: Propose and the trial loop, whose accepted trial is the new
+    base point (no separate base measurement).  See the module docstring.
+    """
+    opts = options or MotionOptions()
+    optimizer = optimizer_for(spec)
+    measure = AveragingMeasure if spec.optimizer.noise_handling is not None else Measure
+    propose = ProposeStep(name=f"Propose {spec.optimizer.kind} step")
+    if optimizer.judged:
+        return [propose, _trials(optimizer, opts)]
+    return [
+        propose,
+        MoveToTrial(name="Move to step", **opts.moves()),
+        JudgeTrial(name="Take step"),
+        measure("base", name="Measure f(q_k)", **opts.checks()),
+    ]
 
 
 def build_transition(

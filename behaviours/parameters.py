@@ -78,7 +78,10 @@ def measure_quantities(
 
 def structure_of(spec: TransitionSpec) -> tuple[object, ...]:
     """What the subtree of ``spec`` was built from: it may not change on replanning."""
+    from proprio.behaviours.optimizers import optimizer_for
+
     opt = spec.optimizer
+    optimizer = optimizer_for(spec)
     return (
         spec.name,
         spec.joints,
@@ -87,8 +90,8 @@ def structure_of(spec: TransitionSpec) -> tuple[object, ...]:
         spec.mirror,
         spec.warm_start,
         opt.kind,
-        opt.tr_probes,
-        opt.jacobian_refresh > 1,
+        optimizer.probes(spec),
+        optimizer.guarded(spec),
         opt.noise_handling is not None,
     )
 

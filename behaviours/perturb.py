@@ -39,6 +39,8 @@ from proprio.behaviours.motion import (
     start_posture_command,
 )
 from proprio.behaviours.optimizers import state as memory_of
+from proprio.behaviours.optimizers.noise import joint_perturbation
+from proprio.behaviours.optimizers.spsa import memory_of as spsa_memory
 from proprio.behaviours.optimizers.spsa import spsa_directions, spsa_gains
 from proprio.behaviours.safety import safe_targets
 from proprio.contracts import (
@@ -61,11 +63,8 @@ def perturbation_of(
     """The probe offset of ``joint`` (rad): ``perturbation_rad``, or the larger one
     the noise handling chose for it (``joint=None``: the largest of them)."""
     spec = state.spec
-    h = spec.perturbation_rad
-    if spec.optimizer.noise_handling is not None:
-        chosen = memory_of.current(client, state).perturbation
-        h = max([h, *chosen.values()]) if joint is None else max(h, chosen.get(joint, h))
-    return min(h, spec.max_step_rad)
+    chosen = memory_of.current(client, state).perturbation
+    return joint_perturbation(spec, chosen, joint)
 
 
 class Perturb(py_trees.behaviour.Behaviour):
@@ -212,7 +211,8 @@ class PerturbAll(py_trees.behaviour.Behaviour):
     perturbation gain of update k (from ``perturbation_rad``, or the larger
     noise-chosen one) and Delta in {-1, +1}^n drawn by the ``sign=+1`` probe
     of the update (reproducible from ``spsa_seed`` and k) and kept in
-    ``OptimizerState.spsa_delta`` for the ``sign=-1`` one.  Offsets are
+    the SPSA memory (:class:`~proprio.behaviours.optimizers.spsa.SpsaMemory`)
+    for the ``sign=-1`` one.  Offsets are
     bounded by the step bound and clipped to the limits (the gradient uses
     the offsets actually commanded).
 
@@ -252,20 +252,21 @@ class PerturbAll(py_trees.behaviour.Behaviour):
         state: SearchState = self.blackboard.get(KEY_SEARCH)
         spec, opt = state.spec, state.spec.optimizer
         memory = memory_of.current(self.blackboard, state)
+        own = spsa_memory(memory)
         n = len(spec.joints)
-        if self.sign > 0 or memory.spsa_delta is None or memory.spsa_delta.size != n:
-            memory.spsa_delta = spsa_directions(opt.spsa_seed, state.updates, n)
+        if self.sign > 0 or own.delta is None or own.delta.size != n:
+            own.delta = spsa_directions(opt.seed, state.updates, n)
         memory_of.store(self.blackboard, memory)
         _, c_k = spsa_gains(
             state.updates,
             a=opt.step,
             c=perturbation_of(self.blackboard, state),
-            stability=opt.spsa_stability,
-            alpha=opt.spsa_alpha,
-            gamma=opt.spsa_gamma,
+            stability=opt.stability,
+            alpha=opt.alpha,
+            gamma=opt.gamma,
         )
         wanted = {
-            j: state.base_q[j] + self.sign * c_k * float(memory.spsa_delta[i])
+            j: state.base_q[j] + self.sign * c_k * float(own.delta[i])
             for i, j in enumerate(spec.joints)
         }
         targets, clamped = safe_targets(

@@ -18,7 +18,8 @@ motion of the step when the source began near where it was planned.  A
 source solved from an unusual stance (a foot left 35 mm short by a jammed
 slide) did its own corrections too, and its mirror replays them where they
 are not needed: in the simulated walk a mirrored unload began 37 mm off its
-foot goal that way.  With the optimizer's ``warm_replay_correct_mm`` set,
+foot goal that way.  With the optimizer's ``replay_correct_mm`` set (trust region,
+Levenberg-Marquardt),
 the replay predicts where it will land -- the residual where the robot
 stands (the previous step's last measurement, ``entry_measurement``) plus
 what the replay changed for its source (``StoredModel.moved``, mirrored) --
@@ -139,7 +140,7 @@ class ReplayStored(WaypointMove):
         if state is None or state.entry_measurement is None:
             return points
         spec = state.spec
-        limit_mm = spec.optimizer.warm_replay_correct_mm
+        limit_mm = getattr(spec.optimizer, "replay_correct_mm", None)
         if limit_mm is None:
             return points
         inherited = inherited_motion(

@@ -24,6 +24,7 @@ from types import TracebackType
 from typing import Any
 
 import numpy as np
+from pydantic import BaseModel
 
 from proprio.behaviours.blackboard import TransitionResult
 from proprio.errors import ProprioError, UserError
@@ -60,7 +61,10 @@ class StoredSolutionMissingError(ProprioError, KeyError):
 
 
 def to_jsonable(obj: Any) -> Any:
-    """numpy arrays/scalars, tuples and dicts to plain JSON types (NaN/inf -> None)."""
+    """numpy arrays/scalars, tuples, dicts and settings models to plain JSON types
+    (NaN/inf -> None)."""
+    if isinstance(obj, BaseModel):
+        return to_jsonable(obj.model_dump())
     if isinstance(obj, np.ndarray | np.generic):
         return to_jsonable(obj.tolist())
     if isinstance(obj, Mapping):

@@ -65,7 +65,7 @@ OPTIMIZERS: dict[str, dict[str, Any]] = {
     "armijo": {"kind": "armijo"},
     "levenberg_marquardt": {"kind": "levenberg_marquardt", "jacobian_refresh": 1},
     # Broyden steps drift more than probed ones: stronger damping keeps them short
-    "lm_broyden": {"kind": "levenberg_marquardt", "jacobian_refresh": 3, "lm_damping": 1.0},
+    "lm_broyden": {"kind": "levenberg_marquardt", "jacobian_refresh": 3, "damping": 1.0},
     "trust_region": {"kind": "trust_region"},
     "spsa": {"kind": "spsa"},
 }

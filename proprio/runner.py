@@ -47,7 +47,7 @@ from proprio.behaviours import (
 from proprio.behaviours.blackboard import KEY_SEARCH, absolute_key
 from proprio.behaviours.goals import misses_text
 from proprio.behaviours.parameters import measure_quantities
-from proprio.behaviours.store import SearchLog, TrajectoryStore, write_json_atomic
+from proprio.behaviours.store import SearchLog, TrajectoryStore, to_jsonable, write_json_atomic
 from proprio.connection import calibration_for, open_driver
 from proprio.errors import UserError
 from proprio.sensing.clearance import plates_touch
@@ -140,7 +140,7 @@ def _plan_dict(plan: Plan, measured: Mapping[str, float] | None = None) -> dict[
         "measured": dict(measured or {}),
         "parameters": dict(plan.parameters),
         "planned_distance_m": plan.planned_distance_m,
-        "transitions": [asdict(t) for t in plan.transitions],
+        "transitions": [to_jsonable(asdict(t)) for t in plan.transitions],
         "loadcell_averaging": (
             None if plan.loadcell_averaging is None else asdict(plan.loadcell_averaging)
         ),

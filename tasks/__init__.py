@@ -31,13 +31,13 @@ from proprio.tasks.loader import (
     validate_file,
 )
 from proprio.tasks.mirroring import mirror_joint_name, mirror_objective, mirror_posture
+from proprio.tasks.optimizers import OptimizerSettings, optimizer_settings
 from proprio.tasks.plan import (
     CalibrationSpec,
     ConvergenceSpec,
     HardwareChangeSpec,
     MirrorRule,
     Objective,
-    OptimizerSpec,
     Plan,
     PlanStep,
     TransitionSpec,
@@ -58,7 +58,8 @@ __all__ = [
     "LoadedTask",
     "MirrorRule",
     "Objective",
-    "OptimizerSpec",
+    "OptimizerSettings",
+    "optimizer_settings",
     "Plan",
     "PlanStep",
     "TaskError",

@@ -128,7 +128,7 @@ sequence:
       feet: {left: [0, cal_W, 0], right: [0, 0, 0]}
       perturbation_rad: 0.005
       max_step_rad: 0.03
-      optimizer: {kind: levenberg_marquardt, lm_damping: 1.0}
+      optimizer: {kind: levenberg_marquardt, damping: 1.0}
       convergence: {cost_threshold: 0.01, min_improvement: 1.0e-3, max_updates: 10}
   - transition:
       name: cal_right
@@ -139,7 +139,7 @@ sequence:
       feet: {left: [0, cal_W, 0], right: [0, 0, 0]}
       perturbation_rad: 0.005
       max_step_rad: 0.03
-      optimizer: {kind: levenberg_marquardt, lm_damping: 1.0}
+      optimizer: {kind: levenberg_marquardt, damping: 1.0}
       convergence: {cost_threshold: 0.005, min_improvement: 1.0e-4, max_updates: 10}
   - transition:
       name: cal_back_from_right
@@ -150,7 +150,7 @@ sequence:
       feet: {left: [0, cal_W, 0], right: [0, 0, 0]}
       perturbation_rad: 0.005
       max_step_rad: 0.03
-      optimizer: {kind: levenberg_marquardt, lm_damping: 1.0}
+      optimizer: {kind: levenberg_marquardt, damping: 1.0}
       convergence: {cost_threshold: 0.005, min_improvement: 1.0e-4, max_updates: 8}
   - transition:
       name: cal_left
@@ -161,7 +161,7 @@ sequence:
       feet: {left: [0, cal_W, 0], right: [0, 0, 0]}
       perturbation_rad: 0.005
       max_step_rad: 0.03
-      optimizer: {kind: levenberg_marquardt, lm_damping: 1.0}
+      optimizer: {kind: levenberg_marquardt, damping: 1.0}
       convergence: {cost_threshold: 0.005, min_improvement: 1.0e-4, max_updates: 10}
   - transition:
       name: cal_middle
@@ -172,7 +172,7 @@ sequence:
       feet: {left: [0, cal_W, 0], right: [0, 0, 0]}
       perturbation_rad: 0.005
       max_step_rad: 0.03
-      optimizer: {kind: levenberg_marquardt, lm_damping: 1.0}
+      optimizer: {kind: levenberg_marquardt, damping: 1.0}
       convergence: {cost_threshold: 0.005, min_improvement: 1.0e-4, max_updates: 8}
   # --- the sagittal arm: both ankles pitch, the body leans over the feet ---
   - transition:
@@ -183,7 +183,7 @@ sequence:
       feet: {left: [0, cal_W, 0], right: [0, 0, 0]}
       perturbation_rad: 0.005
       max_step_rad: 0.03
-      optimizer: {kind: levenberg_marquardt, lm_damping: 1.0}
+      optimizer: {kind: levenberg_marquardt, damping: 1.0}
       convergence: {cost_threshold: 0.005, min_improvement: 1.0e-4, max_updates: 8}
   - transition:
       name: cal_back
@@ -193,7 +193,7 @@ sequence:
       feet: {left: [0, cal_W, 0], right: [0, 0, 0]}
       perturbation_rad: 0.005
       max_step_rad: 0.03
-      optimizer: {kind: levenberg_marquardt, lm_damping: 1.0}
+      optimizer: {kind: levenberg_marquardt, damping: 1.0}
       convergence: {cost_threshold: 0.005, min_improvement: 1.0e-4, max_updates: 8}
   - transition:
       name: cal_centre
@@ -203,7 +203,7 @@ sequence:
       feet: {left: [0, cal_W, 0], right: [0, 0, 0]}
       perturbation_rad: 0.005
       max_step_rad: 0.03
-      optimizer: {kind: levenberg_marquardt, lm_damping: 1.0}
+      optimizer: {kind: levenberg_marquardt, damping: 1.0}
       convergence: {cost_threshold: 0.005, min_improvement: 1.0e-4, max_updates: 8}
 
   # --- the same cross once more ---------------------------------------------
@@ -225,7 +225,7 @@ sequence:
       feet: {left: [0, cal_W, 0], right: [0, 0, 0]}
       perturbation_rad: 0.005
       max_step_rad: 0.03
-      optimizer: {kind: levenberg_marquardt, lm_damping: 1.0}
+      optimizer: {kind: levenberg_marquardt, damping: 1.0}
       convergence: {cost_threshold: 0.005, min_improvement: 1.0e-4, max_updates: 10}
   - transition:
       name: cal_back_from_right_2
@@ -236,7 +236,7 @@ sequence:
       feet: {left: [0, cal_W, 0], right: [0, 0, 0]}
       perturbation_rad: 0.005
       max_step_rad: 0.03
-      optimizer: {kind: levenberg_marquardt, lm_damping: 1.0}
+      optimizer: {kind: levenberg_marquardt, damping: 1.0}
       convergence: {cost_threshold: 0.005, min_improvement: 1.0e-4, max_updates: 8}
   - transition:
       name: cal_left_2
@@ -247,7 +247,7 @@ sequence:
       feet: {left: [0, cal_W, 0], right: [0, 0, 0]}
       perturbation_rad: 0.005
       max_step_rad: 0.03
-      optimizer: {kind: levenberg_marquardt, lm_damping: 1.0}
+      optimizer: {kind: levenberg_marquardt, damping: 1.0}
       convergence: {cost_threshold: 0.005, min_improvement: 1.0e-4, max_updates: 10}
   - transition:
       name: cal_middle_2
@@ -258,7 +258,7 @@ sequence:
       feet: {left: [0, cal_W, 0], right: [0, 0, 0]}
       perturbation_rad: 0.005
       max_step_rad: 0.03
-      optimizer: {kind: levenberg_marquardt, lm_damping: 1.0}
+      optimizer: {kind: levenberg_marquardt, damping: 1.0}
       convergence: {cost_threshold: 0.005, min_improvement: 1.0e-4, max_updates: 8}
   # the sagittal arm again
   - transition:
@@ -269,7 +269,7 @@ sequence:
       feet: {left: [0, cal_W, 0], right: [0, 0, 0]}
       perturbation_rad: 0.005
       max_step_rad: 0.03
-      optimizer: {kind: levenberg_marquardt, lm_damping: 1.0}
+      optimizer: {kind: levenberg_marquardt, damping: 1.0}
       convergence: {cost_threshold: 0.005, min_improvement: 1.0e-4, max_updates: 8}
   - transition:
       name: cal_back_2
@@ -279,7 +279,7 @@ sequence:
       feet: {left: [0, cal_W, 0], right: [0, 0, 0]}
       perturbation_rad: 0.005
       max_step_rad: 0.03
-      optimizer: {kind: levenberg_marquardt, lm_damping: 1.0}
+      optimizer: {kind: levenberg_marquardt, damping: 1.0}
       convergence: {cost_threshold: 0.005, min_improvement: 1.0e-4, max_updates: 8}
   - transition:
       name: cal_centre_2
@@ -289,7 +289,7 @@ sequence:
       feet: {left: [0, cal_W, 0], right: [0, 0, 0]}
       perturbation_rad: 0.005
       max_step_rad: 0.03
-      optimizer: {kind: levenberg_marquardt, lm_damping: 1.0}
+      optimizer: {kind: levenberg_marquardt, damping: 1.0}
       convergence: {cost_threshold: 0.005, min_improvement: 1.0e-4, max_updates: 8}
 
   # --- 2. the reference: accurate shoes, every base point of the path ------

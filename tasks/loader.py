@@ -52,6 +52,13 @@ from proprio.sensing.noise import LoadCellAveraging
 from proprio.tasks.errors import MISSING, TaskError, format_path
 from proprio.tasks.expressions import ExpressionError, parse_expression
 from proprio.tasks.mirroring import mirror_joint_name, mirror_objective, mirror_posture
+from proprio.tasks.optimizers import (
+    OPTIMIZER_KINDS,
+    TASK_FILE_CONTEXT,
+    OptimizerSettingsBase,
+    optimizer_settings,
+    renamed_key_hint,
+)
 from proprio.tasks.plan import (
     CalibrationSpec,
     ConvergenceSpec,
@@ -59,7 +66,6 @@ from proprio.tasks.plan import (
     HardwareChangeSpec,
     MirrorRule,
     Objective,
-    OptimizerSpec,
     Plan,
     PlanStep,
     ToleranceSpec,
@@ -168,7 +174,7 @@ def _validate(data: object, source: SourceMap) -> TaskFile:
             MISSING if data is None else data,
         )
     try:
-        return TaskFile.model_validate(data)
+        return TaskFile.model_validate(data, context={TASK_FILE_CONTEXT: True})
     except ValidationError as exc:
         raise _validation_error(exc, data, source) from exc
 
@@ -204,12 +210,23 @@ def _model_class(annotation: object) -> type[BaseModel] | None:
 
 
 def _allowed_keys(loc: Sequence[str | int]) -> list[str]:
-    """The keys the model at ``loc`` accepts (for 'did you mean' on unknown keys)."""
+    """The keys the model at ``loc`` accepts (for 'did you mean' on unknown keys).
+
+    A discriminated union's tag in the location (``optimizer.trust_region.x``)
+    picks the member of that kind.
+    """
     cls: type[BaseModel] | None = TaskFile
     for part in loc[:-1]:
-        if cls is not None and isinstance(part, str) and part in cls.model_fields:
+        if cls is None or not isinstance(part, str):
+            continue
+        if part in cls.model_fields:
             cls = _model_class(cls.model_fields[part].annotation)
+        elif part in OPTIMIZER_KINDS and issubclass(cls, OptimizerSettingsBase):
+            cls = OPTIMIZER_KINDS[part]
     return sorted(cls.model_fields) if cls is not None else []
+
+
+_KINDS = ", ".join(OPTIMIZER_KINDS)
 
 
 def _validation_error(exc: ValidationError, data: object, source: SourceMap) -> TaskError:
@@ -233,13 +250,22 @@ def _validation_error(exc: ValidationError, data: object, source: SourceMap) -> 
         allowed = _allowed_keys(err["loc"])
         close = difflib.get_close_matches(key, allowed, n=1)
         message = f"unknown key {key!r}"
-        if close:
+        renamed = renamed_key_hint(key)
+        if renamed:
+            message += f"; {renamed}"
+        elif close:
             message += f"; did you mean {close[0]!r}?"
         elif allowed:
             message += f"; allowed keys: {', '.join(allowed)}"
         value = key
     elif "[key]" in err["loc"]:
         value = path[-1] if path else value
+    elif err["type"] == "union_tag_not_found":
+        message = f"missing key 'kind': an optimizer block names its kind ({_KINDS})"
+    elif err["type"] == "union_tag_invalid":
+        kind = err.get("input", {}).get("kind") if isinstance(err.get("input"), dict) else None
+        message = f"unknown optimizer kind {kind!r}; the kinds are {_KINDS}"
+        path, value = (*path, "kind"), kind
     others = len({_clean_loc(e["loc"], data, e["type"] == "missing") for e in errors}) - 1
     if others > 0:
         message += f" (and {others} more problem{'s' if others > 1 else ''})"
@@ -301,7 +327,7 @@ class _Scope:
         """Merge ``other`` over this scope."""
         self.params.update(other.params)
         self.groups.update(other.groups)
-        self.defaults = _deep_merge(self.defaults, other.defaults)
+        self.defaults = _merge_settings(self.defaults, other.defaults)
         self.start_posture.update(other.start_posture)
         self.mirror.update(other.mirror)
         self.mirror_at = other.mirror_at or self.mirror_at
@@ -317,6 +343,28 @@ def _deep_merge(base: Mapping[str, Any], over: Mapping[str, Any]) -> dict[str, A
             out[key] = _deep_merge(out[key], value)
         else:
             out[key] = value
+    return out
+
+
+#: Optimizer settings every kind takes (the noise handling): kept across a change of kind.
+_COMMON_OPTIMIZER_FIELDS = frozenset(OptimizerSettingsBase.model_fields)
+
+
+def _merge_settings(base: Mapping[str, Any], over: Mapping[str, Any]) -> dict[str, Any]:
+    """Per-transition settings ``over`` merged over ``base``, field by field.
+
+    An ``optimizer`` block names its kind: it merges over the inherited
+    block of the same kind; over one of another kind it keeps only the
+    settings every kind takes (``noise``), and the rest start from the new
+    kind's defaults.
+    """
+    out = _deep_merge(base, {k: v for k, v in over.items() if k != "optimizer"})
+    if "optimizer" in over:
+        inherited = base.get("optimizer") or {}
+        own = over["optimizer"]
+        if inherited.get("kind") != own.get("kind"):
+            inherited = {k: v for k, v in inherited.items() if k in _COMMON_OPTIMIZER_FIELDS}
+        out["optimizer"] = _deep_merge(inherited, own)
     return out
 
 
@@ -339,7 +387,7 @@ def _convergence(raw: dict[str, Any]) -> ConvergenceSpec:
 
 def _overrides(item: Settings) -> dict[str, Any]:
     """The settings a model sets explicitly (None means "inherit")."""
-    return item.model_dump(include=set(_SETTINGS_FIELDS), exclude_none=True)
+    return item.model_dump(include=set(_SETTINGS_FIELDS), exclude_none=True, exclude_unset=True)
 
 
 def _collect(task: LoadedTask) -> _Scope:
@@ -582,7 +630,7 @@ class _Resolver:
         self.joint_list = sorted(self.joints)
         self.rig = rig
         self.rule = rule
-        self.base_settings = _deep_merge(BUILTIN_SETTINGS, scope.defaults)
+        self.base_settings = _merge_settings(BUILTIN_SETTINGS, scope.defaults)
         self.steps: list[PlanStep] = []
         self.by_name: dict[str, _Resolved] = {}
         self.counter = _StepCounter()
@@ -872,7 +920,7 @@ class _Resolver:
             objective=objective,
             perturbation_rad=float(settings["perturbation_rad"]),
             max_step_rad=float(settings["max_step_rad"]),
-            optimizer=OptimizerSpec(**settings["optimizer"]),
+            optimizer=optimizer_settings(**settings["optimizer"]),
             convergence=_convergence(convergence),
             goals=GoalSpec(**settings["goals"]),
             start_from=start_from,
@@ -889,7 +937,7 @@ class _Resolver:
         name = _instance_name(t.name, iterations)
         self._unique(name, at.child("name"))
         joints = self._joint_set(t.joints, at.child("joints"))
-        settings = _deep_merge(self.base_settings, _overrides(t))
+        settings = _merge_settings(self.base_settings, _overrides(t))
         cop = (
             None
             if t.cop is None
@@ -969,7 +1017,7 @@ class _Resolver:
                     m.of,
                 )
             joints.append(mirrored)
-        settings = _deep_merge(original.settings, _overrides(m))
+        settings = _merge_settings(original.settings, _overrides(m))
         flipped = mirror_objective(original.spec.objective)
         # a torso target the mirror item states itself is taken as written (not negated)
         torso = self._torso(_overrides(m), at) if m.torso is not None else flipped.torso_target_rad

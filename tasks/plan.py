@@ -8,29 +8,25 @@ with the values measured at start, into a :class:`Plan`: a flat list of
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Literal
 
 from proprio.contracts import Side
 from proprio.sensing.noise import LoadCellAveraging
+from proprio.tasks.optimizers import OptimizerSettingsBase
 
 __all__ = [
     "CalibrationSpec",
     "ConvergenceSpec",
     "HardwareChangeSpec",
     "MirrorRule",
-    "NoiseSpec",
     "Objective",
-    "OptimizerSpec",
     "Plan",
     "PlanStep",
     "GoalSpec",
     "ToleranceSpec",
     "TransitionSpec",
 ]
-
-OptimizerKind = Literal["gradient_descent", "armijo", "levenberg_marquardt", "trust_region", "spsa"]
 
 
 @dataclass(frozen=True)
@@ -78,118 +74,6 @@ class Objective:
     w_posture: float = 0.0
     min_shoe_gap_m: float | None = None
     w_clearance: float = 0.0
-
-
-@dataclass(frozen=True)
-class NoiseSpec:
-    """Noise handling of a transition's search (:mod:`proprio.behaviours.optimizers.noise`).
-
-    At the start of the transition the base point is measured ``samples``
-    times (no move in between) and the residual noise sigma (the norm of the
-    per-component standard deviations) is estimated.  Then:
-
-    - each search is the mean of ``repeats`` measurements, with ``repeats``
-      the smallest count (at most ``max_repeats``) for which the noise adds
-      at most ``cost_fraction`` of the cost threshold to f (1/2 sigma^2 / repeats);
-    - after each finite-difference refresh, a joint whose measured signal
-      |r(q + h e_j) - r(q - h e_j)| is below ``k`` times its noise gets a
-      larger perturbation h_j next time (at most ``max_step_rad``).
-
-    ``enabled: false`` switches it off where a task's defaults switched it on.
-    """
-
-    enabled: bool = True
-    samples: int = 4
-    k: float = 3.0
-    max_repeats: int = 4
-    cost_fraction: float = 0.1
-
-
-@dataclass(frozen=True)
-class OptimizerSpec:
-    """Update rule. ``step`` is eta of q <- q - eta * grad f (rad^2 per cost unit).
-
-    Armijo: start at ``step``, shrink by ``armijo_shrink`` until
-    f(q - t g) <= f(q) - ``armijo_c`` * t * |g|^2, at most ``armijo_max_trials``.
-
-    Levenberg-Marquardt: the same probes give a finite-difference Jacobian J
-    of the weighted residual r (f = 1/2 r.r); the step solves
-    (J^T J + lambda diag(J^T J)) d = -J^T r.  lambda starts at ``lm_damping``
-    and adapts: x4 after an update that raised f, /3 after it lowered it.
-    ``jacobian_refresh`` N > 1: J is measured by the probes every N updates
-    only (and after an update that raised f); in between it is corrected by
-    Broyden's rank-1 update from the step and the measured change of r, and
-    the update costs one search (its base measurement).  ``step`` is unused.
-
-    Trust region (``trust_region``): a linear model of r built from the
-    points measured so far (first n forward-difference probes -- 2n, + and -,
-    with ``tr_probes: central`` -- then every trial), the step minimises
-    |r + J d| inside the trust region (``tr_norm: ball``: |d|_2 <= radius;
-    ``box``: |d_j| <= radius), the step bound and the joint limits; a trial
-    is accepted when actual/predicted decrease >= ``tr_accept``; the radius
-    starts at ``tr_radius`` (at most ``max_step_rad``), doubles after a very
-    good step at the boundary and halves after a poor or rejected one; at
-    most ``tr_max_trials`` trials per update.  When no trial is accepted, or the radius falls below
-    ``tr_min_radius``, the model is probed afresh; when a fresh model finds
-    no acceptable step either, its last trial is taken anyway (at most
-    ``tr_forced_steps`` times in a row: friction can make a target reachable
-    only through a worse posture), and then the search stops.  An accepted
-    step that took a foot's load share across ``tr_contact_refresh`` since
-    the last probes (a foot turned free, or friction caught it) drops the
-    old points and probes afresh: they describe another contact state.
-    ``tr_warm_refine_mm`` (mm, or None): a warm-started transition that
-    inherited its source's model and starts within that distance of its CoP
-    and foot goals, or that the inherited model's accepted steps bring
-    there before any fresh probe, never probes afresh from there (neither
-    rule above applies to it); where that model gives no acceptable step it
-    stops.
-    ``warm_replay_correct_mm`` (mm, or None): a warm start whose plain replay
-    is predicted (from where the robot stands and what the replay did to
-    its source) to land farther than this from its CoP or foot goals is
-    corrected with the inherited model before it is driven
-    (:mod:`proprio.behaviours.replay`).
-
-    SPSA (``spsa``): every joint perturbed at once by +/- c_k Delta (Delta
-    random signs, ``spsa_seed``), g = (f+ - f-) / (2 c_k) Delta, step
-    a_k g with a_k = ``step`` / (k + 1 + ``spsa_stability``)^``spsa_alpha``
-    and c_k = perturbation / (k + 1)^``spsa_gamma``.
-
-    ``noise``: None, or how repeated measurements and the perturbation size
-    follow the measured noise (:class:`NoiseSpec`; a mapping is converted).
-    """
-
-    kind: OptimizerKind = "gradient_descent"
-    step: float = 1.0
-    armijo_c: float = 1e-4
-    armijo_shrink: float = 0.5
-    armijo_max_trials: int = 4
-    lm_damping: float = 0.01
-    jacobian_refresh: int = 1
-    tr_radius: float = 0.05
-    tr_accept: float = 0.1
-    tr_max_trials: int = 3
-    tr_min_radius: float = 0.002
-    tr_forced_steps: int = 1
-    tr_probes: Literal["forward", "central"] = "forward"
-    tr_norm: Literal["ball", "box"] = "box"
-    tr_contact_refresh: float = 0.03
-    tr_warm_refine_mm: float | None = None
-    warm_replay_correct_mm: float | None = None
-    spsa_stability: float = 2.0
-    spsa_alpha: float = 0.602
-    spsa_gamma: float = 0.101
-    spsa_seed: int = 0
-    noise: NoiseSpec | None = None
-
-    def __post_init__(self) -> None:
-        noise: Any = self.noise
-        if isinstance(noise, Mapping):
-            object.__setattr__(self, "noise", NoiseSpec(**dict(noise)))
-
-    @property
-    def noise_handling(self) -> NoiseSpec | None:
-        """``noise`` when it is set and enabled, else None."""
-        return self.noise if self.noise is not None and self.noise.enabled else None
 
 
 @dataclass(frozen=True)
@@ -280,7 +164,8 @@ class TransitionSpec:
     objective: Objective
     perturbation_rad: float
     max_step_rad: float
-    optimizer: OptimizerSpec
+    #: the update rule: one of the kinds of :mod:`proprio.tasks.optimizers`
+    optimizer: OptimizerSettingsBase
     convergence: ConvergenceSpec
     start_from: str | None = None
     mirror: bool = False

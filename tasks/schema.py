@@ -33,11 +33,21 @@ from pydantic import (
     Strict,
     Tag,
     WithJsonSchema,
-    field_validator,
     model_validator,
 )
 
 from proprio.tasks.expressions import ExpressionError, parse_expression
+from proprio.tasks.fields import (
+    Count,
+    Finite,
+    Fraction,
+    NonNegative,
+    NoNull,
+    Positive,
+    StrictModel,
+    UnitOpen,
+)
+from proprio.tasks.optimizers import OptimizerSettings
 
 __all__ = [
     "BUILTIN_SETTINGS",
@@ -54,8 +64,6 @@ __all__ = [
     "MeasuredParameter",
     "MirrorItem",
     "MirrorRuleSettings",
-    "NoiseSettings",
-    "OptimizerSettings",
     "RepeatItem",
     "SensingSettings",
     "SequenceItem",
@@ -100,26 +108,7 @@ BUILTIN_SETTINGS: dict[str, Any] = {
         "torso": [1.0e3, 1.0e3],
         "posture": 0.0,
     },
-    "optimizer": {
-        "kind": "gradient_descent",
-        "step": 3.0e-4,
-        "armijo_c": 1.0e-4,
-        "armijo_shrink": 0.5,
-        "armijo_max_trials": 4,
-        "lm_damping": 0.01,
-        "jacobian_refresh": 1,
-        "tr_radius": 0.05,
-        "tr_accept": 0.1,
-        "tr_max_trials": 3,
-        "tr_min_radius": 0.002,
-        "tr_forced_steps": 1,
-        "tr_probes": "forward",
-        "tr_norm": "box",
-        "spsa_stability": 2.0,
-        "spsa_alpha": 0.602,
-        "spsa_gamma": 0.101,
-        "spsa_seed": 0,
-    },
+    "optimizer": {"kind": "gradient_descent"},
     "goals": {"cop_mm": 5.0, "foot_mm": 5.0, "load": 0.05},
     "convergence": {
         "cost_threshold": 0.01,
@@ -133,26 +122,8 @@ _PARAM_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 _STEP_NAME = re.compile(r"^[^@\s]+$")
 
 
-class _Strict(BaseModel):
-    """Unknown keys are errors: a typo must never be silently ignored."""
-
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
-
-class _NoNull(_Strict):
-    """A nested setting: ``null`` is an error, not a silent "inherit".
-
-    A setting left out inherits its default (deep-merged), and one written
-    as ``null`` did the same without a word: ``cop_mm: null``, meant as "no
-    CoP tolerance", kept the inherited 3 mm.
-    """
-
-    @field_validator("*", mode="before")
-    @classmethod
-    def _no_null(cls, value: object) -> object:
-        if value is None:
-            raise ValueError("null is not a value here: leave the key out to inherit its default")
-        return value
+_Strict = StrictModel
+_NoNull = NoNull
 
 
 # --------------------------------------------------------------------------- values
@@ -191,21 +162,6 @@ ExprValue = Annotated[
         }
     ),
 ]
-
-
-def _finite(value: float) -> float:
-    if not math.isfinite(value):
-        raise ValueError(f"must be finite, got {value!r}")
-    return value
-
-
-# Numbers are strict: "0.01" (a quoted string) is a type error, not silently a number.
-Finite = Annotated[float, Strict(), AfterValidator(_finite)]
-NonNegative = Annotated[float, Strict(), Field(ge=0.0), AfterValidator(_finite)]
-Positive = Annotated[float, Strict(), Field(gt=0.0), AfterValidator(_finite)]
-UnitOpen = Annotated[float, Strict(), Field(gt=0.0, lt=1.0)]
-Fraction = Annotated[float, Strict(), Field(ge=0.0, lt=1.0)]
-Count = Annotated[int, Strict(), Field(ge=1)]
 
 
 def _param_name(name: str) -> str:
@@ -334,151 +290,6 @@ class Weights(_NoNull):
     )
 
 
-class NoiseSettings(_NoNull):
-    """Noise handling: repeated measurements and perturbation size from the measured noise.
-
-    Left out (the default): no noise handling, one measurement per search and
-    the fixed ``perturbation_rad``.  ``noise: {}`` switches it on with the
-    defaults below.
-    """
-
-    enabled: bool | None = Field(
-        default=None, description="false switches off noise handling the defaults switched on"
-    )
-    samples: Annotated[int, Strict(), Field(ge=2, le=20)] | None = Field(
-        default=None,
-        description="measurements of the start posture (no move between them) from which "
-        "the residual noise is estimated; default 4",
-    )
-    k: Positive | None = Field(
-        default=None,
-        description="a finite difference must exceed k times its noise, else that joint's "
-        "perturbation grows (at most max_step_rad); default 3",
-    )
-    max_repeats: Annotated[int, Strict(), Field(ge=1, le=20)] | None = Field(
-        default=None,
-        description="at most this many measurements averaged per search; default 4",
-    )
-    cost_fraction: UnitOpen | None = Field(
-        default=None,
-        description="repeat measurements until the noise adds at most this fraction of "
-        "cost_threshold to the measured cost; default 0.1",
-    )
-
-
-class OptimizerSettings(_NoNull):
-    """The update rule: how the searches of an update become a step."""
-
-    kind: (
-        Literal["gradient_descent", "armijo", "levenberg_marquardt", "trust_region", "spsa"] | None
-    ) = Field(
-        default=None,
-        description="gradient_descent: fixed-step central differences (the paper, 2n+1 "
-        "searches per update); armijo: the same with backtracking; levenberg_marquardt: "
-        "damped Gauss-Newton on the measured residual vector (with jacobian_refresh > 1, "
-        "Broyden updates between Jacobian refreshes: 1 search per update); trust_region: "
-        "a linear model of the residual from the points measured so far, steps inside a "
-        "trust radius and the joint limits; spsa: all joints perturbed at once (2 probe "
-        "searches per update whatever the number of joints)",
-    )
-    step: Positive | None = Field(
-        default=None,
-        description="eta, rad^2 per cost unit (the initial step for Armijo, the gain a of SPSA)",
-    )
-    armijo_c: UnitOpen | None = Field(default=None, description="Armijo sufficient-decrease c")
-    armijo_shrink: UnitOpen | None = Field(default=None, description="Armijo step factor")
-    armijo_max_trials: Count | None = Field(
-        default=None, description="Armijo: at most this many step sizes per update"
-    )
-    lm_damping: Positive | None = Field(
-        default=None, description="Levenberg-Marquardt: initial damping lambda (relative)"
-    )
-    jacobian_refresh: Count | None = Field(
-        default=None,
-        description="Levenberg-Marquardt: measure the Jacobian by probes every N updates "
-        "(and after an update that raised the cost); in between, Broyden rank-1 updates "
-        "from the measured change of the residual.  1 (default): probe every update",
-    )
-    tr_radius: Positive | None = Field(
-        default=None,
-        description="trust_region: initial trust radius, rad: the length of a step "
-        "(tr_norm ball) or its largest joint change (box); at most max_step_rad",
-    )
-    tr_accept: UnitOpen | None = Field(
-        default=None,
-        description="trust_region: accept a step when actual/predicted decrease >= this",
-    )
-    tr_max_trials: Count | None = Field(
-        default=None, description="trust_region: at most this many trial steps per update"
-    )
-    tr_min_radius: Positive | None = Field(
-        default=None,
-        description="trust_region: a radius below this, rad, ends the trials of a model "
-        "(new probes; the search stops when a fresh model gets there too)",
-    )
-    tr_forced_steps: Annotated[int, Strict(), Field(ge=0)] | None = Field(
-        default=None,
-        description="trust_region: when a freshly probed model finds no acceptable step, "
-        "take its last trial anyway at most this many times in a row before stopping "
-        "(0: stop at once); default 1",
-    )
-    tr_probes: Literal["forward", "central"] | None = Field(
-        default=None,
-        description="trust_region: how the model is probed: n forward differences "
-        "(default) or 2n central ones (+ and -: less biased where friction makes the "
-        "measurements depend on the way a posture was reached)",
-    )
-    tr_norm: Literal["ball", "box"] | None = Field(
-        default=None,
-        description="trust_region: box (default): the radius bounds each joint's change; "
-        "ball: the Euclidean length of a step (the whole posture change)",
-    )
-    tr_contact_refresh: Fraction | None = Field(
-        default=None,
-        description="trust_region: probe afresh after an accepted step that took a foot's "
-        "load share across this value (either way) since the model was probed: a foot "
-        "that turned free (or was caught by friction) answers the joints differently, so "
-        "the old model describes another contact state.  0: never; default 0.03",
-    )
-    tr_warm_refine_mm: Positive | None = Field(
-        default=None,
-        description="trust_region: a warm-started transition (a mirror, a repetition, "
-        "start_from) that inherited its source's measured model and starts within this "
-        "many mm of its CoP and foot goals only refines: it never probes afresh, and it "
-        "ends where that model stops giving acceptable steps (one trial search per step). "
-        "Farther off it is searched like a cold one until that model's own steps bring it "
-        "within the distance (before any fresh probe): from there it only refines. Left "
-        "out: a warm step may always probe afresh",
-    )
-    warm_replay_correct_mm: Positive | None = Field(
-        default=None,
-        description="trust_region or levenberg_marquardt: a warm start whose replay is "
-        "predicted to land more than this many mm off its CoP or foot goals (predicted "
-        "from where the robot stands and what the replay did to its source: a source "
-        "solved from an unusual stance replays its own corrections) is corrected with "
-        "the inherited model before it is driven. Left out: replays are driven as stored",
-    )
-    spsa_stability: NonNegative | None = Field(
-        default=None, description="SPSA: A of the gain a_k = step / (k + 1 + A)^alpha"
-    )
-    spsa_alpha: Positive | None = Field(
-        default=None, description="SPSA: decay exponent of the step gain (Spall: 0.602)"
-    )
-    spsa_gamma: NonNegative | None = Field(
-        default=None,
-        description="SPSA: decay exponent of the perturbation c_k = perturbation_rad / "
-        "(k + 1)^gamma (Spall: 0.101)",
-    )
-    spsa_seed: Annotated[int, Strict(), Field(ge=0)] | None = Field(
-        default=None, description="SPSA: seed of the random perturbation signs"
-    )
-    noise: NoiseSettings | None = Field(
-        default=None,
-        description="repeated measurements and perturbation size chosen against the "
-        "measured noise (off when left out)",
-    )
-
-
 class ToleranceSettings(_NoNull):
     """The goals in their own units (any subset); the search stops once all hold."""
 
@@ -554,7 +365,15 @@ class Settings(_Strict):
         default=None, description="largest joint change per update, rad"
     )
     weights: Weights | None = None
-    optimizer: OptimizerSettings | None = None
+    optimizer: OptimizerSettings | None = Field(
+        default=None,
+        description="the update rule, one of the kinds told apart by `kind` (gradient_descent: "
+        "the paper's fixed step; armijo: with backtracking; levenberg_marquardt: damped "
+        "Gauss-Newton on the residual vector; trust_region: a linear model of the residual "
+        "from the points measured so far; spsa: all joints perturbed at once).  A block "
+        "overrides the inherited settings of the same kind field by field; a block of "
+        "another kind inherits only `noise` and starts the rest from that kind's defaults",
+    )
     convergence: ConvergenceSettings | None = None
     goals: GoalSettings | None = Field(
         default=None,

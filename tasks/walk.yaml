@@ -106,7 +106,7 @@ defaults:
     torso: [1.0e3, 0.0]
   # Model-based trust region on the measured residuals (issue 6): probes
   # build a linear model, then one search per trial step.
-  # The model is probed by central differences (tr_probes: central, 2n
+  # The model is probed by central differences (probes: central, 2n
   # probes: + and - each joint).  Near a dragged or jammed shoe every forward
   # probe, whichever joint it moves, shifted the shoe the same 1-2 mm (it
   # slips into another contact state and stays there): the n forward
@@ -120,7 +120,7 @@ defaults:
   # walks met 22-23 of their 24 goals.  The walk's table: README and notes.
   # A warm step (mirror or repetition) that starts within 12 mm of its CoP and
   # foot goals only refines with the model it inherited: one trial search per
-  # step, no fresh probes (tr_warm_refine_mm).  Farther off it is searched as
+  # step, no fresh probes (warm_refine_mm).  Farther off it is searched as
   # a cold step would be.  Twelfth session (6 mm): with warm_from below, the
   # largest warm step on seeds 0-2 fell from 13-36 searches to 6.  Thirteenth
   # (10 mm, AMD machine): seed 2's mirrored unload lands 9.3 mm off; searched
@@ -130,11 +130,11 @@ defaults:
   # searches).
   # A replay predicted to land more than 12 mm off its goals (from where the
   # robot stands and what the replay did to its source) is first corrected
-  # with the inherited model (warm_replay_correct_mm): a mirror of a step
+  # with the inherited model (replay_correct_mm): a mirror of a step
   # solved from a dragged stance replays that stance's corrections (seed 3's
   # mirrored unload, predicted 36.7 mm off: 80 searches, 14 corrected).
-  optimizer: {kind: trust_region, tr_norm: box, tr_warm_refine_mm: 12.0, tr_probes: central,
-              warm_replay_correct_mm: 12.0}
+  optimizer: {kind: trust_region, norm: box, warm_refine_mm: 12.0, probes: central,
+              replay_correct_mm: 12.0}
   # cost 0.05 = a combined CoP + foot error of about 3 mm.  The improvement
   # rule also ends a search whose cost changes by less than 0.07 % of itself
   # (min_relative_improvement): with the load-cell noise at 3x its default, a

@@ -95,7 +95,7 @@ defaults:
     foot: [1.0e4, 1.0e4, 1.0e4, 1.0e3, 1.0e3, 1.0e3]
     load: 300.0               # share of the GRF on a shoe: 0.1 off costs 1.5
     torso: [1.0e3, 0.0]       # [roll, pitch], 1/rad^2
-  optimizer: {kind: trust_region, tr_norm: box}
+  optimizer: {kind: trust_region, norm: box}
   convergence: {cost_threshold: 0.05, min_improvement: 0.005, max_updates: 35}
   # A mirrored or repeated step replays the stored solution and is done once
   # within 3 mm of its goals (walk.yaml says why).

@@ -37,16 +37,17 @@ from proprio.contracts import (
 )
 from proprio.sensing.measurement import Measurement
 from proprio.sensing.rig import default_rig
+from proprio.tasks.optimizers import OPTIMIZER_KINDS, optimizer_settings
 from proprio.tasks.plan import (
     ConvergenceSpec,
     Objective,
-    OptimizerSpec,
     Plan,
     PlanStep,
     TransitionSpec,
 )
 
 __all__ = [
+    "kind_settings",
     "NAO_LEG_LIMITS",
     "ROLL_JOINTS",
     "FakeDriver",
@@ -334,6 +335,13 @@ def roll_model() -> LinearModel:
     )
 
 
+def kind_settings(kind: str, **wanted: Any) -> Any:
+    """The optimizer settings of ``kind`` with those of ``wanted`` that the kind has
+    (``step`` for the step-size methods, ``jacobian_refresh`` for LM, ...)."""
+    fields = OPTIMIZER_KINDS[kind].model_fields
+    return optimizer_settings(kind, **{k: v for k, v in wanted.items() if k in fields})
+
+
 def roll_spec(
     name: str = "a->b",
     *,
@@ -362,7 +370,7 @@ def roll_spec(
         ),
         perturbation_rad=perturbation_rad,
         max_step_rad=max_step_rad,
-        optimizer=OptimizerSpec(kind=kind, step=step),  # type: ignore[arg-type]
+        optimizer=kind_settings(kind, step=step),
         convergence=ConvergenceSpec(
             cost_threshold=cost_threshold,
             min_improvement=min_improvement,

@@ -79,7 +79,9 @@ def test_ascii_and_dot_show_every_leaf():
         "Converged?",
         "iterate",
         "update",
-        "Update",
+        "Propose gradient_descent step",
+        "Move to step",
+        "Take step",
         "Measure f(q_k)",
         "StoreSolution a->b",
         "MirrorStoredTrajectory a->b",
@@ -96,6 +98,18 @@ def test_ascii_and_dot_show_every_leaf():
 def test_armijo_tree_has_no_separate_base_measurement_per_update():
     text = ascii_tree(build_tree(roll_plan(roll_spec(kind="armijo"))))
     assert "Measure f(q_k)" not in text and "Measure f(q0)" in text
+
+
+@pytest.mark.parametrize("kind", ["armijo", "trust_region"])
+def test_a_judged_method_draws_its_trial_move_measurement_and_verdict(kind):
+    """The trial loop is in the tree, not hidden in a leaf: ``proprio show`` draws it."""
+    text = ascii_tree(build_tree(roll_plan(roll_spec(kind=kind))))
+    order = [
+        f"Propose {kind} step", "trials", "Update over?", "next trial", "{-} trial",
+        "Move to trial", "measure unless returning", "Returning?", "Measure trial", "Judge trial",
+    ]  # fmt: skip
+    positions = [text.index(name) for name in order]
+    assert positions == sorted(positions), text
 
 
 def test_every_composite_states_its_memory():

@@ -1,8 +1,14 @@
-"""Update: finite-difference gradient, fixed-step descent and Armijo backtracking."""
+"""The step of an update: finite-difference gradient, fixed-step descent and Armijo backtracking.
+
+The leaf-level tests tick the leaves an update has after its probes
+(:func:`proprio.behaviours.builder.step_leaves`: propose, move, judge) in a
+Sequence, on the fake driver.
+"""
 
 from __future__ import annotations
 
 import numpy as np
+import py_trees
 import pytest
 from fakes import (
     NAO_LEG_LIMITS,
@@ -20,12 +26,13 @@ from fakes import (
 from py_trees.common import Status
 
 from proprio.behaviours.blackboard import Probe
+from proprio.behaviours.builder import step_leaves
+from proprio.behaviours.collaborators import MissingCollaboratorError
 from proprio.behaviours.convergence import convergence_reason
 from proprio.behaviours.cost import evaluate
-from proprio.behaviours.update import (
-    GradientError,
-    Update,
-    armijo_sufficient_decrease,
+from proprio.behaviours.optimizers.armijo import armijo_sufficient_decrease
+from proprio.behaviours.optimizers.base import GradientError
+from proprio.behaviours.optimizers.gradient_descent import (
     central_difference_gradient,
     descent_step,
 )
@@ -128,10 +135,15 @@ def prepared(spec, driver: FakeDriver, f=None):
     return state
 
 
-def update_leaf(d, s=None) -> Update:
-    leaf = Update()
-    leaf.setup(driver=d, sensor=s)
-    return leaf
+def update_leaf(d, s=None, spec=None) -> py_trees.composites.Sequence:
+    """The step of the search on the blackboard (without its base measurement)."""
+    spec = spec if spec is not None else bb("search").spec
+    leaves = [x for x in step_leaves(spec) if x.name != "Measure f(q_k)"]
+    step = py_trees.composites.Sequence(name="step", memory=True, children=leaves)
+    kwargs = {"driver": d} if s is None else {"driver": d, "sensor": s}
+    for node in step.iterate():
+        node.setup(**kwargs)
+    return step
 
 
 def test_gradient_descent_moves_to_q_minus_eta_g():
@@ -184,15 +196,15 @@ def test_armijo_backtracks_until_sufficient_decrease():
     g = central_difference_gradient(state.probes, ROLL_JOINTS)
     # the expected trials, computed independently of the leaf
     t, expected_trials = 1.0, []
-    for _ in range(spec.optimizer.armijo_max_trials):
+    for _ in range(spec.optimizer.max_trials):
         q = -0.05 * t * g
         expected_trials.append(dict(zip(ROLL_JOINTS, q, strict=True)))
-        if model_cost(spec, expected_trials[-1]) <= f0 - spec.optimizer.armijo_c * 0.05 * t * g @ g:
+        if model_cost(spec, expected_trials[-1]) <= f0 - spec.optimizer.c * 0.05 * t * g @ g:
             break
-        t *= spec.optimizer.armijo_shrink
+        t *= spec.optimizer.shrink
     assert len(expected_trials) >= 2, "the test needs at least one rejected trial"
     statuses = tick_statuses(update_leaf(d, s), 50)
-    assert statuses[-1] == S and statuses.count(R) == 2 * len(expected_trials) - 1
+    assert statuses[-1] == S and statuses.count(S) == 1
     assert d.commands == [pytest.approx(c) for c in expected_trials]
     state = bb("search")
     assert state.clamped == []
@@ -217,7 +229,7 @@ def test_armijo_without_decrease_returns_to_the_base_point():
     f0 = state.history[-1]
     statuses = tick_statuses(update_leaf(d, s), 50)
     assert statuses[-1] == S
-    n = spec.optimizer.armijo_max_trials
+    n = spec.optimizer.max_trials
     assert len(d.commands) == n + 1
     assert d.commands[-1] == pytest.approx({j: 0.0 for j in ROLL_JOINTS})
     state = bb("search")
@@ -231,5 +243,5 @@ def test_armijo_without_decrease_returns_to_the_base_point():
 def test_armijo_needs_a_sensor():
     d = FakeDriver(polls_per_move=0)
     prepared(roll_spec(kind="armijo"), d)
-    assert tick_statuses(update_leaf(d), 3) == [F]
-    assert "sensor" in bb("abort").reason
+    with pytest.raises(MissingCollaboratorError, match="sensor"):
+        update_leaf(d)

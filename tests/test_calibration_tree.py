@@ -523,7 +523,7 @@ joint_groups:
 defaults:
   perturbation_rad: 0.005
   max_step_rad: 0.03
-  optimizer: {kind: levenberg_marquardt, lm_damping: 1.0}
+  optimizer: {kind: levenberg_marquardt, damping: 1.0}
   convergence: {cost_threshold: 0.001, min_improvement: 0.0, max_updates: 4}
 driver_options:
   sim: {payload_kg: 0.3, payload_at: start, loadcell_drift: 0.15, hardware_change: on_request}

@@ -57,7 +57,7 @@ def test_user_errors_keep_their_builtin_base(module: str, name: str, builtin: ty
 
 
 def test_an_internal_error_is_not_a_user_error() -> None:
-    from proprio.behaviours.update import GradientError
+    from proprio.behaviours.optimizers.base import GradientError
 
     assert issubclass(GradientError, ProprioError) and not issubclass(GradientError, UserError)
 

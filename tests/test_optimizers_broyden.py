@@ -12,8 +12,8 @@ from py_trees.common import Status
 
 from proprio.behaviours import TrajectoryStore, ascii_tree, build_tree, run_until_done
 from proprio.behaviours.optimizers.broyden import broyden_update, needs_jacobian
-from proprio.behaviours.optimizers.leaves import NeedJacobian
-from proprio.tasks.plan import OptimizerSpec
+from proprio.behaviours.optimizers.leaves import NeedProbes
+from proprio.tasks.optimizers import optimizer_settings
 
 
 class RowLog:
@@ -27,7 +27,7 @@ class RowLog:
 def lm_spec(refresh: int, **kw):
     spec = roll_spec(**kw)
     return replace(
-        spec, optimizer=OptimizerSpec(kind="levenberg_marquardt", jacobian_refresh=refresh)
+        spec, optimizer=optimizer_settings(kind="levenberg_marquardt", jacobian_refresh=refresh)
     )
 
 
@@ -92,12 +92,12 @@ def test_needs_jacobian(has, age, refresh, rose, need):
 
 def test_refresh_one_builds_the_paper_update_unchanged():
     text = ascii_tree(build_tree(roll_plan(lm_spec(1))))
-    assert "NeedJacobian?" not in text and text.count("Perturb ") == 8
+    assert "NeedProbes?" not in text and text.count("Perturb ") == 8
 
 
 def test_refresh_guards_the_probes_with_need_jacobian():
     tree = build_tree(roll_plan(lm_spec(4)))
-    guards = [n for n in tree.root.iterate() if isinstance(n, NeedJacobian)]
+    guards = [n for n in tree.root.iterate() if isinstance(n, NeedProbes)]
     assert len(guards) == 1
     inverter = guards[0].parent
     assert isinstance(inverter, py_trees.decorators.Inverter)
@@ -107,7 +107,13 @@ def test_refresh_guards_the_probes_with_need_jacobian():
     assert [c.name for c in probes.children][:2] == ["Perturb LHipRoll +", "Measure LHipRoll +"]
     assert len(probes.children) == 16
     update = selector.parent
-    assert [c.name for c in update.children] == ["Jacobian", "Update", "Measure f(q_k)"]
+    assert [c.name for c in update.children] == [
+        "Jacobian",
+        "Propose levenberg_marquardt step",
+        "Move to step",
+        "Take step",
+        "Measure f(q_k)",
+    ]
 
 
 def test_broyden_updates_cost_one_search_and_converge():

@@ -10,12 +10,14 @@ from fakes import (
     ROLL_JOINTS,
     FakeDriver,
     FakeSensor,
+    kind_settings,
     make_measurement,
     roll_model,
     roll_plan,
     roll_spec,
 )
 from py_trees.common import Status
+from pydantic import ValidationError
 
 from proprio.behaviours import TrajectoryStore, ascii_tree, build_tree, run_until_done
 from proprio.behaviours.optimizers.noise import (
@@ -26,8 +28,8 @@ from proprio.behaviours.optimizers.noise import (
     repeats_for,
     residual_noise,
 )
-from proprio.tasks.plan import NoiseSpec, OptimizerSpec
-from proprio.tasks.schema import BUILTIN_SETTINGS, OptimizerSettings
+from proprio.tasks.optimizers import NoiseSettings, optimizer_settings
+from proprio.tasks.schema import BUILTIN_SETTINGS
 
 # --- pure functions -----------------------------------------------------------
 
@@ -93,23 +95,20 @@ def test_averaging_sensor_takes_the_asked_number_of_measurements():
 # --- settings -----------------------------------------------------------------
 
 
-def test_noise_settings_parse_and_become_a_noise_spec():
-    o = OptimizerSettings.model_validate({"kind": "trust_region", "noise": {"samples": 3}})
-    dumped = o.model_dump(exclude_none=True)
-    assert dumped == {"kind": "trust_region", "noise": {"samples": 3}}
-    spec = OptimizerSpec(**{**BUILTIN_SETTINGS["optimizer"], **dumped})
-    assert spec.noise == NoiseSpec(samples=3) and spec.noise_handling is not None
-    assert OptimizerSpec(noise={"enabled": False}).noise_handling is None
-    assert OptimizerSpec().noise_handling is None
-    with pytest.raises(ValueError):
-        OptimizerSettings.model_validate({"noise": {"samples": 1}})
-    with pytest.raises(ValueError):
-        OptimizerSettings.model_validate({"noise": {"typo": 1}})
+def test_noise_settings_parse_into_the_optimizer_settings():
+    o = optimizer_settings("trust_region", noise={"samples": 3})
+    assert o.model_dump(exclude_unset=True) == {"kind": "trust_region", "noise": {"samples": 3}}
+    assert o.noise == NoiseSettings(samples=3) and o.noise_handling is not None
+    assert optimizer_settings(noise={"enabled": False}).noise_handling is None
+    assert optimizer_settings().noise_handling is None
+    with pytest.raises(ValidationError, match="samples"):
+        optimizer_settings("trust_region", noise={"samples": 1})
+    with pytest.raises(ValidationError, match="typo"):
+        optimizer_settings("trust_region", noise={"typo": 1})
 
 
-def test_every_builtin_optimizer_setting_is_a_spec_field():
-    OptimizerSpec(**BUILTIN_SETTINGS["optimizer"])
-    assert set(BUILTIN_SETTINGS["optimizer"]) <= set(OptimizerSettings.model_fields)
+def test_the_builtin_optimizer_is_a_complete_setting():
+    assert optimizer_settings(**BUILTIN_SETTINGS["optimizer"]).kind == "gradient_descent"
 
 
 # --- the leaves -----------------------------------------------------------------
@@ -130,7 +129,7 @@ class NoisySensor(FakeSensor):
 
 def noisy_run(kind, sigma_m, noise, **kw):
     spec = roll_spec(**kw)
-    opt = OptimizerSpec(kind=kind, step=0.01, noise=noise, jacobian_refresh=4)
+    opt = kind_settings(kind, step=0.01, noise=noise, jacobian_refresh=4)
     spec = replace(spec, optimizer=opt)
     d = FakeDriver(polls_per_move=1)
     s = NoisySensor(d, roll_model(), sigma_m)
@@ -146,7 +145,8 @@ def test_noise_handling_adds_an_estimate_and_averages_every_search():
         build_tree(
             roll_plan(
                 replace(
-                    roll_spec(), optimizer=OptimizerSpec(kind="trust_region", noise=NoiseSpec())
+                    roll_spec(),
+                    optimizer=optimizer_settings(kind="trust_region", noise=NoiseSettings()),
                 )
             )
         )
@@ -154,7 +154,7 @@ def test_noise_handling_adds_an_estimate_and_averages_every_search():
     assert "EstimateNoise" in text
     # sigma_r = 100 * sqrt(2) * 1 mm = 0.14: 1/2 sigma^2 / m <= 0.1 * 0.01 -> m = max_repeats
     status, result, sensor, tree = noisy_run(
-        "trust_region", 1e-3, NoiseSpec(max_repeats=4), cost_threshold=0.01
+        "trust_region", 1e-3, NoiseSettings(max_repeats=4), cost_threshold=0.01
     )
     assert status == Status.SUCCESS
     from fakes import bb
@@ -175,7 +175,7 @@ def test_without_noise_handling_one_measurement_per_search():
 @pytest.mark.parametrize("kind", ["trust_region", "levenberg_marquardt", "gradient_descent"])
 def test_noise_handling_converges_where_the_noise_would_blur_the_threshold(kind):
     kw = {"cost_threshold": 0.02, "min_improvement": 0.0, "max_updates": 40}
-    status, result, _, _ = noisy_run(kind, 1e-3, NoiseSpec(max_repeats=16), **kw)
+    status, result, _, _ = noisy_run(kind, 1e-3, NoiseSettings(max_repeats=16), **kw)
     assert status == Status.SUCCESS and result.reason == "cost_threshold"
 
 
@@ -184,7 +184,7 @@ def test_noise_estimate_raises_the_perturbation_of_a_drowned_joint():
     status, result, _, _ = noisy_run(
         "levenberg_marquardt",
         2e-3,
-        NoiseSpec(max_repeats=1),
+        NoiseSettings(max_repeats=1),
         max_updates=3,
         cost_threshold=0.0,
         min_improvement=0.0,
@@ -204,7 +204,7 @@ def test_the_noise_estimate_reads_what_a_posture_term_needs():
     spec = replace(
         spec,
         objective=objective,
-        optimizer=OptimizerSpec(kind="trust_region", noise=NoiseSpec(max_repeats=2)),
+        optimizer=optimizer_settings(kind="trust_region", noise=NoiseSettings(max_repeats=2)),
     )
     d = FakeDriver(polls_per_move=1)
     store = TrajectoryStore()

@@ -23,12 +23,12 @@ from py_trees.common import Status
 from proprio.behaviours import TrajectoryStore, ascii_tree, build_tree, run_until_done
 from proprio.behaviours.optimizers.spsa import spsa_directions, spsa_gains, spsa_gradient
 from proprio.behaviours.perturb import PerturbAll
-from proprio.tasks.plan import OptimizerSpec
+from proprio.tasks.optimizers import optimizer_settings
 
 
 def spsa_spec(step=0.01, **kw):
     spec = roll_spec(**kw)
-    return replace(spec, optimizer=OptimizerSpec(kind="spsa", step=step, spsa_seed=3))
+    return replace(spec, optimizer=optimizer_settings(kind="spsa", step=step, seed=3))
 
 
 def test_directions_are_random_signs_reproducible_per_update():
@@ -76,7 +76,7 @@ def test_perturb_all_moves_every_joint_with_the_same_signs_both_ways():
     down = np.array([d.commands[1][j] for j in ROLL_JOINTS])
     np.testing.assert_allclose(up, -down)
     np.testing.assert_allclose(np.abs(up), spec.perturbation_rad)  # c_0 = perturbation
-    delta = bb("optimizer").spsa_delta
+    delta = bb("optimizer").own.delta
     np.testing.assert_allclose(np.sign(up), delta)
     assert bb("search").pending.joint is None and bb("search").pending.sign == -1
 

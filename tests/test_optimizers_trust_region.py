@@ -25,11 +25,14 @@ from py_trees.common import Status
 
 from proprio.behaviours import TrajectoryStore, ascii_tree, build_tree, run_until_done
 from proprio.behaviours.blackboard import Probe
+from proprio.behaviours.builder import step_leaves
+from proprio.behaviours.collaborators import MissingCollaboratorError
 from proprio.behaviours.convergence import convergence_reason
 from proprio.behaviours.cost import evaluate
 from proprio.behaviours.optimizers import state as memory_of
 from proprio.behaviours.optimizers.state import ModelPoint
 from proprio.behaviours.optimizers.trust_region import (
+    TrustRegionMemory,
     ball_step,
     box_step,
     contact_changed,
@@ -38,8 +41,7 @@ from proprio.behaviours.optimizers.trust_region import (
     step_bounds,
     update_radius,
 )
-from proprio.behaviours.update import Update
-from proprio.tasks.plan import OptimizerSpec
+from proprio.tasks.optimizers import optimizer_settings
 
 
 class RowLog:
@@ -50,10 +52,32 @@ class RowLog:
         self.rows.append(dict(row))
 
 
+#: tr_spec's keyword arguments that are trust-region settings
+TR_SETTINGS = {"radius", "accept", "max_trials", "min_radius", "forced_steps", "probes", "norm",
+               "contact_refresh", "warm_refine_mm", "replay_correct_mm"}  # fmt: skip
+
+
 def tr_spec(**kw):
-    opt = {k: kw.pop(k) for k in list(kw) if k.startswith("tr_")}
+    opt = {k: kw.pop(k) for k in list(kw) if k in TR_SETTINGS}
     spec = roll_spec(**kw)
-    return replace(spec, optimizer=OptimizerSpec(kind="trust_region", **opt))
+    return replace(spec, optimizer=optimizer_settings(kind="trust_region", **opt))
+
+
+def step(d, s=None):
+    """The leaves of one trust-region update after its probes, in a Sequence."""
+    leaves = step_leaves(bb("search").spec)
+    seq = py_trees.composites.Sequence(name="step", memory=True, children=leaves)
+    kwargs = {"driver": d} if s is None else {"driver": d, "sensor": s}
+    for node in seq.iterate():
+        node.setup(**kwargs)
+    return seq
+
+
+def tr_memory(memory):
+    """The trust region's own part of an optimizer memory."""
+    if memory.own is None:
+        memory.own = TrustRegionMemory()
+    return memory.own
 
 
 def solve(spec, *, driver=None):
@@ -134,7 +158,7 @@ def test_ball_step_is_the_box_step_when_short_and_on_the_sphere_when_not():
 
 
 def test_central_model_probes_take_two_searches_per_joint():
-    spec = tr_spec(tr_probes="central", cost_threshold=1e-8)
+    spec = tr_spec(probes="central", cost_threshold=1e-8)
     assert ascii_tree(build_tree(roll_plan(spec))).count("Perturb ") == 2 * len(ROLL_JOINTS)
     status, result, rows, _ = solve(spec)
     assert status == Status.SUCCESS and result.reason == "cost_threshold"
@@ -144,7 +168,7 @@ def test_central_model_probes_take_two_searches_per_joint():
 
 
 def test_ball_norm_converges_and_no_trial_moves_a_joint_beyond_the_step_bound():
-    spec = tr_spec(tr_norm="ball", cost_threshold=1e-8, max_updates=20)
+    spec = tr_spec(norm="ball", cost_threshold=1e-8, max_updates=20)
     status, result, rows, _ = solve(spec)
     assert status == Status.SUCCESS and result.reason == "cost_threshold"
     start = rows[0]["q_commanded"]
@@ -188,7 +212,7 @@ def test_update_radius(rho, step, expected):
 
 def test_tree_probes_forward_once_then_one_search_per_trial():
     text = ascii_tree(build_tree(roll_plan(tr_spec())))
-    assert "NeedJacobian?" in text and "Measure f(q_k)" not in text
+    assert "NeedProbes?" in text and "Measure f(q_k)" not in text
     assert text.count("Perturb ") == len(ROLL_JOINTS)
     status, result, rows, _ = solve(tr_spec(cost_threshold=1e-8))
     assert status == Status.SUCCESS and result.reason == "cost_threshold"
@@ -249,23 +273,21 @@ def test_an_accepted_trial_becomes_the_base_point():
     spec = tr_spec()
     state, s = prepared(spec, d)
     f0 = state.history[-1]
-    leaf = Update()
-    leaf.setup(driver=d, sensor=s)
+    leaf = step(d, s)
     assert tick_statuses(leaf, 10)[-1] == Status.SUCCESS
     state = bb("search")
     assert state.updates == 1 and state.history[-1] < f0 and len(d.commands) == 1
     assert state.base_q == pytest.approx(d.commands[0])
     memory = bb("optimizer")
-    assert memory.jacobian is not None and memory.radius > 0.0
+    assert memory.jacobian is not None and memory.own.radius > 0.0
 
 
 def test_a_fresh_model_that_finds_no_decrease_stops_at_the_base_point():
     d = FakeDriver(polls_per_move=0)
-    spec = tr_spec(tr_max_trials=3, tr_forced_steps=0)
+    spec = tr_spec(max_trials=3, forced_steps=0)
     state, s = prepared(spec, d, kinked=True)
     f0 = state.history[-1]
-    leaf = Update()
-    leaf.setup(driver=d, sensor=s)
+    leaf = step(d, s)
     assert tick_statuses(leaf, 20)[-1] == Status.SUCCESS
     state = bb("search")
     # rejected trials, each refitting the model and trying a shorter step
@@ -276,29 +298,27 @@ def test_a_fresh_model_that_finds_no_decrease_stops_at_the_base_point():
 
 def test_a_fresh_model_that_finds_no_decrease_forces_one_step():
     d = FakeDriver(polls_per_move=0)
-    spec = tr_spec(tr_max_trials=2, tr_forced_steps=1)
+    spec = tr_spec(max_trials=2, forced_steps=1)
     state, s = prepared(spec, d, kinked=True)
     f0 = state.history[-1]
-    leaf = Update()
-    leaf.setup(driver=d, sensor=s)
+    leaf = step(d, s)
     assert tick_statuses(leaf, 20)[-1] == Status.SUCCESS
     state = bb("search")
     memory = bb("optimizer")
     assert state.updates == 1 and state.history[-1] > f0  # the last trial, taken anyway
     assert state.base_q == pytest.approx(d.commands[-1])
-    assert memory.forced == 1 and memory.refresh
+    assert memory.own.forced == 1 and memory.own.refresh
     # the improvement rule waits for those probes, however little f changed
     assert state.recheck
     tiny = replace(spec.convergence, min_improvement=1e6)
     assert convergence_reason(state.history, state.updates, tiny, recheck=state.recheck) is None
     # fresh probes there find a decrease again, which ends the forced streak
     state.probes = prepared_probes(spec, d, state)
-    leaf = Update()
-    leaf.setup(driver=d, sensor=s)
+    leaf = step(d, s)
     assert tick_statuses(leaf, 20)[-1] == Status.SUCCESS
     state = bb("search")
     assert state.updates == 2 and state.history[-1] < state.history[-2]
-    assert bb("optimizer").forced == 0
+    assert bb("optimizer").own.forced == 0
 
 
 def prepared_probes(spec, driver, state):
@@ -319,25 +339,25 @@ def prepared_probes(spec, driver, state):
 
 def test_an_old_model_that_finds_no_decrease_asks_for_new_probes():
     d = FakeDriver(polls_per_move=0)
-    spec = tr_spec(tr_max_trials=2)
+    spec = tr_spec(max_trials=2)
     state, s = prepared(spec, d, kinked=True)
     # the probes are old news: their model is in memory, this update has none
     memory = memory_of.OptimizerState(owner=weakref.ref(state))
     q0, r0 = state.base_vector(), evaluate(state.base_measurement, spec.objective).residual
-    memory.points = [
+    own = tr_memory(memory)
+    own.points = [
         ModelPoint(np.array([p.q[j] for j in ROLL_JOINTS]), p.residual) for p in state.probes
     ]
-    memory.jacobian = fit_linear_model(q0, r0, memory.points, scale=0.05)
-    memory.radius = 0.05
+    memory.jacobian = fit_linear_model(q0, r0, own.points, scale=0.05)
+    own.radius = 0.05
     py_trees.blackboard.Blackboard.set("/proprio/optimizer", memory)
     state.probes = []
     f0 = state.history[-1]
-    leaf = Update()
-    leaf.setup(driver=d, sensor=s)
+    leaf = step(d, s)
     assert tick_statuses(leaf, 20)[-1] == Status.SUCCESS
     state = bb("search")
     assert state.history == [f0] and state.updates == 0  # no update counted
-    assert bb("optimizer").refresh is True
+    assert bb("optimizer").own.refresh is True
     assert d.commands[-1] == pytest.approx(dict.fromkeys(ROLL_JOINTS, 0.0))  # back at q
 
 
@@ -362,18 +382,17 @@ class UnloadingSensor(FakeSensor):
 @pytest.mark.parametrize("threshold, reprobed", [(0.03, True), (0.0, False)])
 def test_an_accepted_step_that_unloads_a_foot_asks_for_new_probes(threshold, reprobed):
     d = FakeDriver(polls_per_move=0)
-    spec = tr_spec(tr_contact_refresh=threshold)
+    spec = tr_spec(contact_refresh=threshold)
     state, _ = prepared(spec, d)
     s = UnloadingSensor(d, roll_model())
     state.base_measurement = s.measure("right")  # the base (q = 0), the left shoe loaded
-    leaf = Update()
-    leaf.setup(driver=d, sensor=s)
+    leaf = step(d, s)
     assert tick_statuses(leaf, 20)[-1] == Status.SUCCESS
     state, memory = bb("search"), bb("optimizer")
     assert state.updates == 1 and abs(state.base_q["LHipRoll"]) >= 0.01  # unloaded it
-    assert memory.refresh is reprobed
+    assert memory.own.refresh is reprobed
     # the points of the loaded state are dropped with the refresh, kept without it
-    assert (len(memory.points) == 1) is reprobed
+    assert (len(memory.own.points) == 1) is reprobed
 
 
 @pytest.mark.parametrize("old_model", [True, False])
@@ -386,27 +405,25 @@ def test_a_small_gain_from_an_old_model_is_rechecked_with_new_probes(old_model):
         memory = memory_of.OptimizerState(owner=weakref.ref(state))
         q0 = state.base_vector()
         r0 = evaluate(state.base_measurement, spec.objective).residual
-        memory.points = [
+        own = tr_memory(memory)
+        own.points = [
             ModelPoint(np.array([p.q[j] for j in ROLL_JOINTS]), p.residual) for p in state.probes
         ]
-        memory.jacobian = fit_linear_model(q0, r0, memory.points, scale=0.05)
-        memory.radius = 0.05
+        memory.jacobian = fit_linear_model(q0, r0, own.points, scale=0.05)
+        own.radius = 0.05
         py_trees.blackboard.Blackboard.set("/proprio/optimizer", memory)
         state.probes = []
-    leaf = Update()
-    leaf.setup(driver=d, sensor=s)
+    leaf = step(d, s)
     assert tick_statuses(leaf, 20)[-1] == Status.SUCCESS
     state = bb("search")
     assert state.updates == 1 and state.history[-1] < state.history[0]
     # an old model's small gain: probe afresh, and the improvement rule waits one update
-    assert bb("optimizer").refresh is old_model and state.recheck is old_model
+    assert bb("optimizer").own.refresh is old_model and state.recheck is old_model
 
 
 def test_trust_region_needs_a_sensor():
     d = FakeDriver(polls_per_move=0)
     spec = tr_spec()
     prepared(spec, d)
-    leaf = Update()
-    leaf.setup(driver=d, sensor=None)
-    assert tick_statuses(leaf, 3) == [Status.FAILURE]
-    assert "sensor" in bb("abort").reason
+    with pytest.raises(MissingCollaboratorError, match="sensor"):
+        step(d)

@@ -21,7 +21,8 @@ from proprio.behaviours import TrajectoryStore, ascii_tree, build_tree, run_unti
 from proprio.behaviours.builder import MotionOptions
 from proprio.behaviours.optimizers.warm import residual_layout, transfer_jacobian
 from proprio.tasks.mirroring import mirror_objective, mirror_posture
-from proprio.tasks.plan import MirrorRule, OptimizerSpec
+from proprio.tasks.optimizers import optimizer_settings
+from proprio.tasks.plan import MirrorRule
 
 RULE = MirrorRule()
 
@@ -139,8 +140,8 @@ class RowLog:
 @pytest.mark.parametrize(
     "optimizer",
     [
-        OptimizerSpec(kind="trust_region"),
-        OptimizerSpec(kind="levenberg_marquardt", jacobian_refresh=5),
+        optimizer_settings(kind="trust_region"),
+        optimizer_settings(kind="levenberg_marquardt", jacobian_refresh=5),
     ],
 )
 def test_a_repeated_step_refines_without_probes(optimizer):
@@ -162,7 +163,7 @@ def test_a_repeated_step_refines_without_probes(optimizer):
 
 
 def test_a_warm_step_already_below_the_threshold_takes_no_update():
-    opt = OptimizerSpec(kind="trust_region")
+    opt = optimizer_settings(kind="trust_region")
     first = replace(roll_spec("a->b", cost_threshold=1e-6), optimizer=opt)
     again = replace(roll_spec("a->b@2", start_from="a->b"), optimizer=opt)
     d = FakeDriver(polls_per_move=1)
@@ -179,7 +180,7 @@ def test_a_warm_step_already_below_the_threshold_takes_no_update():
     ("warm_start", "replays"), [("trajectory", True), ("final", True), ("model", False)]
 )
 def test_warm_start_says_whether_the_stored_solution_is_replayed(warm_start, replays):
-    opt = OptimizerSpec(kind="trust_region")
+    opt = optimizer_settings(kind="trust_region")
     first = replace(roll_spec("a->b", cop_target=(0.0, -0.01)), optimizer=opt)
     again = replace(
         roll_spec("a->b@2", cop_target=(0.0, -0.011), start_from="a->b"),
@@ -202,7 +203,7 @@ def test_warm_start_says_whether_the_stored_solution_is_replayed(warm_start, rep
 def test_a_warm_step_that_needed_no_update_passes_its_model_on():
     # @2 lands within its goals (no update, no model of its own); @3 repeats
     # @2 and must refine from the model @2 inherited, not probe afresh
-    opt = OptimizerSpec(kind="trust_region")
+    opt = optimizer_settings(kind="trust_region")
     first = replace(roll_spec("a->b", cop_target=(0.0, -0.01), cost_threshold=1e-6), optimizer=opt)
     again = replace(roll_spec("a->b@2", cop_target=(0.0, -0.01), start_from="a->b"), optimizer=opt)
     third = replace(
@@ -242,7 +243,7 @@ class SwitchingSensor(FakeSensor):
 def test_a_warm_step_near_its_goals_ends_where_its_inherited_model_fails(refine_mm, probes_afresh):
     # @2 starts 2 mm off its CoP goal: tr_warm_refine_mm 50 makes it a
     # refinement, 1 mm (or none) lets it probe afresh like a cold step
-    opt = OptimizerSpec(kind="trust_region", tr_warm_refine_mm=refine_mm)
+    opt = optimizer_settings(kind="trust_region", warm_refine_mm=refine_mm)
     first = replace(roll_spec("a->b", cop_target=(0.0, -0.01)), optimizer=opt)
     again = replace(roll_spec("a->b@2", cop_target=(0.0, -0.012), start_from="a->b"), optimizer=opt)
     d = FakeDriver(polls_per_move=1)
@@ -262,7 +263,7 @@ def test_a_warm_step_near_its_goals_ends_where_its_inherited_model_fails(refine_
         assert len(probes) == 2 * len(ROLL_JOINTS)
     else:  # only the inherited model's trials (all rejected), then it stops
         assert not probes
-        assert r2.searches == len(rows) <= 1 + opt.tr_max_trials + 1
+        assert r2.searches == len(rows) <= 1 + opt.max_trials + 1
 
 
 @pytest.mark.parametrize(("refine_mm", "probes_afresh"), [(None, True), (15.0, False)])
@@ -271,7 +272,7 @@ def test_a_warm_step_its_model_brought_near_its_goals_only_refines(refine_mm, pr
     # inherited model's first step brings it within 15 mm, and then the robot
     # stops answering.  With tr_warm_refine_mm 15 it is a refinement from
     # there (no fresh probes), without one it probes afresh like a cold step.
-    opt = OptimizerSpec(kind="trust_region", tr_warm_refine_mm=refine_mm)
+    opt = optimizer_settings(kind="trust_region", warm_refine_mm=refine_mm)
     first = replace(roll_spec("a->b", cop_target=(0.0, -0.01)), optimizer=opt)
     again = replace(roll_spec("a->b@2", cop_target=(0.0, -0.03), start_from="a->b"), optimizer=opt)
     d = FakeDriver(polls_per_move=1)

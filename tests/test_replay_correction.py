@@ -28,7 +28,8 @@ from proprio.behaviours.optimizers.warm import (
     transfer_residual,
 )
 from proprio.tasks.mirroring import mirror_objective, mirror_posture
-from proprio.tasks.plan import MirrorRule, OptimizerSpec
+from proprio.tasks.optimizers import optimizer_settings
+from proprio.tasks.plan import MirrorRule
 
 RULE = MirrorRule()
 
@@ -123,7 +124,7 @@ def test_a_repetition_lands_near_its_goal_only_when_corrected(correct_mm, lands_
     # b->c brings the CoP to 0; a->b@2 replays a->b relatively from there: as
     # stored it lands at -20 mm, 10 mm off its goal; corrected (the replay
     # predicted 10 mm off) half of it is taken back and it lands on the goal
-    opt = OptimizerSpec(kind="trust_region", warm_replay_correct_mm=correct_mm)
+    opt = optimizer_settings(kind="trust_region", replay_correct_mm=correct_mm)
     first = replace(roll_spec("a->b", cop_target=(0.0, -0.01)), optimizer=opt)
     centre = replace(roll_spec("b->c", cop_target=(0.0, 0.0)), optimizer=opt)
     again = replace(roll_spec("a->b@2", cop_target=(0.0, -0.01), start_from="a->b"), optimizer=opt)

@@ -1,6 +1,6 @@
 """The leaves the new optimizers add to an update (and to a transition's start).
 
-- :class:`NeedJacobian`: the condition guarding the probe sequence.  SUCCESS
+- :class:`NeedProbes`: the condition guarding the probe sequence.  SUCCESS
   when this update must measure the Jacobian (or the trust-region model) by
   probes, FAILURE when the remembered one is used (Broyden / model update).
   The builder puts it under an Inverter as the first child of a Selector
@@ -32,11 +32,11 @@ from proprio.behaviours.blackboard import (
     write_abort,
 )
 from proprio.behaviours.collaborators import Sensor, require
-from proprio.behaviours.convergence import within_tolerance
 from proprio.behaviours.cost import CostUndefinedError, evaluate
 from proprio.behaviours.measure import Measure, read_for_cost
+from proprio.behaviours.optimizers import optimizer_for
 from proprio.behaviours.optimizers import state as memory_of
-from proprio.behaviours.optimizers.broyden import needs_jacobian
+from proprio.behaviours.optimizers.base import UpdateContext
 from proprio.behaviours.optimizers.noise import (
     AveragingSensor,
     average_measurements,
@@ -52,13 +52,12 @@ from proprio.behaviours.safety import (
 )
 from proprio.contracts import Driver
 from proprio.sensing.measurement import SensingError
-from proprio.tasks.plan import MirrorRule, ToleranceSpec
+from proprio.tasks.plan import MirrorRule
 
 __all__ = [
     "AveragingMeasure",
     "EstimateNoise",
-    "NeedJacobian",
-    "near_goals",
+    "NeedProbes",
     "search_repeats",
 ]
 
@@ -71,26 +70,30 @@ def search_repeats(client: py_trees.blackboard.Client) -> int:
     return memory_of.current(client, state).repeats
 
 
-class NeedJacobian(py_trees.behaviour.Behaviour):
-    """SUCCESS when this update measures J by probes (see the module docstring).
+class NeedProbes(py_trees.behaviour.Behaviour):
+    """SUCCESS when this update measures its probes, FAILURE when the optimizer's
+    remembered model serves (see the module docstring).
 
-    Levenberg-Marquardt: :func:`proprio.behaviours.optimizers.broyden.needs_jacobian`
-    (no J yet, ``jacobian_refresh`` updates since the last one, or a Broyden
-    step that raised f).  Trust region: no model yet, or the model asked for
-    a refresh (no acceptable step from it).  Any other kind: always.
+    The optimizer decides (``needs_probes``): Levenberg-Marquardt with
+    ``jacobian_refresh`` when J is missing, old or its Broyden step raised
+    f; the trust region when it has no model yet or the model asked for a
+    refresh (no acceptable step from it).
 
     A warm-started transition (``start_from``) first looks for the model of
     its source in ``/proprio/models`` and, when it maps
     (:func:`~proprio.behaviours.optimizers.warm.transfer_jacobian`, mirrored with
     ``rule`` when the step is a mirror), starts from it instead of probing;
     the rules above then decide as for any remembered model (a warm step
-    that refines well never probes, one that started far off may).  With
-    ``tr_warm_refine_mm`` set and the start within that many mm of the CoP
-    and foot goals, the inherited model is marked ``refine_only``: the
-    trust-region update then never asks for fresh probes.
+    that refines well never probes, one that started far off may).  The
+    trust region marks an inherited model ``refine_only`` when the start is
+    within ``warm_refine_mm`` of the CoP and foot goals: the update then
+    never asks for fresh probes.
+
+    Lifecycle: ``setup(store=None)`` keeps the trajectory store (whose
+    solutions the stored models belong to); ``update()`` one tick, no move.
     """
 
-    def __init__(self, name: str = "NeedJacobian?", *, rule: MirrorRule | None = None):
+    def __init__(self, name: str = "NeedProbes?", *, rule: MirrorRule | None = None):
         super().__init__(name=name)
         self.rule = rule if rule is not None else MirrorRule()
         self.blackboard = attach_client(
@@ -103,53 +106,26 @@ class NeedJacobian(py_trees.behaviour.Behaviour):
 
     def update(self) -> Status:
         state: SearchState = self.blackboard.get(KEY_SEARCH)
-        memory = memory_of.current(self.blackboard, state)
-        opt = state.spec.optimizer
-        if not memory.warm_checked:
-            memory.warm_checked = True
-            self._inherit(state, memory)
-            memory_of.store(self.blackboard, memory)
-        if opt.kind == "levenberg_marquardt":
-            rose = len(state.history) >= 2 and state.history[-1] > state.history[-2]
-            need = needs_jacobian(
-                has_jacobian=memory.jacobian is not None,
-                age=memory.jacobian_age,
-                refresh=opt.jacobian_refresh,
-                cost_rose=rose,
-            )
-            why = "refresh" if need else f"Broyden (J measured {memory.jacobian_age} update(s) ago)"
-        elif opt.kind == "trust_region":
-            need = memory.jacobian is None or memory.refresh
-            why = "new model" if need else "model from the measured points"
-        else:
-            need, why = True, "always"
+        ctx = UpdateContext(state, memory_of.current(self.blackboard, state), limits={})
+        optimizer = optimizer_for(state.spec)
+        if not ctx.memory.warm_checked:
+            ctx.memory.warm_checked = True
+            self._inherit(ctx, optimizer)
+            memory_of.store(self.blackboard, ctx.memory)
+        need, why = optimizer.needs_probes(ctx)
         self.feedback_message = why
         return Status.SUCCESS if need else Status.FAILURE
 
-    def _inherit(self, state: SearchState, memory: memory_of.OptimizerState) -> None:
+    def _inherit(self, ctx: UpdateContext, optimizer: Any) -> None:
+        memory = ctx.memory
         if memory.jacobian is not None:
             return
         models = read_optional(self.blackboard, memory_of.KEY_MODELS, {})
-        J = inherited_jacobian(models, state.spec, rule=self.rule, store=self.store)
+        J = inherited_jacobian(models, ctx.spec, rule=self.rule, store=self.store)
         if J is None:
             return
-        memory.jacobian, memory.transferred, memory.jacobian_age = J, True, 0
-        memory.refine_only = near_goals(state, state.spec.optimizer.tr_warm_refine_mm)
-
-
-def near_goals(state: SearchState, within_mm: float | None) -> bool:
-    """True when the base measurement is within ``within_mm`` of every CoP and foot goal.
-
-    False without a distance, a base measurement, a CoP or foot term, or when
-    the cost is undefined there (a refinement needs a goal it is near).
-    """
-    if within_mm is None or state.base_measurement is None:
-        return False
-    try:
-        breakdown = evaluate(state.base_measurement, state.spec.objective)
-    except CostUndefinedError:
-        return False
-    return within_tolerance(breakdown, ToleranceSpec(cop_mm=within_mm, foot_mm=within_mm))
+        memory.jacobian, memory.transferred = J, True
+        optimizer.inherit(ctx)
 
 
 class EstimateNoise(py_trees.behaviour.Behaviour):

@@ -17,23 +17,31 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import replace
 
 import numpy as np
 
+from proprio.behaviours.blackboard import Probe
+from proprio.behaviours.optimizers.state import OptimizerState
 from proprio.contracts import Side
 from proprio.sensing.measurement import Measurement
+from proprio.tasks.plan import TransitionSpec
 
 __all__ = [
     "MAX_GROWTH",
+    "MIN_SPAN_RAD",
     "AveragingSensor",
+    "adapt_perturbation",
     "average_measurements",
+    "joint_perturbation",
     "perturbation_for",
     "repeats_for",
     "residual_noise",
 ]
 
+#: Probe spans (d+ + d-) below this (rad) give no derivative.
+MIN_SPAN_RAD = 1e-9
 #: A perturbation grows by at most this factor per refresh.
 MAX_GROWTH = 4.0
 
@@ -142,3 +150,60 @@ class AveragingSensor:
 
     def __getattr__(self, name: str) -> object:
         return getattr(self.inner, name)
+
+
+def joint_perturbation(
+    spec: TransitionSpec, chosen: Mapping[str, float], joint: str | None
+) -> float:
+    """The probe offset of ``joint`` (rad): ``perturbation_rad``, or the larger one
+    the noise handling chose for it (``chosen``; ``joint=None``: the largest),
+    at most the step bound."""
+    h = spec.perturbation_rad
+    if spec.optimizer.noise_handling is not None:
+        h = max([h, *chosen.values()]) if joint is None else max(h, chosen.get(joint, h))
+    return min(h, spec.max_step_rad)
+
+
+def adapt_perturbation(
+    spec: TransitionSpec,
+    memory: OptimizerState,
+    probes: Sequence[Probe],
+    *,
+    central: bool,
+    base_residual: np.ndarray | None = None,
+) -> None:
+    """Raise the perturbation of joints whose finite difference drowns in the noise.
+
+    With noise handling and a noise estimate, each searched joint's measured
+    signal |r+ - r-| (central: its + and - probes; else its probe against
+    ``base_residual``), scaled to the full perturbation, sets its next
+    perturbation (:func:`perturbation_for`) in ``memory.perturbation``.
+    """
+    noise = spec.optimizer.noise_handling
+    if noise is None or memory.sigma is None:
+        return
+    for j in spec.joints:
+        h = joint_perturbation(spec, memory.perturbation, j)
+        if central:
+            plus = [p for p in probes if p.kind == "probe" and p.joint == j and p.sign > 0]
+            minus = [p for p in probes if p.kind == "probe" and p.joint == j and p.sign < 0]
+            if not plus or not minus:
+                continue
+            p, m = plus[-1], minus[-1]
+            span = p.delta_rad - m.delta_rad
+            diff = np.asarray(p.residual, float) - np.asarray(m.residual, float)
+            full = 2.0 * h
+        else:
+            ps = [x for x in probes if x.kind == "probe" and x.joint == j]
+            if not ps or base_residual is None:
+                continue
+            span = abs(ps[-1].delta_rad)
+            diff = np.asarray(ps[-1].residual, float) - base_residual
+            full = h
+        if span < MIN_SPAN_RAD:
+            continue
+        signal = float(np.linalg.norm(diff)) * full / abs(span)
+        memory.perturbation[j] = perturbation_for(
+            h, signal, sigma=memory.sigma, repeats=memory.repeats, k=noise.k,
+            h_max=spec.max_step_rad,
+        )  # fmt: skip

@@ -12,14 +12,37 @@ estimate is unbiased to O(c_k^2) but noisy in direction; the gains decay as
 
     a_k = a / (k + 1 + A)^alpha,   c_k = c / (k + 1)^gamma
 
-(Spall's practical exponents alpha = 0.602, gamma = 0.101).
+(Spall's practical exponents alpha = 0.602, gamma = 0.101).  The step is
+d = -a_k g, scaled into the step bound as gradient descent's is.  The
+probes are drawn by :class:`~proprio.behaviours.perturb.PerturbAll`.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+from typing import ClassVar
+
 import numpy as np
 
-__all__ = ["MIN_SPAN_RAD", "spsa_directions", "spsa_gains", "spsa_gradient"]
+from proprio.behaviours.optimizers.base import (
+    GradientError,
+    ProbeSpec,
+    TrialState,
+    UpdateContext,
+    candidate,
+)
+from proprio.behaviours.optimizers.gradient_descent import descent_step, record_gradient
+from proprio.behaviours.optimizers.state import OptimizerState
+from proprio.tasks.plan import TransitionSpec
+
+__all__ = [
+    "MIN_SPAN_RAD",
+    "Spsa",
+    "SpsaMemory",
+    "spsa_directions",
+    "spsa_gains",
+    "spsa_gradient",
+]
 
 #: A joint whose two perturbations differ by less than this (rad) gets g_j = 0.
 MIN_SPAN_RAD = 1e-9
@@ -47,3 +70,68 @@ def spsa_gradient(
     ok = np.abs(span) >= MIN_SPAN_RAD
     g[ok] = (float(f_plus) - float(f_minus)) / span[ok]
     return g
+
+
+@dataclass
+class SpsaMemory:
+    """The random signs Delta of the current update (the + probe draws them)."""
+
+    delta: np.ndarray | None = None
+
+
+def memory_of(ctx_memory: OptimizerState) -> SpsaMemory:
+    """SPSA's own part of an optimizer memory (made on first use)."""
+    if not isinstance(ctx_memory.own, SpsaMemory):
+        ctx_memory.own = SpsaMemory()
+    return ctx_memory.own
+
+
+class Spsa:
+    """``kind: spsa``: two all-joint probes, g from their difference, d = -a_k g."""
+
+    kind: ClassVar[str] = "spsa"
+    judged: ClassVar[bool] = False
+
+    def guarded(self, spec: TransitionSpec) -> bool:
+        return False
+
+    def probes(self, spec: TransitionSpec) -> tuple[ProbeSpec, ...]:
+        return (ProbeSpec(None, 1), ProbeSpec(None, -1))
+
+    def needs_probes(self, ctx: UpdateContext) -> tuple[bool, str]:
+        return True, "always"
+
+    def inherit(self, ctx: UpdateContext) -> None:
+        """SPSA keeps no model: nothing to inherit."""
+
+    def propose(self, ctx: UpdateContext) -> TrialState:
+        state, spec, opt = ctx.state, ctx.spec, ctx.spec.optimizer
+        probes = state.probes
+        plus = [p for p in probes if p.kind == "probe" and p.joint is None and p.sign > 0]
+        minus = [p for p in probes if p.kind == "probe" and p.joint is None and p.sign < 0]
+        if not plus or not minus:
+            raise GradientError(
+                f"SPSA needs a + and a - all-joint probe, have {len(plus)} + and {len(minus)} -"
+            )
+        q = state.base_vector()
+        p, m = plus[-1], minus[-1]
+        d_plus = np.array([p.q[j] for j in spec.joints]) - q
+        d_minus = np.array([m.q[j] for j in spec.joints]) - q
+        g = spsa_gradient(p.cost, m.cost, d_plus, d_minus)
+        a_k, _ = spsa_gains(
+            state.updates,
+            a=opt.step,
+            c=spec.perturbation_rad,
+            stability=opt.stability,
+            alpha=opt.alpha,
+            gamma=opt.gamma,
+        )
+        d = descent_step(g, a_k, spec.max_step_rad)
+        record_gradient(ctx, g)
+        return TrialState(state, "step", candidate(ctx, d, "step"), scratch=g)
+
+    def judge(self, ctx: UpdateContext, trial: TrialState) -> None:
+        raise AssertionError("SPSA takes its steps unjudged")
+
+    def returned(self, ctx: UpdateContext) -> None:
+        """SPSA never returns."""

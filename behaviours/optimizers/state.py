@@ -2,7 +2,8 @@
 
 Levenberg-Marquardt with Broyden updates, the trust region, SPSA and the
 noise handling keep a Jacobian, a trust radius, the points measured so far,
-the last random directions and the noise estimate across updates.  That
+the last random directions and the noise estimate across updates: the
+shared part here, each kind's own part (``OptimizerState.own``) in its module.  That
 memory lives on the blackboard under ``/proprio/optimizer`` (an
 :class:`OptimizerState`), next to ``/proprio/search``; it belongs to one
 transition: :func:`current` hands out a fresh one whenever the stored one
@@ -14,6 +15,7 @@ from __future__ import annotations
 
 import weakref
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import py_trees
@@ -49,47 +51,32 @@ class ModelPoint:
 class OptimizerState:
     """Per-transition memory of the optimizers (see the module docstring).
 
-    - ``jacobian``: the current J of the residual (len(r) x n), or None;
-      ``jacobian_age``: updates since it was last measured by probes.
-    - ``last_q``/``last_r``: base point and residual the last step started
-      from (Broyden pairs the next base measurement with them).
-    - ``radius``: the trust radius (rad); ``points``: measured points the
-      trust-region model is fitted to; ``refresh``: the model asked for new
-      probes; ``transferred``: the model was inherited by a warm start
-      (:mod:`proprio.behaviours.optimizers.warm`) rather than probed; ``refine_only``:
-      it was, and the step started (or, before any fresh probe, arrived)
-      within ``tr_warm_refine_mm`` of its goals, so it never probes afresh;
-      ``probed``: fresh probes were taken in this transition;
-      ``forced``: trust-region steps taken in a row without sufficient decrease;
-      ``probed_shares``: each foot's load share where the model was last
-      probed (a step that takes a share across the contact threshold asks
-      for new probes).
-    - ``spsa_delta``: the random signs of the current SPSA update.
+    What every kind shares:
+
+    - ``jacobian``: the current model J of the residual (len(r) x n), or
+      None: what a warm start hands on (:mod:`proprio.behaviours.optimizers.warm`);
+      ``transferred``: it was inherited by a warm start rather than probed;
+      ``refine_only``: it was, and the step started (or, before any fresh
+      probe, arrived) near its goals, so it never probes afresh;
+      ``warm_checked``: the inheritance was looked for.
     - ``sigma``: estimated residual noise (norm of the per-component std);
       ``repeats``: measurements averaged per search; ``perturbation``: joint
       -> finite-difference step chosen against the noise (rad);
       ``extra_measurements``: measurements taken beyond one per search.
+    - ``own``: the kind's own memory (a radius, the measured points, the
+      damping, ...), made by its optimizer module; None until it needs one.
     """
 
     owner: weakref.ref[SearchState]
     jacobian: np.ndarray | None = None
-    jacobian_age: int = 0
-    last_q: np.ndarray | None = None
-    last_r: np.ndarray | None = None
-    radius: float | None = None
-    points: list[ModelPoint] = field(default_factory=list)
-    refresh: bool = False
     transferred: bool = False
     refine_only: bool = False
-    probed: bool = False
     warm_checked: bool = False
-    forced: int = 0
-    probed_shares: dict[str, float] | None = None
-    spsa_delta: np.ndarray | None = None
     sigma: float | None = None
     repeats: int = 1
     perturbation: dict[str, float] = field(default_factory=dict)
     extra_measurements: int = 0
+    own: Any = None
 
     def owns(self, state: SearchState) -> bool:
         """True when this memory was made for the search ``state``."""

@@ -4,7 +4,7 @@ parameters:
   s: 0.05            # overrides the child's s: the child's targets use it
   half: s/2          # may use included parameters
 defaults:
-  optimizer: {step: 2.0e-3}   # overrides the child's step, keeps its kind
+  optimizer: {kind: armijo, step: 2.0e-3}   # overrides the child's step (the same kind)
 driver_options:
   sim: {seed: 7}
 sequence:
