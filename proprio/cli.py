@@ -90,6 +90,19 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--resume", type=Path, help="continue a stopped run from its directory")
     p.add_argument("--video", type=Path, help="record the simulated run to this MP4")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.add_argument(
+        "--live",
+        nargs="?",
+        const="0",
+        metavar="PORT",
+        help="watch the run in a browser at http://127.0.0.1:PORT (default: a free port)",
+    )
+    p.add_argument(
+        "--live-host",
+        default="127.0.0.1",
+        metavar="HOST",
+        help="address the live view listens on (default 127.0.0.1: this machine only)",
+    )
 
     p = sub.add_parser("validate", help="check task files without moving a robot")
     p.add_argument("files", nargs="+", help="task files")
@@ -100,6 +113,16 @@ def _parser() -> argparse.ArgumentParser:
     p = sub.add_parser("show", help="print the behaviour tree a task file builds")
     p.add_argument("task")
     p.add_argument("--dot", action="store_true", help="Graphviz dot instead of ASCII")
+
+    p = sub.add_parser("view", help="replay a run directory in the browser (the --live page)")
+    p.add_argument("run_dir", type=Path)
+    p.add_argument("--port", metavar="PORT", help="port to serve on (default: a free port)")
+    p.add_argument(
+        "--host",
+        default="127.0.0.1",
+        metavar="HOST",
+        help="address to listen on (default 127.0.0.1: this machine only)",
+    )
 
     p = sub.add_parser("plot", help="draw the figures of a run directory (PNG)")
     p.add_argument("run_dir", type=Path)

@@ -23,6 +23,7 @@ __all__ = [
     "cmd_show",
     "cmd_tasks",
     "cmd_validate",
+    "cmd_view",
 ]
 
 
@@ -169,22 +170,33 @@ def cmd_show(args: argparse.Namespace) -> int:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
+    from proprio.live.session import live_session
     from proprio.runner import run_task
 
-    summary = run_task(
-        args.task,
-        driver_name=args.driver,
-        driver_options=parse_driver_options(args.driver_opt),
-        url=args.url,
-        out_dir=args.out,
-        resume_dir=args.resume,
-        calibration_path=args.calibration,
-        video_path=args.video,
-        quiet=args.quiet,
-    )
+    options = parse_driver_options(args.driver_opt)
+    run_options = {"resume": args.resume, "calibration": args.calibration, "video": args.video}
+    with live_session(args.live, args.live_host, run_options=run_options) as live:
+        summary = run_task(
+            args.task,
+            driver_name=args.driver,
+            driver_options=options,
+            url=args.url,
+            out_dir=args.out,
+            resume_dir=args.resume,
+            calibration_path=args.calibration,
+            video_path=args.video,
+            quiet=args.quiet,
+            live=live,
+        )
     if not summary.get("completed"):
         return EXIT_STOPPED
     return 0 if summary.get("all_goals_met") else EXIT_GOALS_MISSED
+
+
+def cmd_view(args: argparse.Namespace) -> int:
+    from proprio.live.session import serve_view
+
+    return serve_view(args.run_dir, args.port, args.host)
 
 
 def cmd_plot(args: argparse.Namespace) -> int:

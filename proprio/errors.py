@@ -24,6 +24,7 @@ def user_errors() -> tuple[type[BaseException], ...]:
         ("proprio.plotting", "PlotError"),
         ("proprio.behaviours.builder", "PlanBuildError"),
         ("proprio.behaviours.store", "StoreFormatError"),
+        ("proprio.live.errors", "LiveError"),
     ):
         try:
             mod = __import__(module, fromlist=[name])

@@ -225,8 +225,12 @@ def run_task(
     video_path: Path | None = None,
     quiet: bool = False,
     stream: TextIO | None = None,
+    live: Any | None = None,
 ) -> dict[str, Any]:
-    """Run ``task`` and return the summary (also written to ``out_dir/summary.json``)."""
+    """Run ``task`` and return the summary (also written to ``out_dir/summary.json``).
+
+    ``live``: a :class:`proprio.live.publisher.LivePublisher` (``--live``), or None.
+    """
     from proprio.behaviours.calibration import calibration_factory
     from proprio.commands import _calibration_for, open_driver
     from proprio.sensing.sensor import RigSensor
@@ -262,7 +266,7 @@ def run_task(
             driver.record_video(video_path)
         rig = driver.rig()
         sensor = RigSensor(
-            driver,
+            driver if live is None else live.camera(driver),
             rig,
             calibration=_calibration_for(rig, calibration_path),
             averaging=nominal.loadcell_averaging,
@@ -285,10 +289,21 @@ def run_task(
                 file=out,
             )
         progress = _Progress(out, sum(r.searches for r in store.results()))
+        on_done, post_tick = progress.transition_done, progress.tick
+        if live is not None:  # the live view: its hooks publish and never wait
+            live.run_started(
+                plan=plan,
+                rig=rig,
+                driver_name=driver_name,
+                options=options,
+                out_dir=Path(out_dir),
+                results=store.results(),
+            )
+            on_done, post_tick = live.transition_done(on_done), live.post_tick(post_tick)
         tree = build_tree(
             plan,
             resume=store if len(store) else None,
-            on_transition_done=progress.transition_done,
+            on_transition_done=on_done,
             calibration_factory=lambda spec: calibration_factory(spec, Path(out_dir), plan=plan),
         )
         latest = [plan]
@@ -312,9 +327,10 @@ def run_task(
             return replanned
 
         with SearchLog(Path(out_dir) / SEARCH_LOG_FILE) as log:
-            tree.setup(driver=driver, sensor=sensor, store=store, logger=log, replan=replan)
+            logger = log if live is None else live.logger(log)
+            tree.setup(driver=driver, sensor=sensor, store=store, logger=logger, replan=replan)
             try:
-                status = run_until_done(tree, post_tick=progress.tick)
+                status = run_until_done(tree, post_tick=post_tick)
             except KeyboardInterrupt:
                 interrupted = True
                 tree.interrupt()
@@ -333,6 +349,8 @@ def run_task(
                     "abort": {"kind": "error", "reason": str(sys.exc_info()[1])},
                     "wall_s": time.perf_counter() - wall0,
                 }
+            if live is not None:
+                live.run_finished(summary)
             write_json_atomic(Path(out_dir) / SUMMARY_FILE, summary)
         finally:
             driver.close()
