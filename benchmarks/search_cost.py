@@ -25,14 +25,39 @@ called one by one so each can be timed; detection is timed by wrapping the
 ``--warmup`` searches (renderer creation, detector set-up) are not counted.
 
     python benchmarks/search_cost.py --json [--n 30] [--warmup 2] [--seed 0]
+
+``--live`` measures instead what ``proprio run --live`` adds to a search with
+a browser connected (:func:`run_live`): ``--runs`` runs of ``--task`` each
+without and with the live view (alternating; headless Chromium on the page),
+in CPU time, since the machine may be shared:
+
+- ``overhead_cpu_per_search_s``: the CPU the live view spends per search --
+  the publisher's hooks in the run's thread plus the server's threads (the
+  stream, the record, the camera frames), each thread's own CPU clock;
+- ``ab_cpu_per_search_s``: the run's process CPU with the view minus without,
+  per search (a cross-check; the same simulated searches both times);
+- ``search_wall_s`` / ``search_cpu_s``: median interval between two searches
+  of the live runs, in wall and in process CPU time;
+- ``overhead_share_of_search_wall`` (the target: at most 0.05) and
+  ``overhead_share_of_search_cpu``; ``browser_cpu_per_search_s``, Chromium's
+  own CPU (other processes, not the run's).
+
+    python benchmarks/search_cost.py --json --live [--runs 3] [--task tasks/shift_cop.yaml]
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import io
+import os
+import shutil
+import subprocess
+import tempfile
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
+from pathlib import Path
 from typing import Any
 
 import proprio.sensing.pipeline as pipeline
@@ -40,7 +65,7 @@ from _common import bench_main, stats
 from proprio.drivers.sim.driver import SimDriver
 from proprio.sensing.sensor import RigSensor
 
-__all__ = ["PERTURBATION_RAD", "PROBE_JOINTS", "run"]
+__all__ = ["PERTURBATION_RAD", "PROBE_JOINTS", "run", "run_live"]
 
 #: Probe size (rad): the ``perturbation_rad`` of the shipped tasks.
 PERTURBATION_RAD = 0.01
@@ -171,11 +196,184 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     return result
 
 
+# --------------------------------------------------------------------- --live
+
+#: The live view's budget: its CPU per search, as a share of a search's wall time.
+LIVE_TARGET_SHARE = 0.05
+#: The browser: the distribution's headless Chromium, a fresh profile, nothing fetched.
+CHROMIUM = "/usr/bin/chromium"
+CHROMIUM_ARGS = (
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--remote-debugging-port=0",  # keeps a headless Chromium open on its page
+)
+#: Waiting for the page to connect polls this often (s), at most this many times.
+_CONNECT_POLL_S = 0.05
+_CONNECT_POLLS = 2_400
+
+
+def _process_tree_cpu_s(pid: int) -> float:
+    """CPU seconds (user + system, reaped children included) of ``pid`` and its descendants."""
+    parents: dict[int, int] = {}
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                stat = Path(f"/proc/{entry}/stat").read_text()
+            except OSError:
+                continue
+            parents[int(entry)] = int(stat.rsplit(")", 1)[1].split()[1])
+    tree, grew = {pid}, True
+    while grew:
+        more = {p for p, parent in parents.items() if parent in tree} - tree
+        tree |= more
+        grew = bool(more)
+    ticks = 0
+    for p in tree:
+        try:
+            fields = Path(f"/proc/{p}/stat").read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        ticks += sum(int(f) for f in fields[11:15])  # utime stime cutime cstime
+    return ticks / os.sysconf("SC_CLK_TCK")
+
+
+def _timed_publisher() -> Any:
+    """A LivePublisher that also notes the clocks at each search (for the search's own times)."""
+    from proprio.live.publisher import LivePublisher
+
+    class Timed(LivePublisher):
+        def __init__(self) -> None:
+            super().__init__()
+            self.stamps: list[tuple[float, float]] = []
+
+        def _searched(self, row: Mapping[str, Any]) -> None:
+            self.stamps.append((time.perf_counter(), time.process_time()))
+            super()._searched(row)
+
+    return Timed()
+
+
+def _one_run(task: str, out: Path, live: Any | None) -> tuple[dict[str, Any], float, float]:
+    """A quiet ``proprio run``: (summary, process CPU s, wall s)."""
+    from proprio.runner import run_task
+
+    c0, w0 = time.process_time(), time.perf_counter()
+    with contextlib.redirect_stdout(io.StringIO()):
+        summary = run_task(task, out_dir=out, quiet=True, live=live)
+    return summary, time.process_time() - c0, time.perf_counter() - w0
+
+
+def _live_run(task: str, out: Path) -> dict[str, Any]:
+    """One run with the live view and Chromium on its page."""
+    from proprio.live.server import LiveServer
+
+    publisher = _timed_publisher()
+    server = LiveServer(publisher=publisher).start()
+    profile = tempfile.mkdtemp(prefix="proprio-bench-chromium-")
+    browser = subprocess.Popen(
+        [CHROMIUM, *CHROMIUM_ARGS, f"--user-data-dir={profile}", server.url],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    try:
+        for _ in range(_CONNECT_POLLS):
+            if server.clients:
+                break
+            time.sleep(_CONNECT_POLL_S)
+        else:
+            raise RuntimeError("Chromium never connected to the live view")
+        browser0, server0 = _process_tree_cpu_s(browser.pid), server.cpu_s()
+        summary, cpu, wall = _one_run(task, out, publisher)
+        server_s = server.cpu_s() - server0
+        browser_s = _process_tree_cpu_s(browser.pid) - browser0
+        connected = server.clients
+    finally:
+        server.close(grace_s=0.0)
+        browser.terminate()
+        browser.wait()
+        shutil.rmtree(profile, ignore_errors=True)
+    stamps = publisher.stamps
+    return {
+        "summary": summary,
+        "cpu_s": cpu,
+        "wall_s": wall,
+        "hooks_s": publisher.hook_s,
+        "server_s": server_s,
+        "browser_s": browser_s,
+        "clients": connected,
+        "dropped": publisher.dropped,
+        "dropped_clients": server.dropped_clients,
+        "wall_between_searches": [b[0] - a[0] for a, b in zip(stamps, stamps[1:], strict=False)],
+        "cpu_between_searches": [b[1] - a[1] for a, b in zip(stamps, stamps[1:], strict=False)],
+    }
+
+
+def run_live(args: argparse.Namespace) -> dict[str, Any]:
+    """What ``--live`` with a browser connected costs a search (see the module docstring)."""
+    if not Path(CHROMIUM).exists():
+        raise SystemExit(f"--live needs headless Chromium at {CHROMIUM} (apt-get install chromium)")
+    plain: list[tuple[dict[str, Any], float, float]] = []
+    live: list[dict[str, Any]] = []
+    with tempfile.TemporaryDirectory(prefix="proprio-bench-live-") as tmp:
+        for i in range(args.runs):
+            plain.append(_one_run(args.task, Path(tmp) / f"plain{i}", None))
+            live.append(_live_run(args.task, Path(tmp) / f"live{i}"))
+    searches = [r["summary"]["total_searches"] for r in live]
+    if len(set(searches + [s["total_searches"] for s, _, _ in plain])) != 1:
+        raise RuntimeError(f"the runs searched differently: {searches}, {[p[0] for p in plain]}")
+    n = searches[0]
+    overhead = [(r["hooks_s"] + r["server_s"]) / n for r in live]
+    ab = (
+        sum(r["cpu_s"] for r in live) / len(live) - sum(cpu for _, cpu, _ in plain) / len(plain)
+    ) / n
+    wall = stats([x for r in live for x in r["wall_between_searches"]])
+    cpu = stats([x for r in live for x in r["cpu_between_searches"]])
+    worst = max(overhead)
+    return {
+        "task": args.task,
+        "runs": args.runs,
+        "searches_per_run": n,
+        "overhead_cpu_per_search_s": stats(overhead),
+        "hooks_cpu_per_search_s": stats([r["hooks_s"] / n for r in live]),
+        "server_cpu_per_search_s": stats([r["server_s"] / n for r in live]),
+        "ab_cpu_per_search_s": ab,
+        "search_wall_s": wall,
+        "search_cpu_s": cpu,
+        "overhead_share_of_search_wall": round(worst / wall["median"], 4),
+        "overhead_share_of_search_cpu": round(worst / cpu["median"], 4),
+        "target_share": LIVE_TARGET_SHARE,
+        "within_target": worst / wall["median"] <= LIVE_TARGET_SHARE,
+        "browser_cpu_per_search_s": stats([r["browser_s"] / n for r in live]),
+        "browser_connected": all(r["clients"] >= 1 for r in live),
+        "events_dropped": sum(r["dropped"] for r in live),
+        "browsers_dropped": sum(r["dropped_clients"] for r in live),
+        "plain_run_cpu_s": [round(cpu, 3) for _, cpu, _ in plain],
+        "live_run_cpu_s": [round(r["cpu_s"], 3) for r in live],
+        "plain_run_wall_s": [round(w, 3) for _, _, w in plain],
+        "live_run_wall_s": [round(r["wall_s"], 3) for r in live],
+        "timing": "CPU: time.process_time (the run's process) and per-thread CPU clocks "
+        "(the server's threads); Chromium's from /proc",
+    }
+
+
 def _args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--n", type=int, default=30, help="searches timed")
     p.add_argument("--warmup", type=int, default=2, help="searches run first and not timed")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--live", action="store_true", help="measure the live view's cost instead")
+    p.add_argument("--runs", type=int, default=3, help="--live: runs with and without the view")
+    p.add_argument("--task", default="tasks/shift_cop.yaml", help="--live: the task run")
+
+
+def _measure(args: argparse.Namespace) -> dict[str, Any]:
+    return run_live(args) if args.live else run(args)
 
 
 if __name__ == "__main__":
-    bench_main(__doc__.splitlines()[0], run, _args)
+    bench_main(__doc__.splitlines()[0], _measure, _args)

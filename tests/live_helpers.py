@@ -5,6 +5,7 @@ from __future__ import annotations
 import http.client
 import json
 import threading
+from collections.abc import Callable, Mapping
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any
@@ -19,22 +20,31 @@ __all__ = ["HoldingPublisher", "fake_run", "request"]
 
 
 class HoldingPublisher(LivePublisher):
-    """A publisher that holds the run after the tick of its ``hold_at``-th search
-    until the test releases it: the test's own control over the run, so that a
-    browser sees it mid-run however fast or slow the machine is."""
+    """A publisher that holds the run after the tick that logged the ``hold_at``-th
+    search (or the first row ``hold_at(row)`` is true for) until the test releases
+    it: the test's own control over the run, so that a browser or a request sees it
+    mid-run however fast or slow the machine is."""
 
-    def __init__(self, hold_at: int):
+    def __init__(self, hold_at: int | Callable[[Mapping[str, Any]], bool]):
         super().__init__()
         self.hold_at = hold_at
         self.held = threading.Event()
         self.release = threading.Event()
+        self._reached = False
+
+    def _searched(self, row: Mapping[str, Any]) -> None:
+        super()._searched(row)
+        hold = self.hold_at
+        self._reached = self._reached or (
+            self._rows >= hold if isinstance(hold, int) else bool(hold(row))
+        )
 
     def post_tick(self, inner: Any) -> Any:
         tick = super().post_tick(inner)
 
         def held(tree: Any) -> None:
             tick(tree)
-            if self._rows >= self.hold_at and not self.held.is_set():
+            if self._reached and not self.held.is_set():
                 self.held.set()
                 self.release.wait()
 

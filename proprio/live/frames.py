@@ -2,8 +2,9 @@
 
 Runs in the server's worker thread, once per new frame a browser asks for,
 never in the search loop.  The measurement keeps no tag corners, so the
-tags are found again in the frame (OpenCV's detector without corner
-refinement: a few milliseconds, and an outline needs no sub-pixel corners).
+tags are found again, in the scaled-down frame the page gets (OpenCV's
+detector without corner refinement: an outline needs no sub-pixel corners;
+about 4 ms per frame with the encoding on the simulated rig's 1280 x 960).
 """
 
 from __future__ import annotations
@@ -39,18 +40,18 @@ def annotated_jpeg(image: np.ndarray, tag_ids: Mapping[str, int]) -> tuple[bytes
     img = np.asarray(image)
     if img.dtype != np.uint8:
         img = np.clip(img, 0, 255).astype(np.uint8)
-    tags = detect_tags(img, "none")
     h, w = img.shape[:2]
     scale = min(1.0, FRAME_WIDTH_PX / float(w))
     if scale < 1.0:
         img = cv2.resize(img, (round(w * scale), round(h * scale)), interpolation=cv2.INTER_AREA)
+    tags = detect_tags(img, "none")
     bgr = cv2.cvtColor(img, cv2.COLOR_GRAY2BGR if img.ndim == 2 else cv2.COLOR_RGB2BGR)
     roles = {int(i): role for role, i in tag_ids.items()}
     found: dict[str, str] = {}
     for tag_id, corners in sorted(tags.items()):
         role = roles.get(tag_id, "other")
         found[str(tag_id)] = role
-        pts = np.round(np.asarray(corners) * scale).astype(np.int32).reshape(-1, 1, 2)
+        pts = np.round(np.asarray(corners)).astype(np.int32).reshape(-1, 1, 2)
         color = TAG_COLORS_BGR[role]
         cv2.polylines(bgr, [pts], isClosed=True, color=color, thickness=_LINE_PX)
         x, y = pts[:, 0, 0].min(), pts[:, 0, 1].min()

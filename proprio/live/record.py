@@ -13,7 +13,8 @@ the page has one data model:
   the tag ids, to draw the shoes where vision put them;
 - ``tree``: the behaviour tree's nodes in ``proprio show`` order (depth,
   py_trees' ascii symbol, name, the transition it belongs to); ``statuses``
-  one letter per node (S, F, R, I) and ``feedback`` (live only: a run
+  one letter per node (S, F, R, I) and ``feedback``, node index -> message
+  (a ``statuses`` message carries only the messages that changed; live only: a run
   directory holds no node statuses, the page derives the transitions' from
   the records);
 - ``rows``: one compact row per search (:func:`compact_row`), in log order;
@@ -265,7 +266,11 @@ class RunRecord:
     def _on_statuses(self, event: Event) -> list[tuple[str, Any]]:
         d = event.data
         self.statuses = d["statuses"]
-        self.feedback = {str(k): str(v) for k, v in d["feedback"].items()}
+        feedback = {str(k): str(v) for k, v in d["feedback"].items()}
+        # only the messages that changed go to the page ("" clears one)
+        changed = {k: v for k, v in feedback.items() if self.feedback.get(k) != v}
+        changed.update({k: "" for k in self.feedback if k not in feedback})
+        self.feedback = feedback
         cur = d["current"]
         messages: list[tuple[str, Any]] = []
         if cur is not None:
@@ -287,7 +292,7 @@ class RunRecord:
                 "statuses",
                 {
                     "statuses": self.statuses,
-                    "feedback": self.feedback,
+                    "feedback_changed": changed,
                     "current": self.current,
                     "history": self.histories.get(self.current["name"]) if self.current else None,
                 },

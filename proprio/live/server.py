@@ -66,8 +66,9 @@ DEFAULT_HOST = "127.0.0.1"
 PUMP_INTERVAL_S = 0.05
 #: Messages a browser may fall behind by before it is dropped (it reconnects with ``init``).
 CLIENT_QUEUE_SIZE = 2_000
-#: At most one new camera frame per this many seconds is announced to the page.
-FRAME_INTERVAL_S = 0.5
+#: At most one new camera frame per this many seconds is announced to the page
+#: (the robot moves quasi-statically; each frame costs the server ~4 ms to encode).
+FRAME_INTERVAL_S = 1.0
 #: An idle stream sends a comment this often (s), so a browser that left is noticed.
 HEARTBEAT_S = 10.0
 #: The header the Stop request carries the token in.

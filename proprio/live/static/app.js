@@ -14,6 +14,9 @@
   const GLYPH = { S: "o", F: "x", R: "*", I: "-" };
   const MM = 1000;
   const MIN_LOG_COST = 1e-12;
+  // the page redraws at most this often (ms): a search takes a few hundred ms,
+  // and the browser often shares the robot computer's cores with the search
+  const MIN_RENDER_MS = 250;
 
   const $ = (id) => document.getElementById(id);
   const state = {
@@ -278,6 +281,7 @@
       const message = feedback[String(i)] || "";
       if (e.fb.textContent !== (message ? ` -- ${message}` : "")) {
         e.fb.textContent = message ? ` -- ${message}` : "";
+        e.line.title = message;
       }
       const t = e.node.transition;
       const current = !!t && t === v.name;
@@ -436,7 +440,7 @@
     const opts = {
       width: plotWidth(box),
       height: 190,
-      scales: { x: { time: false }, y: log ? { distr: 3 } : { range: (u, lo, hi) => [0, Math.max(hi * 1.1, 1)] } },
+      scales: { x: { time: false, range: (u, lo, hi) => [0, Math.max(hi || 0, 1)] }, y: log ? { distr: 3 } : { range: (u, lo, hi) => [0, Math.max(hi * 1.1, 1)] } },
       axes: [{ label: "update" }, { label: yLabel }],
       series: [{ label: "update" }, ...series],
       legend: { show: true, live: false },
@@ -563,7 +567,14 @@
   // ------------------------------------------------------------------ render
   function render() {
     state.pending = false;
+    state.renderedAt = now();
     if (!state.data) return;
+    const t0 = performance.now();
+    draw();
+    state.renders = (state.renders || 0) + 1;
+    state.renderMs = (state.renderMs || 0) + performance.now() - t0;
+  }
+  function draw() {
     const v = derive();
     renderHeader(v);
     renderSlider(v);
@@ -580,7 +591,13 @@
   function schedule() {
     if (state.pending) return;
     state.pending = true;
-    requestAnimationFrame(render);
+    const wait = Math.max(0, (state.renderedAt || 0) * 1000 + MIN_RENDER_MS - now() * 1000);
+    setTimeout(() => requestAnimationFrame(render), wait);
+  }
+  // the clock between two searches: the header's elapsed time and rate only
+  function tick() {
+    if (!state.data || state.data.mode !== "live" || state.data.summary || state.pending) return;
+    renderHeader(derive());
   }
 
   // ------------------------------------------------------------------ data sources
@@ -611,7 +628,11 @@
     });
     on("statuses", (m) => {
       state.data.statuses = m.statuses;
-      state.data.feedback = m.feedback;
+      const fb = state.data.feedback || (state.data.feedback = {});
+      for (const [k, text] of Object.entries(m.feedback_changed || {})) {
+        if (text) fb[k] = text;
+        else delete fb[k];
+      }
       state.data.current = m.current;
       if (m.current && m.history) state.data.histories[m.current.name] = m.history;
     });
@@ -651,7 +672,7 @@
         msg.className = "bad";
       }
     });
-    setInterval(() => { if (state.data && state.data.mode === "live" && !state.data.summary) schedule(); }, 1000);
+    setInterval(tick, 1000);
     const r = await fetch("/api/run");
     const payload = await r.json();
     if (payload.mode === "live") {
