@@ -35,12 +35,14 @@ in CPU time, since the machine may be shared:
   the publisher's hooks in the run's thread plus the server's threads (the
   stream, the record, the camera frames), each thread's own CPU clock;
 - ``ab_cpu_per_search_s``: the run's process CPU with the view minus without,
-  per search (a cross-check; the same simulated searches both times);
+  per search (a cross-check; the same simulated searches both times, but
+  the whole run's CPU varies by more than the view costs: noisy);
 - ``search_wall_s`` / ``search_cpu_s``: median interval between two searches
   of the live runs, in wall and in process CPU time;
-- ``overhead_share_of_search_wall`` (the target: at most 0.05) and
-  ``overhead_share_of_search_cpu``; ``browser_cpu_per_search_s``, Chromium's
-  own CPU (other processes, not the run's).
+- ``overhead_share_of_search_wall`` (the target: at most 0.05, for it and
+  for ``ab_share_of_search_wall``) and ``overhead_share_of_search_cpu``;
+  ``frames_*``: the camera frames' share; ``browser_cpu_per_search_s``,
+  Chromium's own CPU (other processes, not the run's; its start-up included).
 
     python benchmarks/search_cost.py --json --live [--runs 3] [--task tasks/shift_cop.yaml]
 """
@@ -289,8 +291,10 @@ def _live_run(task: str, out: Path) -> dict[str, Any]:
         else:
             raise RuntimeError("Chromium never connected to the live view")
         browser0, server0 = _process_tree_cpu_s(browser.pid), server.cpu_s()
+        frames0, frame_cpu0 = server.frames_encoded, server.frame_cpu_s
         summary, cpu, wall = _one_run(task, out, publisher)
         server_s = server.cpu_s() - server0
+        frames, frame_s = server.frames_encoded - frames0, server.frame_cpu_s - frame_cpu0
         browser_s = _process_tree_cpu_s(browser.pid) - browser0
         connected = server.clients
     finally:
@@ -305,6 +309,8 @@ def _live_run(task: str, out: Path) -> dict[str, Any]:
         "wall_s": wall,
         "hooks_s": publisher.hook_s,
         "server_s": server_s,
+        "frames": frames,
+        "frame_s": frame_s,
         "browser_s": browser_s,
         "clients": connected,
         "dropped": publisher.dropped,
@@ -342,13 +348,16 @@ def run_live(args: argparse.Namespace) -> dict[str, Any]:
         "overhead_cpu_per_search_s": stats(overhead),
         "hooks_cpu_per_search_s": stats([r["hooks_s"] / n for r in live]),
         "server_cpu_per_search_s": stats([r["server_s"] / n for r in live]),
+        "frames_cpu_per_search_s": stats([r["frame_s"] / n for r in live]),
+        "frames_per_search": stats([r["frames"] / n for r in live]),
         "ab_cpu_per_search_s": ab,
         "search_wall_s": wall,
         "search_cpu_s": cpu,
         "overhead_share_of_search_wall": round(worst / wall["median"], 4),
         "overhead_share_of_search_cpu": round(worst / cpu["median"], 4),
+        "ab_share_of_search_wall": round(ab / wall["median"], 4),
         "target_share": LIVE_TARGET_SHARE,
-        "within_target": worst / wall["median"] <= LIVE_TARGET_SHARE,
+        "within_target": max(worst, ab) / wall["median"] <= LIVE_TARGET_SHARE,
         "browser_cpu_per_search_s": stats([r["browser_s"] / n for r in live]),
         "browser_connected": all(r["clients"] >= 1 for r in live),
         "events_dropped": sum(r["dropped"] for r in live),

@@ -8,8 +8,12 @@ hooks on a publisher; the server is asked over plain HTTP on 127.0.0.1.
 from __future__ import annotations
 
 import json
+import os
 import re
+import signal
 import socket
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -203,7 +207,7 @@ def test_a_recorded_run_offers_no_stop_and_no_stream(tmp_path: Path) -> None:
 
 def test_a_browser_that_stops_reading_is_dropped_and_blocks_nothing(tmp_path: Path) -> None:
     pub = LivePublisher()
-    with LiveServer(publisher=pub) as server:
+    with LiveServer(publisher=pub, client_queue_size=20) as server:
         stalled = socket.socket()
         stalled.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
         stalled.connect(("127.0.0.1", server.port))
@@ -212,10 +216,10 @@ def test_a_browser_that_stops_reading_is_dropped_and_blocks_nothing(tmp_path: Pa
         log = pub.logger(_NullLog())
         # big rows fill the socket buffers and then the browser's queue; each batch is
         # drained by the server before the next, so the run side never waits on it
-        big = "x" * 20_000
+        big = "x" * 50_000
         sent = 0
-        for _ in range(200):
-            for _ in range(50):
+        for _ in range(100):
+            for _ in range(100):
                 sent += 1
                 log.write({"transition": big, "search": sent})
             _wait_for(lambda n=sent: len(server.record.rows) == n, "drained the publisher")
@@ -287,3 +291,23 @@ def test_ports() -> None:
     assert parse_port(None) == 0 and parse_port("0") == 0 and parse_port("8765") == 8765
     with pytest.raises(LiveError, match="from 1 to 65535"):
         parse_port("65536")
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_proprio_view_serves_until_ctrl_c_or_sigterm(tmp_path: Path, sig: int) -> None:
+    fake_run(tmp_path)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "proprio", "view", str(tmp_path)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+    )
+    try:
+        line = proc.stdout.readline()
+        assert line.startswith("live view: http://127.0.0.1:"), (line, proc.stderr.read())
+        port = int(line.split()[2].rsplit(":", 1)[1].strip("/"))
+        assert request(port, "/api/run")[0] == 200
+    finally:
+        proc.send_signal(sig)
+        assert proc.wait() == 0, proc.stderr.read()

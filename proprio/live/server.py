@@ -63,7 +63,7 @@ __all__ = [
 #: Where the server listens unless told otherwise.
 DEFAULT_HOST = "127.0.0.1"
 #: How often the server thread drains the publisher (s): the page lags a search by at most this.
-PUMP_INTERVAL_S = 0.05
+PUMP_INTERVAL_S = 0.1
 #: Messages a browser may fall behind by before it is dropped (it reconnects with ``init``).
 CLIENT_QUEUE_SIZE = 2_000
 #: At most one new camera frame per this many seconds is announced to the page
@@ -112,8 +112,8 @@ def _is_loopback(host: str) -> bool:
 class _Client:
     """One browser's stream: its queue and the task that writes it."""
 
-    def __init__(self, task: asyncio.Task[Any]):
-        self.queue: asyncio.Queue[bytes] = asyncio.Queue(maxsize=CLIENT_QUEUE_SIZE)
+    def __init__(self, task: asyncio.Task[Any], size: int):
+        self.queue: asyncio.Queue[bytes] = asyncio.Queue(maxsize=size)
         self.task = task
 
 
@@ -124,7 +124,8 @@ class LiveServer:
     :class:`~proprio.live.errors.LiveError` before anything else happens)
     and serves from a daemon thread; ``close()`` sends the last messages and
     stops it.  ``token`` (live only) is what Stop requires; by default a
-    fresh random one.
+    fresh random one.  ``client_queue_size``: messages a browser may fall
+    behind by before it is dropped.
     """
 
     def __init__(
@@ -136,6 +137,7 @@ class LiveServer:
         port: int = 0,
         token: str | None = None,
         run_options: dict[str, Any] | None = None,
+        client_queue_size: int = CLIENT_QUEUE_SIZE,
     ):
         if (publisher is None) == (run_dir is None):
             raise ValueError("give exactly one of publisher (live) or run_dir (view)")
@@ -144,6 +146,7 @@ class LiveServer:
         self.host = host
         self.port = int(port)
         self.live = publisher is not None
+        self.client_queue_size = int(client_queue_size)
         self.token = (token or secrets.token_urlsafe(12)) if self.live else None
         self.record = RunRecord("live", run_options=run_options)
         if self.run_dir is not None:
@@ -159,6 +162,8 @@ class LiveServer:
         self._frame_announced = 0
         self._frame_announced_t = -float("inf")
         self._worker_cpu_s = 0.0
+        #: camera frames encoded for the page
+        self.frames_encoded = 0
         self._pump_task: asyncio.Task[Any] | None = None
         #: browsers dropped for falling behind
         self.dropped_clients = 0
@@ -196,13 +201,22 @@ class LiveServer:
 
     def cpu_s(self) -> float:
         """CPU seconds the server's threads have used (the loop and the frame worker)."""
-        loop_cpu = 0.0
-        if self._thread is not None and self._thread.ident is not None and self._thread.is_alive():
-            try:
-                loop_cpu = time.clock_gettime(time.pthread_getcpuclockid(self._thread.ident))
-            except (OSError, AttributeError):
-                loop_cpu = 0.0
-        return loop_cpu + self._worker_cpu_s
+        return self.loop_cpu_s() + self._worker_cpu_s
+
+    def loop_cpu_s(self) -> float:
+        """CPU seconds of the server's event-loop thread (the stream, the record, HTTP)."""
+        thread = self._thread
+        if thread is None or thread.ident is None or not thread.is_alive():
+            return 0.0
+        try:
+            return time.clock_gettime(time.pthread_getcpuclockid(thread.ident))
+        except (OSError, AttributeError):
+            return 0.0
+
+    @property
+    def frame_cpu_s(self) -> float:
+        """CPU seconds spent encoding camera frames (the worker thread)."""
+        return self._worker_cpu_s
 
     @property
     def clients(self) -> int:
@@ -275,8 +289,10 @@ class LiveServer:
             deadline = time.monotonic() + grace_s
             while any(not c.queue.empty() for c in self._clients) and time.monotonic() < deadline:
                 await asyncio.sleep(PUMP_INTERVAL_S)
-        for client in list(self._clients):
-            client.task.cancel()
+        streams = [c.task for c in self._clients]
+        for task in streams:
+            task.cancel()
+        await asyncio.gather(*streams, return_exceptions=True)
         if self._runner is not None:
             await self._runner.cleanup()
 
@@ -358,19 +374,20 @@ class LiveServer:
         await response.prepare(request)
         task = asyncio.current_task()
         assert task is not None
-        client = _Client(task)
+        client = _Client(task, self.client_queue_size)
         # everything so far, then the changes; both from the one loop thread, so none is lost
         client.queue.put_nowait(_encode("init", self.record.payload(now=time.monotonic())))
         self._clients.append(client)
         try:
             while True:
                 try:
-                    message = await asyncio.wait_for(client.queue.get(), HEARTBEAT_S)
+                    async with asyncio.timeout(HEARTBEAT_S):
+                        message = await client.queue.get()
                 except TimeoutError:
                     message = b": keep-alive\n\n"
                 await response.write(message)
-        except (ConnectionResetError, asyncio.CancelledError):
-            pass
+        except ConnectionResetError:
+            pass  # the browser left
         finally:
             if client in self._clients:
                 self._clients.remove(client)
@@ -400,6 +417,7 @@ class LiveServer:
             return annotated_jpeg(image, tags)[0]
         finally:
             self._worker_cpu_s += time.thread_time() - t0
+            self.frames_encoded += 1
 
     async def _stop(self, request: web.Request) -> web.Response:
         assert self.publisher is not None and self.token is not None

@@ -9,6 +9,7 @@ robot moves).
 
 from __future__ import annotations
 
+import signal
 import sys
 import threading
 from collections.abc import Iterator, Mapping
@@ -100,16 +101,22 @@ def serve_view(
     out: TextIO | None = None,
     until: threading.Event | None = None,
 ) -> int:
-    """Serve the page of a recorded run until Ctrl-C (or ``until`` is set)."""
+    """Serve the page of a recorded run until Ctrl-C or SIGTERM (or ``until`` is set)."""
     number = parse_port(port, "--port")
     server = _server_class()(run_dir=Path(run_dir), host=host, port=number).start()
     stream = out or sys.stdout
     _announce(server, stream)
     print("live view: Ctrl-C ends it", file=stream, flush=True)
+    done = until or threading.Event()
+    previous = None
+    if threading.current_thread() is threading.main_thread():
+        previous = signal.signal(signal.SIGTERM, lambda *_: done.set())
     try:
-        (until or threading.Event()).wait()
+        done.wait()
     except KeyboardInterrupt:
         pass
     finally:
         server.close(grace_s=0.0)
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
     return 0

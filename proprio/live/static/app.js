@@ -152,12 +152,14 @@
     const segRows = seg && seg.name === name ? seg.rows.filter((r) => r.i <= p) : [];
     const result = seg ? results.get(seg.name) : null;
     const segDone = !!(seg && seg.final && p === seg.last && result && known.includes(result));
-    const updates = segDone ? result.updates : null;
-    const bases = basePoints(segRows, updates);
     let history = null;
     if (following && name && d.histories && d.histories[name]) {
       history = d.histories[name];
     }
+    // live, the blackboard says how many base points there are; recorded, the result
+    let updates = segDone ? result.updates : null;
+    if (history && history.length && segRows.length) updates = history.length - 1;
+    const bases = basePoints(segRows, updates);
     return { rows, p, row, seg, segs, segRows, bases, history, name, spec, known, live, atEnd, following };
   }
 
@@ -251,13 +253,21 @@
     const done = new Set(v.known.map((r) => r.name));
     const s = d.summary;
     const stoppedHere = s && !s.completed && v.atEnd;
+    // Ctrl-C or Stop interrupts the tree (py_trees: INVALID); anything else failed it
+    const abort = (s && s.abort) || {};
+    const stop = abort.kind === "interrupted" ? "I" : "F";
+    const feedback = {};
     const letters = tree.map((n, i) => {
-      if (i === 0) return s && v.atEnd ? (s.completed ? "S" : "F") : v.row ? "R" : "I";
+      if (i === 0) return s && v.atEnd ? (s.completed ? "S" : stop) : v.row ? "R" : "I";
       if (!n.is_transition) return "I";
-      if (n.name === v.name && !done.has(n.name)) return stoppedHere ? "F" : "R";
+      if (n.name === v.name && !done.has(n.name)) {
+        if (!stoppedHere) return "R";
+        feedback[String(i)] = `${abort.kind}: ${abort.reason}`;
+        return stop;
+      }
       return done.has(n.name) ? "S" : "I";
     });
-    return { letters: letters.join(""), feedback: {}, derived: true };
+    return { letters: letters.join(""), feedback, derived: true };
   }
 
   function renderTree(v) {
@@ -440,7 +450,7 @@
     const opts = {
       width: plotWidth(box),
       height: 190,
-      scales: { x: { time: false, range: (u, lo, hi) => [0, Math.max(hi || 0, 1)] }, y: log ? { distr: 3 } : { range: (u, lo, hi) => [0, Math.max(hi * 1.1, 1)] } },
+      scales: { x: { time: false }, y: log ? { distr: 3 } : { range: (u, lo, hi) => [0, Math.max(hi * 1.1, 1)] } },
       axes: [{ label: "update" }, { label: yLabel }],
       series: [{ label: "update" }, ...series],
       legend: { show: true, live: false },
@@ -482,6 +492,8 @@
       costs.map((c) => (c === null ? null : Math.max(c, MIN_LOG_COST))),
       xs.map(() => (thr ? thr : null)),
     ]);
+    // updates from 0; a lone f(q_0) gets an axis of one update, not uPlot's 0-100
+    plots.cost.setScale("x", { min: 0, max: Math.max(1, xs.length - 1) });
     $("cost-plot").dataset.points = String(xs.length);
     const goals = (v.spec && v.spec.goals) || {};
     const ex = v.bases.map((b) => b.update);
@@ -492,19 +504,24 @@
       ex.map(() => (v.spec && v.spec.cop_target_m ? goals.cop_mm : null)),
       ex.map(() => (v.spec && Object.keys(v.spec.feet_targets || {}).length ? goals.foot_mm : null)),
     ]);
+    plots.error.setScale("x", { min: 0, max: Math.max(1, ...ex) });
     $("error-plot").dataset.points = String(ex.length);
   }
 
   // ------------------------------------------------------------------ camera and cells
   function renderCamera(v) {
-    const img = $("frame"), note = $("frame-note");
+    const img = $("frame");
+    let note = "";
     if (!v.live) {
       img.hidden = true;
-      note.textContent = "camera frames are seen live only (a run directory keeps none)";
-    } else if (!state.frame) {
-      note.textContent = "no frame yet (or the driver gives none)";
+      note = "camera frames are seen live only (a run directory keeps none)";
+    } else if (!state.shownFrame) {
+      note = "no frame yet (or the driver gives none)";
+    } else {
+      note = `frame ${state.shownFrame}`;
     }
-    if (v.row && v.row.tags) note.textContent += ` tags measured: ${v.row.tags.join(", ")}`;
+    if (v.row && v.row.tags) note += `; tags in the measurement: ${v.row.tags.join(", ")}`;
+    $("frame-note").textContent = note;
   }
 
   function loadFrame() {
@@ -515,7 +532,7 @@
       state.frameLoading = false;
       img.hidden = false;
       img.dataset.frame = String(n);
-      $("frame-note").textContent = `frame ${n}`;
+      state.shownFrame = n;
       if (state.frame !== n) loadFrame();
     };
     img.onerror = () => { state.frameLoading = false; };
