@@ -311,3 +311,42 @@ def test_proprio_view_serves_until_ctrl_c_or_sigterm(tmp_path: Path, sig: int) -
     finally:
         proc.send_signal(sig)
         assert proc.wait() == 0, proc.stderr.read()
+
+
+def test_an_event_the_view_cannot_show_is_reported_and_the_view_goes_on() -> None:
+    pub = LivePublisher()
+    with LiveServer(publisher=pub) as server:
+        log = pub.logger(_NullLog())
+        log.write({"transition": "a", "search": 1, "measurement": "not a measurement"})
+        log.write({"transition": "a", "search": 2})
+        _wait_for(lambda: len(server.record.rows) == 1, "took the good row")
+        assert server.record.rows[0]["search"] == 2
+        (fault,) = server.record.errors
+        assert fault.startswith("search: AttributeError")
+        payload = json.loads(request(server.port, "/api/run")[2])
+        assert payload["errors"] == [fault]
+
+
+def test_live_host_without_live_is_one_line_and_exit_2(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "out"
+    assert main(["run", "shift_cop", "--out", str(out), "--live-host", "0.0.0.0"]) == EXIT_USAGE
+    assert "only with --live" in _one_line(capsys)
+    assert not out.exists()
+
+
+def test_a_tree_the_view_cannot_read_never_stops_the_run(tmp_path: Path) -> None:
+    pub = LivePublisher()
+
+    def broken(tree) -> None:  # noqa: ANN001
+        raise RuntimeError("a bug in the view")
+
+    pub._publish_tree = broken  # type: ignore[method-assign]
+    summary = fake_run(tmp_path, pub)
+    assert summary["completed"] and pub.faults > 0
+    record = RunRecord("live")
+    for e in _drain(pub):
+        record.apply(e)
+    assert record.errors and record.errors[0] == "tree: RuntimeError: a bug in the view"
+    assert len(record.rows) == summary["transitions"][0]["searches"]

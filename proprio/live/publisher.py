@@ -158,6 +158,8 @@ class LivePublisher:
         self.dropped = 0
         #: seconds spent in the hooks (the run thread's share of the overhead)
         self.hook_s = 0.0
+        #: ticks whose tree could not be published (a fault of the view; the run goes on)
+        self.faults = 0
         self.finished = threading.Event()
 
     # --- publishing ------------------------------------------------------
@@ -201,6 +203,10 @@ class LivePublisher:
         """The run's fixed facts; rows already in ``searches.jsonl`` (a resumed
         run appends to it) are read by the server up to the size it has now."""
         log = Path(out_dir) / "searches.jsonl"
+        try:
+            offset = log.stat().st_size
+        except OSError:  # no log yet: a fresh run
+            offset = 0
         self._put(
             "start",
             {
@@ -211,7 +217,7 @@ class LivePublisher:
                 "out_dir": str(out_dir),
                 "results": list(results),
                 "log_path": str(log),
-                "log_offset": log.stat().st_size if log.exists() else 0,
+                "log_offset": offset,
             },
         )
 
@@ -239,6 +245,13 @@ class LivePublisher:
                 root = tree.root.status
                 if self._dirty or self._rows != self._published_rows or root != self._root_status:
                     self._publish_tree(tree)
+            except StopRequested:
+                raise
+            except Exception as e:  # noqa: BLE001 - the view must never stop a run
+                self.faults += 1
+                self._put("fault", f"{type(e).__name__}: {e}")
+                self._dirty = False
+                self._published_rows, self._root_status = self._rows, tree.root.status
             finally:
                 self.hook_s += time.thread_time() - t0
 

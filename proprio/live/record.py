@@ -222,6 +222,8 @@ class RunRecord:
         self.last_search_t: float | None = None
         self.searches_before = 0
         self.dropped = 0
+        #: events the server could not turn into messages (a fault of the view, not the run)
+        self.errors: list[str] = []
         self.frame: dict[str, Any] | None = None
         self._spec_id: int | None = None
 
@@ -247,7 +249,7 @@ class RunRecord:
         )
         self.transitions = [transition_view(t) for t in plan.transitions]
         self.rig = rig_view(d["rig"])
-        self.results = [r.to_dict() for r in d["results"]]
+        self.results = [to_jsonable(r.to_dict()) for r in d["results"]]
         earlier = read_rows(Path(d["log_path"]), d["log_offset"])
         self.rows = [compact_row(r, i) for i, r in enumerate(earlier)]
         self.searches_before = len(self.rows)
@@ -284,9 +286,9 @@ class RunRecord:
                 messages.append(("transition", view))
             history = self.histories.setdefault(cur["name"], [])
             del history[cur["history_from"] :]
-            history.extend(float(c) for c in cur["history"])
-            self.current = {k: cur[k] for k in ("name", "updates", "searches", "converged")}
-            self.current["reason"] = cur["reason"]
+            history.extend(to_jsonable([float(c) for c in cur["history"]]))
+            keys = ("name", "updates", "searches", "converged", "reason")
+            self.current = to_jsonable({k: cur[k] for k in keys})
         messages.append(
             (
                 "statuses",
@@ -301,13 +303,17 @@ class RunRecord:
         return messages
 
     def _on_result(self, event: Event) -> list[tuple[str, Any]]:
-        result = event.data.to_dict()
+        result = to_jsonable(event.data.to_dict())
         self.results = [r for r in self.results if r.get("name") != result["name"]] + [result]
         return [("result", result)]
 
     def _on_summary(self, event: Event) -> list[tuple[str, Any]]:
         self.summary = to_jsonable(event.data)
         return [("summary", {"summary": self.summary, "elapsed_s": self._elapsed(event.t)})]
+
+    def _on_fault(self, event: Event) -> list[tuple[str, Any]]:
+        self.errors.append(f"tree: {event.data}")
+        return [("fault", {"errors": self.errors[-3:]})]
 
     def _elapsed(self, t: float | None) -> float | None:
         return None if self.started_t is None or t is None else t - self.started_t
@@ -332,6 +338,7 @@ class RunRecord:
             "summary": self.summary,
             "elapsed_s": self._elapsed(now),
             "dropped": self.dropped,
+            "errors": self.errors[-3:],
             "frame": self.frame,
         }
 

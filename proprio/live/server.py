@@ -6,8 +6,9 @@ the vendored uPlot) and a small read-only API:
 - ``GET /api/run``: the whole :class:`~proprio.live.record.RunRecord` as JSON
   (for ``proprio view``, read again from the run directory at each request);
 - ``GET /events`` (live only): a server-sent-event stream, ``init`` (the
-  whole record) and then one message per change (``search``, ``statuses``,
-  ``result``, ``transition``, ``frame``, ``summary``, ``closed``);
+  whole record) and then one message per change (``tree``, ``search``, ``statuses``,
+  ``result``, ``transition``, ``frame``, ``stopping``, ``fault``, ``summary``,
+  ``closed``);
 - ``GET /frame.jpg`` (live only): the latest camera frame, tags outlined
   (:mod:`proprio.live.frames`), encoded once per frame in a worker thread;
 - ``POST /api/stop`` (live only): with header ``X-Stop-Token`` equal to the
@@ -304,8 +305,13 @@ class LiveServer:
     def _pump_once(self) -> None:
         assert self.publisher is not None
         for event in self.publisher.drain():
-            for kind, data in self.record.apply(event):
-                self._broadcast(kind, data)
+            try:
+                messages = self.record.apply(event)
+                for kind, data in messages:
+                    self._broadcast(kind, data)
+            except Exception as e:  # noqa: BLE001 - a fault of the view must not stop it
+                self.record.errors.append(f"{event.kind}: {type(e).__name__}: {e}")
+                self._broadcast("fault", {"errors": self.record.errors[-3:]})
         self.record.dropped = self.publisher.dropped
         latest = self.publisher.latest_frame()
         now = time.monotonic()

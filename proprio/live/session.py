@@ -23,6 +23,8 @@ __all__ = ["MAX_PORT", "live_session", "parse_port", "serve_view"]
 
 #: The largest TCP port.
 MAX_PORT = 65_535
+#: Where the live view listens unless told otherwise (``--live-host``).
+DEFAULT_LIVE_HOST = "127.0.0.1"
 
 
 def parse_port(text: str | int | None, option: str = "--live") -> int:
@@ -76,6 +78,8 @@ def live_session(
     """A :class:`~proprio.live.publisher.LivePublisher` served on ``host:port`` for
     the body of the ``with`` (None when ``port`` is None: no live view)."""
     if port is None:
+        if host != DEFAULT_LIVE_HOST:
+            raise LiveError(f"--live-host {host}: only with --live")
         yield None
         return
     number = parse_port(port)

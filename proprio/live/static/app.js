@@ -215,6 +215,7 @@
       misses.appendChild(li);
     }
     if (d.dropped) misses.appendChild(el("li", "miss", `${d.dropped} updates not shown (queue full)`));
+    for (const e of d.errors || []) misses.appendChild(el("li", "miss", `live view fault: ${e}`));
     $("transition").textContent = v.name || "-";
     $("stop-form").hidden = !v.live || state.closed || !!s;
   }
@@ -665,6 +666,7 @@
       state.data.elapsed_s_final = m.elapsed_s;
     });
     on("frame", (m) => { state.frame = m.n; loadFrame(); });
+    on("fault", (m) => { state.data.errors = m.errors; });
     on("stopping", (m) => { $("stop-message").textContent = m.reason; });
     on("closed", () => { state.closed = true; es.close(); });
   }
