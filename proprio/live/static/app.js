@@ -452,7 +452,8 @@
       width: plotWidth(box),
       height: 190,
       scales: { x: { time: false }, y: log ? { distr: 3 } : { range: (u, lo, hi) => [0, Math.max(hi * 1.1, 1)] } },
-      axes: [{ label: "update" }, { label: yLabel }],
+      // updates are whole numbers
+      axes: [{ label: "update", incrs: [1, 2, 5, 10, 20, 50, 100, 200, 500] }, { label: yLabel }],
       series: [{ label: "update" }, ...series],
       legend: { show: true, live: false },
       cursor: { drag: { x: false, y: false } },
