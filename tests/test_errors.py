@@ -28,7 +28,8 @@ def _project_exceptions() -> list[type[BaseException]]:
                     raise
                 continue
             for _, obj in inspect.getmembers(mod, inspect.isclass):
-                if issubclass(obj, BaseException) and obj.__module__.startswith("proprio"):
+                # Exception, not BaseException: a Ctrl-C-like signal (StopRequested) is not an error
+                if issubclass(obj, Exception) and obj.__module__.startswith("proprio"):
                     found[f"{obj.__module__}.{obj.__qualname__}"] = obj
     return [found[k] for k in sorted(found)]
 
