@@ -26,11 +26,14 @@ __all__ = [
     "Driver",
     "DriverError",
     "DriverOptionError",
+    "ImageRegion",
     "ImuSample",
     "JointLimit",
     "JointLimitError",
     "LoadCellSample",
     "Move",
+    "RegionCamera",
+    "RegionFrame",
     "RobotConnectionError",
     "SettleReport",
     "wait_until_settled",
@@ -104,6 +107,48 @@ class CameraFrame:
 
     t: float
     image: np.ndarray
+
+
+@dataclass(frozen=True)
+class ImageRegion:
+    """One rectangle of a camera image, read out on its own (a region of interest).
+
+    ``image`` is the ``(h, w, 3)`` uint8 RGB crop; ``x0``, ``y0`` are the column
+    and row of its top-left pixel in the full image, so crop pixel ``(u, v)``
+    is full-image pixel ``(u + x0, v + y0)``.
+    """
+
+    x0: int
+    y0: int
+    image: np.ndarray
+
+
+@dataclass(frozen=True)
+class RegionFrame:
+    """Regions of interest of one camera frame and its driver timestamp.
+
+    Like a camera's ROI readout: only the pixels inside ``regions`` were read;
+    ``width_px`` x ``height_px`` is the full image they are cut from, whose
+    intrinsics (the rig's) hold for every region's pixels.
+    """
+
+    t: float
+    width_px: int
+    height_px: int
+    regions: tuple[ImageRegion, ...]
+
+
+@runtime_checkable
+class RegionCamera(Protocol):
+    """A driver that can read out only the parts of a frame that show the rig's tags.
+
+    Optional: a driver without ``capture_regions`` is measured from full
+    frames (``capture``).  The driver chooses the regions; whoever consumes
+    them must find the tags in them itself, as in a full frame.
+    """
+
+    def capture_regions(self) -> RegionFrame:
+        """The regions of one camera frame around the rig's tags."""
 
 
 @dataclass(frozen=True)

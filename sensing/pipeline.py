@@ -28,6 +28,7 @@ from proprio.sensing.rig import N_CELLS, SIDES, RigLayout, Side
 from proprio.sensing.transforms import invert, transform_points
 from proprio.sensing.vision import (
     DEFAULT_CORNER_REFINEMENT,
+    CameraImage,
     CornerRefinement,
     floating_base,
     foot_poses,
@@ -58,7 +59,7 @@ def cells_in_frame(
 
 def measure(
     raw_v: np.ndarray,
-    image: np.ndarray,
+    image: CameraImage,
     rig: RigLayout,
     calibration: np.ndarray,
     base_side: Side,
@@ -67,6 +68,9 @@ def measure(
     refinement: CornerRefinement = DEFAULT_CORNER_REFINEMENT,
 ) -> Measurement:
     """Build a :class:`Measurement` from ``(k, 8)`` (or ``(8,)``) raw voltages and one image.
+
+    ``image`` is the full RGB frame or the regions of interest read out of it
+    (:func:`~proprio.sensing.vision.foot_poses` takes either).
 
     The k readings are averaged (the noise filter) before calibration; since
     the calibration is affine this equals averaging the forces.  The CoP is

@@ -3,11 +3,12 @@
 :class:`RigSensor` owns the current load-cell calibration (nominal from the
 rig until self-calibration replaces it) and the noise filter: it averages a
 few load-cell readings of the settled robot, spaced in driver time, then
-takes one camera frame.  With a :class:`~proprio.sensing.noise.LoadCellAveraging`
-it reads more samples while the cells read noisier than the task was tuned
-at (:mod:`proprio.sensing.noise`).  It talks to the robot only through the
-:class:`proprio.drivers.base.Driver` protocol, so the simulator, a real NAO and a test
-fake are interchangeable.
+takes one camera frame: only its regions around the tags where the driver
+can read those out (a camera's ROI readout), else the full image.  With a
+:class:`~proprio.sensing.noise.LoadCellAveraging` it reads more samples while
+the cells read noisier than the task was tuned at (:mod:`proprio.sensing.noise`).
+It talks to the robot only through the :class:`proprio.drivers.base.Driver`
+protocol, so the simulator, a real NAO and a test fake are interchangeable.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from proprio.sensing.measurement import Measurement
 from proprio.sensing.noise import LoadCellAveraging, NoiseTracker, cell_noise_n, readings_for
 from proprio.sensing.pipeline import measure
 from proprio.sensing.rig import N_CELLS, RigLayout, Side
+from proprio.sensing.vision import CameraImage
 
 if TYPE_CHECKING:  # drivers.base imports sensing.rig; only the types are needed here
     from proprio.drivers.base import Driver
@@ -102,6 +104,16 @@ class RigSensor:
             rows.append(raw)
         return np.vstack(rows)
 
+    def _frame(self) -> tuple[float, CameraImage]:
+        """One camera frame: its regions of interest where the driver reads them out
+        (:class:`~proprio.drivers.base.RegionCamera`), else the full image."""
+        capture_regions = getattr(self._driver, "capture_regions", None)
+        if capture_regions is not None:
+            frame = capture_regions()
+            return frame.t, frame.regions
+        full = self._driver.capture()
+        return full.t, full.image
+
     def measure(self, base_side: Side) -> Measurement:
         """Average the load cells, take one frame, and build the measurement.
 
@@ -126,8 +138,8 @@ class RigSensor:
                 if self._gap_s > 0.0:
                     self._driver.wait(self._gap_s)
                 raw = np.vstack([raw, self.read_raw(need - raw.shape[0])])
-        frame = self._driver.capture()
-        m = measure(raw, frame.image, self._rig, self._calibration, base_side, t=frame.t)
+        t, image = self._frame()
+        m = measure(raw, image, self._rig, self._calibration, base_side, t=t)
         if spread is not None:
             m.extra["loadcell_noise_n"] = spread
         return m

@@ -19,15 +19,23 @@ millimetre of shoe position.  OpenCV's corner refinements leave 0.1-0.25 px
 of bias, so the default ("edges") refits each tag's corners from lines
 fitted to its four outer edges (:func:`refine_corners_edges`).
 
+A frame may also come as regions of interest (a camera's ROI readout:
+crops, each with its offset in the full image).  The tags are then detected
+in each crop, as in a full frame, and their corners moved back into
+full-image pixels before the pose solve, which uses the full image's
+intrinsics: a tag seen whole in a crop gives the same corners as in the
+full frame (:func:`detect_tags_in_regions`).
+
 Nothing here knows the robot: only the image, the tag sizes and mounts and the
 camera intrinsics from the rig.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import lru_cache
-from typing import Literal
+from typing import TYPE_CHECKING, Literal, TypeAlias
 
 import cv2
 import numpy as np
@@ -35,14 +43,19 @@ from proprio.sensing.measurement import TagNotSeenError
 from proprio.sensing.rig import SIDES, RigLayout, Side, TagMount
 from proprio.sensing.transforms import invert, pose_vector, yaw_only
 
+if TYPE_CHECKING:  # drivers.base imports sensing.rig; only the type is needed here
+    from proprio.drivers.base import ImageRegion
+
 __all__ = [
     "APRILTAG_CORNER_OFFSET_PX",
     "CORNER_REFINEMENTS",
     "DEFAULT_CORNER_REFINEMENT",
     "TAG_DICTIONARY",
+    "CameraImage",
     "CornerRefinement",
     "FootObservation",
     "detect_tags",
+    "detect_tags_in_regions",
     "floating_base",
     "foot_poses",
     "pose_in_base",
@@ -66,6 +79,19 @@ _REFINE_FLAGS: dict[str, int] = {
     "none": cv2.aruco.CORNER_REFINE_NONE,
 }
 CORNER_REFINEMENTS: tuple[str, ...] = ("edges", *_REFINE_FLAGS)
+
+#: Replicated edge pixels around each region of interest before detection (px).
+#: Why: OpenCV's ArUco detector groups a marker's quad with nearby larger
+#: quads and drops the whole group when the largest touches the image border;
+#: a crop whose edge runs within about half a marker side of a tag makes the
+#: outline of the tag's bright surroundings such a quad, and the tag is lost
+#: (9 % of tight crops of the synthetic test scenes).  Replicated edges have
+#: no outline there; more than the largest threshold window (23 px) suffices.
+_REGION_PAD_PX = 32
+
+#: What one camera frame gives the detector: the full RGB image, or the
+#: regions of interest read out of it (see :class:`proprio.drivers.base.ImageRegion`).
+CameraImage: TypeAlias = "np.ndarray | Sequence[ImageRegion]"
 
 #: Chosen on synthetic renders (tests/test_vision.py: 0.04 m shoe tags
 #: 0.45-0.8 m away, 0.7 px blur, 2 grey levels of noise) and checked on a
@@ -143,43 +169,68 @@ def to_gray(image: np.ndarray) -> np.ndarray:
     raise ValueError(f"image must be (H, W, 3) RGB or (H, W) gray, got shape {img.shape}")
 
 
-def _fit_edge(
-    gray: np.ndarray, a: np.ndarray, b: np.ndarray, centre: np.ndarray, half_px: float
-) -> tuple[np.ndarray, float] | None:
-    """Line ``n . x = d`` through the dark-to-light edge near segment a-b, or None.
+def _fit_edges(
+    gray: np.ndarray, quad: np.ndarray, half_px: float
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """Lines ``n_k . x = d_k`` through the dark-to-light edges near a quad's 4 sides, or None.
 
-    Each profile across the edge is sampled with bilinear interpolation and
-    the edge sits at the centroid of its (positive, inside-to-outside)
-    gradient: unbiased for a symmetric blur and for pixel integration.
+    Side k runs from corner k to corner k+1.  Each profile across an edge is
+    sampled with bilinear interpolation and the edge sits at the centroid of
+    its (positive, inside-to-outside) gradient: unbiased for a symmetric blur
+    and for pixel integration.  The line is the weighted least-squares fit
+    through those edge points (its normal the direction of least spread).
+    All four sides are sampled in one pass; returns ``(normals (4, 2),
+    d (4,))``, or None when a side is too short or has too few profiles.
     """
-    length = float(np.linalg.norm(b - a))
-    if length < 2.0:
+    a = quad
+    b = np.roll(quad, -1, axis=0)
+    length = np.linalg.norm(b - a, axis=1)
+    if np.any(length < 2.0):
         return None
-    u = (b - a) / length
-    n = np.array([-u[1], u[0]])
-    if n @ ((a + b) / 2.0 - centre) < 0.0:
-        n = -n  # outward: from the black border into the white quiet zone
-    along = np.arange(
-        _EDGE_END_MARGIN * length, (1.0 - _EDGE_END_MARGIN) * length, _EDGE_STEP_ALONG_PX
-    )
-    across = np.arange(-half_px, half_px + 1e-9, _EDGE_STEP_ACROSS_PX)
-    pts = a + along[:, None, None] * u + across[None, :, None] * n
+    u = (b - a) / length[:, None]
+    n = np.column_stack([-u[:, 1], u[:, 0]])
+    inward = np.einsum("ki,ki->k", n, (a + b) / 2.0 - quad.mean(axis=0)) < 0.0
+    n[inward] = -n[inward]  # outward: from the black border into the white quiet zone
+    # profiles along each side (ragged: padded to the longest, masked), x and y apart
+    first = _EDGE_END_MARGIN * length
+    count = np.ceil(((1.0 - _EDGE_END_MARGIN) * length - first) / _EDGE_STEP_ALONG_PX)
+    count = np.maximum(count, 0).astype(int)
+    steps = np.arange(int(count.max()))
+    along = first[:, None] + steps[None, :] * _EDGE_STEP_ALONG_PX  # (4, L)
+    valid = steps[None, :] < count[:, None]
+    across = np.arange(-half_px, half_px + 1e-9, _EDGE_STEP_ACROSS_PX)  # (A,)
+    on_x = a[:, 0:1] + along * u[:, 0:1]  # (4, L): the profiles' centres on the side
+    on_y = a[:, 1:2] + along * u[:, 1:2]
+    map_x = on_x[:, :, None] + across[None, None, :] * n[:, 0, None, None]  # (4, L, A)
+    map_y = on_y[:, :, None] + across[None, None, :] * n[:, 1, None, None]
+    k, L, A = map_x.shape
     prof = cv2.remap(
-        gray, pts[..., 0].astype(np.float32), pts[..., 1].astype(np.float32), cv2.INTER_LINEAR
-    )
-    grad = np.clip(np.diff(prof, axis=1), 0.0, None)
-    weight = grad.sum(axis=1)
-    ok = weight > 1e-3
-    if int(ok.sum()) < _EDGE_MIN_PROFILES:
+        gray,
+        map_x.reshape(k * L, A).astype(np.float32),
+        map_y.reshape(k * L, A).astype(np.float32),
+        cv2.INTER_LINEAR,
+    ).reshape(k, L, A)
+    grad = np.clip(np.diff(prof, axis=2), 0.0, None)
+    weight = grad.sum(axis=2)
+    ok = valid & (weight > 1e-3)
+    if np.any(ok.sum(axis=1) < _EDGE_MIN_PROFILES):
         return None
+    w = np.where(ok, weight, 0.0)
     mid = (across[:-1] + across[1:]) / 2.0
-    offset = (grad[ok] @ mid) / weight[ok]
-    edge_pts = a + along[ok, None] * u + offset[:, None] * n
-    w = weight[ok]
-    mean = (w[:, None] * edge_pts).sum(axis=0) / w.sum()
-    d = edge_pts - mean
-    normal = np.linalg.eigh((w[:, None] * d).T @ d)[1][:, 0]  # least-spread direction
-    return normal, float(normal @ mean)
+    offset = np.where(ok, (grad @ mid) / np.where(ok, weight, 1.0), 0.0)
+    edge_x = on_x + offset * n[:, 0:1]
+    edge_y = on_y + offset * n[:, 1:2]
+    w_sum = w.sum(axis=1)
+    mean = np.column_stack([(w * edge_x).sum(axis=1), (w * edge_y).sum(axis=1)]) / w_sum[:, None]
+    dx = edge_x - mean[:, 0:1]
+    dy = edge_y - mean[:, 1:2]
+    sxy = (w * dx * dy).sum(axis=1)
+    scatter = np.empty((k, 2, 2))
+    scatter[:, 0, 0] = (w * dx * dx).sum(axis=1)
+    scatter[:, 0, 1] = scatter[:, 1, 0] = sxy
+    scatter[:, 1, 1] = (w * dy * dy).sum(axis=1)
+    normal = np.linalg.eigh(scatter)[1][:, :, 0]  # least-spread direction
+    return normal, np.einsum("ki,ki->k", normal, mean)
 
 
 def refine_corners_edges(gray: np.ndarray, corners: np.ndarray) -> np.ndarray:
@@ -189,7 +240,8 @@ def refine_corners_edges(gray: np.ndarray, corners: np.ndarray) -> np.ndarray:
     that) and the usual white quiet zone around the tag.  Edges are straight
     under a pinhole camera; lens distortion over one tag is negligible.  If a
     fit fails or moves a corner implausibly far, the input corners are
-    returned unchanged.
+    returned unchanged.  Corner k joins edges k-1 and k: it solves
+    ``[n_{k-1}; n_k] x = [d_{k-1}; d_k]``.
     """
     g = np.asarray(gray, dtype=np.float32)
     c0 = np.asarray(corners, dtype=float).reshape(4, 2)
@@ -200,18 +252,14 @@ def refine_corners_edges(gray: np.ndarray, corners: np.ndarray) -> np.ndarray:
         return c0
     c = c0
     for _ in range(_EDGE_ITERATIONS):
-        centre = c.mean(axis=0)
-        lines = [_fit_edge(g, c[k], c[(k + 1) % 4], centre, half_px) for k in range(4)]
-        if any(line is None for line in lines):
+        lines = _fit_edges(g, c, half_px)
+        if lines is None:
             return c0
-        refit = np.empty((4, 2))
-        for k in range(4):
-            (n1, d1), (n2, d2) = lines[k - 1], lines[k]  # corner k joins edges k-1 and k
-            A = np.array([n1, n2])
-            if abs(np.linalg.det(A)) < 1e-6:
-                return c0
-            refit[k] = np.linalg.solve(A, np.array([d1, d2]))
-        c = refit
+        normal, d = lines
+        A = np.stack([np.roll(normal, 1, axis=0), normal], axis=1)  # (4, 2, 2)
+        if np.any(np.abs(np.linalg.det(A)) < 1e-6):
+            return c0
+        c = np.linalg.solve(A, np.column_stack([np.roll(d, 1), d])[..., None])[..., 0]
     max_shift = max(_EDGE_MAX_SHIFT_PX, _EDGE_MAX_SHIFT_CELLS * cell)
     if not np.all(np.isfinite(c)) or np.linalg.norm(c - c0, axis=1).max() > max_shift:
         return c0
@@ -243,12 +291,52 @@ def detect_tags(
         if tag_id in found and _perimeter(found[tag_id]) >= _perimeter(c):
             continue
         found[int(tag_id)] = c
+    gray_f = gray.astype(np.float32) if refinement == "edges" else gray
     for tag_id, c in found.items():
         if refinement == "apriltag":
             found[tag_id] = c - APRILTAG_CORNER_OFFSET_PX
         elif refinement == "edges":
-            found[tag_id] = refine_corners_edges(gray, c)
+            found[tag_id] = refine_corners_edges(gray_f, c)
     return found
+
+
+def detect_tags_in_regions(
+    regions: Sequence[ImageRegion], refinement: CornerRefinement = DEFAULT_CORNER_REFINEMENT
+) -> dict[int, np.ndarray]:
+    """Detect 36h11 tags in regions of one frame: id -> ``(4, 2)`` full-image corners.
+
+    Each crop is searched as :func:`detect_tags` searches a full image, and
+    a crop pixel ``(u, v)`` is full-image pixel ``(u + x0, v + y0)``: with
+    OpenCV's convention (pixel centres at integers) the corners move by the
+    offset exactly.  Only tags seen whole inside a crop are found, so a crop
+    needs the tag's white quiet zone and a few pixels more around it (the
+    detector's result depends on the pixels within about 12 px of the
+    marker).  Each crop is first padded by _REGION_PAD_PX replicated edge
+    pixels, so that its edge is no image border to the detector.  A tag seen
+    in two overlapping crops keeps the larger detection.
+    """
+    found: dict[int, np.ndarray] = {}
+    for region in regions:
+        x0, y0 = int(region.x0), int(region.y0)
+        if x0 != region.x0 or y0 != region.y0 or x0 < 0 or y0 < 0:
+            raise ValueError(
+                f"region offsets must be non-negative integers, got ({region.x0}, {region.y0})"
+            )
+        pad = _REGION_PAD_PX
+        padded = cv2.copyMakeBorder(to_gray(region.image), pad, pad, pad, pad, cv2.BORDER_REPLICATE)
+        for tag_id, c in detect_tags(padded, refinement).items():
+            c = c + np.array([x0 - pad, y0 - pad], dtype=float)
+            if tag_id in found and _perimeter(found[tag_id]) >= _perimeter(c):
+                continue
+            found[tag_id] = c
+    return found
+
+
+def _detect(image: CameraImage, refinement: CornerRefinement) -> dict[int, np.ndarray]:
+    """Tags of a full image (an array) or of the regions of one frame (a sequence)."""
+    if isinstance(image, np.ndarray):
+        return detect_tags(image, refinement)
+    return detect_tags_in_regions(image, refinement)
 
 
 def _perimeter(c: np.ndarray) -> float:
@@ -350,16 +438,16 @@ def _mount_pose_cam(
 
 
 def foot_poses(
-    image: np.ndarray,
+    image: CameraImage,
     rig: RigLayout,
     refinement: CornerRefinement = DEFAULT_CORNER_REFINEMENT,
 ) -> FootObservation:
-    """Both shoes' poses in the world frame from one RGB image.
+    """Both shoes' poses in the world frame from one RGB image (or its regions of interest).
 
     Raises :class:`TagNotSeenError` naming the first missing tag (world, then
     left, then right) and listing the ids that were seen.
     """
-    tags = detect_tags(image, refinement)
+    tags = _detect(image, refinement)
     K, dist = _camera(rig.camera.matrix(), np.asarray(rig.camera.dist))
     quality: dict[str, float] = {}
     T_cam_world = _mount_pose_cam("world", rig.world_tag, tags, K, dist, quality)

@@ -6,13 +6,20 @@ import json
 
 import numpy as np
 import pytest
-from proprio.drivers.base import CameraFrame, Driver, LoadCellSample
+from proprio.drivers.base import (
+    CameraFrame,
+    Driver,
+    ImageRegion,
+    LoadCellSample,
+    RegionCamera,
+    RegionFrame,
+)
 from proprio.sensing import RigSensor
 from proprio.sensing.measurement import Measurement, TagNotSeenError
 from proprio.sensing.pipeline import cells_in_frame, measure, measurement_to_dict
 from proprio.sensing.rig import default_rig
 from proprio.sensing.transforms import invert, pose_vector
-from proprio.sensing.vision import floating_base
+from proprio.sensing.vision import detect_tags, floating_base
 from synthetic_tags import look_at, render_rig, shoe_pose
 
 RIG = default_rig()
@@ -217,6 +224,50 @@ def test_rig_sensor_calibration(image):
     np.testing.assert_allclose(m.forces_n, 2.0 * DOUBLE_SUPPORT - CAL[:, 1], atol=1e-9)
     with pytest.raises(ValueError, match="calibration must have shape"):
         sensor.set_calibration(np.ones((8, 3)))
+
+
+class RegionFakeDriver(FakeDriver):
+    """A driver with a region readout: crops of the image around each tag it shows."""
+
+    #: Pixels around each tag's corners in its crop.
+    MARGIN_PX = 30
+
+    def __init__(self, raw_samples: np.ndarray, image: np.ndarray):
+        super().__init__(raw_samples, image)
+        self.region_reads = 0
+        self._boxes = []
+        for corners in detect_tags(image).values():
+            lo = np.maximum(np.floor(corners.min(axis=0)) - self.MARGIN_PX, 0).astype(int)
+            hi = np.ceil(corners.max(axis=0)).astype(int) + self.MARGIN_PX
+            self._boxes.append((lo, hi))
+
+    def capture(self) -> CameraFrame:
+        raise AssertionError("a driver with a region readout is measured from its regions")
+
+    def capture_regions(self) -> RegionFrame:
+        self.region_reads += 1
+        regions = tuple(
+            ImageRegion(
+                x0=int(lo[0]), y0=int(lo[1]), image=self._image[lo[1] : hi[1], lo[0] : hi[0]]
+            )
+            for lo, hi in self._boxes
+        )
+        h, w = self._image.shape[:2]
+        return RegionFrame(t=self.clock, width_px=w, height_px=h, regions=regions)
+
+
+def test_rig_sensor_measures_from_the_region_readout_when_there_is_one(image):
+    raw = raw_for(DOUBLE_SUPPORT)[None]
+    full = RigSensor(FakeDriver(raw, image), RIG, samples=1).measure("right")
+    driver = RegionFakeDriver(raw, image)
+    assert isinstance(driver, RegionCamera) and not isinstance(FakeDriver(raw, image), RegionCamera)
+    m = RigSensor(driver, RIG, samples=1).measure("right")
+    assert driver.region_reads == 1
+    assert sum(b[1][0] - b[0][0] for b in driver._boxes) < image.shape[1]  # crops, not the frame
+    assert m.tags_detected == full.tags_detected == (0, 1, 2)
+    for side in ("left", "right"):
+        np.testing.assert_allclose(m.feet_world[side], full.feet_world[side], atol=1e-5)
+    np.testing.assert_allclose(m.cop_base, full.cop_base, atol=1e-5)
 
 
 def test_rig_sensor_rejects_bad_settings_and_readings(image):

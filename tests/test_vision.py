@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from proprio.drivers.base import ImageRegion
 from proprio.sensing.measurement import SensingError, TagNotSeenError
 from proprio.sensing.rig import RigLayout, default_rig
 from proprio.sensing.transforms import (
@@ -19,6 +20,7 @@ from proprio.sensing.vision import (
     APRILTAG_CORNER_OFFSET_PX,
     DEFAULT_CORNER_REFINEMENT,
     detect_tags,
+    detect_tags_in_regions,
     floating_base,
     foot_poses,
     pose_in_base,
@@ -211,6 +213,76 @@ def test_edge_refinement_recovers_perturbed_corners_and_falls_back_safely(scenes
     # nothing to fit on a blank image: the input comes back unchanged
     blank = np.full(image.shape[:2], 120, np.uint8)
     np.testing.assert_array_equal(refine_corners_edges(blank, truth + offsets), truth + offsets)
+
+
+def _regions_around_tags(scene, margin_px: float) -> list[ImageRegion]:
+    """One crop per rig tag: its true corners' bounding box grown by ``margin_px``."""
+    image, T_world_cam, feet = scene
+    regions = []
+    for mount, T_world_tag in _rig_tags(feet):
+        uv = _true_corners(T_world_cam, mount.size_m, T_world_tag)
+        x0, y0 = np.floor(uv.min(axis=0) - margin_px).astype(int)
+        x1, y1 = np.ceil(uv.max(axis=0) + margin_px).astype(int)
+        regions.append(ImageRegion(x0=int(x0), y0=int(y0), image=image[y0:y1, x0:x1].copy()))
+    return regions
+
+
+#: Corners found in a crop agree with the full image's to this (px): the
+#: detector's first guess may differ by a pixel, and the edge fit started
+#: from it lands within a few ten-thousandths of a pixel of the same lines.
+REGION_CORNER_TOL_PX = 1e-3
+
+
+@pytest.mark.parametrize("scene", ["front/flat", "sim/sim_lifted"])
+def test_tags_in_regions_have_the_full_image_corners(scenes, scene):
+    """A tag with its quiet zone and a margin inside a crop: the same corners, moved back."""
+    full = detect_tags(scenes[scene][0])
+    regions = _regions_around_tags(scenes[scene], margin_px=24.0)
+    assert all(r.image.shape[0] < 200 and r.image.shape[1] < 200 for r in regions)
+    in_regions = detect_tags_in_regions(regions)
+    assert set(in_regions) == set(full) == set(RIG.tag_ids().values())
+    for tag_id, corners in full.items():
+        np.testing.assert_allclose(in_regions[tag_id], corners, atol=REGION_CORNER_TOL_PX)
+    # the pose solve uses the full intrinsics: the same shoe poses
+    obs_full, obs_regions = foot_poses(scenes[scene][0], RIG), foot_poses(regions, RIG)
+    for side in ("left", "right"):
+        dp, da = _pose_error(obs_full.feet_world[side], obs_regions.feet_world[side])
+        assert dp < 1e-5 and da < 1e-3, (side, dp, da)
+
+
+@pytest.mark.parametrize("scene", ["front/lifted", "sim/sim_flat"])
+def test_tags_in_regions_are_found_whatever_the_margin(scenes, scene):
+    """Tight or wide, a crop holding the tag and its quiet zone finds it.
+
+    Guards the crops' edge padding: without it OpenCV drops a tag whose
+    crop edge runs about half a marker side from it.
+    """
+    ids = [mount.id for mount, _ in _rig_tags(scenes[scene][2])]
+    for margin in range(12, 100, 4):
+        for tag_id, region in zip(ids, _regions_around_tags(scenes[scene], margin), strict=True):
+            assert tag_id in detect_tags_in_regions([region]), (tag_id, margin)
+
+
+def test_tags_in_regions_overlapping_cut_or_badly_placed(scenes):
+    scene = scenes["front/flat"]
+    image = scene[0]
+    full = detect_tags(image)
+    world = RIG.world_tag.id
+    tight = _regions_around_tags(scene, margin_px=24.0)
+    # the whole frame as a region as well: each tag once, with the same corners
+    both = detect_tags_in_regions([*tight, ImageRegion(x0=0, y0=0, image=image)])
+    assert set(both) == set(full)
+    np.testing.assert_allclose(both[world], full[world], atol=REGION_CORNER_TOL_PX)
+    # a crop that cuts through a tag does not see it
+    r = tight[0]
+    cut = ImageRegion(x0=r.x0, y0=r.y0, image=r.image[:, : r.image.shape[1] // 2].copy())
+    assert world not in detect_tags_in_regions([cut])
+    assert detect_tags_in_regions([]) == {}
+    with pytest.raises(TagNotSeenError, match="world"):
+        foot_poses([], RIG)
+    for x0, y0 in ((-1, 0), (0, 2.5)):
+        with pytest.raises(ValueError, match="non-negative integers"):
+            detect_tags_in_regions([ImageRegion(x0=x0, y0=y0, image=r.image)])  # type: ignore[arg-type]
 
 
 # --- shoe poses --------------------------------------------------------------------
