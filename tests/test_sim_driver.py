@@ -12,13 +12,20 @@ from collections.abc import Iterator
 
 import numpy as np
 import pytest
-from proprio.drivers.base import DEFAULT_SETTLE_TIMEOUT_S, Driver, DriverError, JointLimitError
+from proprio.drivers.base import (
+    DEFAULT_SETTLE_TIMEOUT_S,
+    Driver,
+    DriverError,
+    JointLimitError,
+    RegionCamera,
+)
 from proprio.drivers.sim.driver import LOADCELL_PERIOD_S, SimDriver, SimGroundTruth
 from proprio.drivers.sim.model import LEG_JOINTS, SERVO_FORCE_LIMIT_NM, STAND_INIT
 from proprio.drivers.sim.options import DRIFT_REFERENCE_LOAD_N
 from proprio.drivers.sim.vision_check import detect_tag_poses, foot_poses_from_image, pose_error
 from proprio.sensing.rig import N_CELLS
 from proprio.sensing.transforms import invert, transform_points
+from proprio.sensing.vision import detect_tags, detect_tags_in_regions
 
 pytestmark = pytest.mark.sim
 
@@ -425,6 +432,56 @@ def test_world_tag_frame_is_forward_left_up(sim: SimDriver) -> None:
         assert np.allclose(R, np.eye(3), atol=0.01)  # shoes x forward, z up in the world frame
     assert gt.shoe_poses["left"][1, 3] > gt.shoe_poses["right"][1, 3]  # left is +y
     assert abs(gt.shoe_poses["left"][2, 3]) < 0.001  # shoe z = 0 on the bench
+
+
+#: Region readout vs full frame: the rasteriser may round a few edge pixels of
+#: an off-axis window differently, by one grey level; corners then agree to
+#: well under a hundredth of a pixel (~0.1 mm of shoe position at most).
+REGION_PIXEL_FRACTION = 0.02
+REGION_CORNER_PX = 0.01
+
+
+def test_region_readout_is_the_full_frame_around_the_tags(sim: SimDriver) -> None:
+    assert isinstance(sim, RegionCamera)
+    for theta in (0.0, 0.1):
+        sim.move_to(_shift(theta))
+        frame, full = sim.capture_regions(), sim.capture().image
+        cam = sim.rig().camera
+        assert (frame.width_px, frame.height_px) == (cam.width_px, cam.height_px)
+        assert frame.t == sim.now()
+        boxes = []
+        for r in frame.regions:
+            h, w = r.image.shape[:2]
+            assert r.image.dtype == np.uint8 and r.image.shape[2] == 3
+            assert 0 <= r.x0 < r.x0 + w <= cam.width_px and 0 <= r.y0 < r.y0 + h <= cam.height_px
+            diff = np.abs(r.image.astype(int) - full[r.y0 : r.y0 + h, r.x0 : r.x0 + w].astype(int))
+            assert diff.max() <= 1 and np.mean(diff > 0) < REGION_PIXEL_FRACTION
+            boxes.append((r.x0, r.y0, r.x0 + w, r.y0 + h))
+        for i, a in enumerate(boxes):  # overlapping windows are merged
+            for b in boxes[i + 1 :]:
+                assert a[2] <= b[0] or b[2] <= a[0] or a[3] <= b[1] or b[3] <= a[1], (a, b)
+        pixels = sum((b[2] - b[0]) * (b[3] - b[1]) for b in boxes)
+        assert pixels < 0.15 * cam.width_px * cam.height_px
+        corners, in_regions = detect_tags(full), detect_tags_in_regions(frame.regions)
+        assert set(in_regions) == set(corners) == set(sim.rig().tag_ids().values())
+        for tag_id, c in corners.items():
+            assert np.abs(in_regions[tag_id] - c).max() < REGION_CORNER_PX, tag_id
+    _stand(sim)
+
+
+def test_region_readout_has_the_pixel_noise_of_a_frame() -> None:
+    driver = SimDriver(camera_noise=3.0)
+    try:
+        a, b = driver.capture_regions().regions, driver.capture_regions().regions
+        diffs = []
+        for ra, rb in zip(a, b, strict=True):
+            assert (ra.x0, ra.y0, ra.image.shape) == (rb.x0, rb.y0, rb.image.shape)
+            x, y = ra.image.astype(float), rb.image.astype(float)
+            unclipped = (x > 0) & (x < 255) & (y > 0) & (y < 255)
+            diffs.append((x - y)[unclipped])
+        assert 2.7 < np.std(np.concatenate(diffs)) / np.sqrt(2) < 3.3
+    finally:
+        driver.close()
 
 
 def test_camera_noise_changes_pixels() -> None:

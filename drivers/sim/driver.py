@@ -29,6 +29,7 @@ beyond the :class:`proprio.drivers.base.Driver` protocol.
 from __future__ import annotations
 
 # (drivers/sim/__init__.py has already chosen MUJOCO_GL=egl before this import)
+import contextlib
 import os
 from collections import deque
 from collections.abc import Mapping
@@ -45,10 +46,12 @@ from proprio.drivers.base import (
     CameraFrame,
     DriverError,
     DriverOptionError,
+    ImageRegion,
     ImuSample,
     JointLimit,
     JointLimitError,
     LoadCellSample,
+    RegionFrame,
     SettleReport,
     wait_until_settled,
 )
@@ -79,6 +82,8 @@ __all__ = [
     "FALL_TILT_RAD",
     "LOADCELL_PERIOD_S",
     "POLL_SLICE_S",
+    "REGION_MARGIN_PX",
+    "REGION_TAG_SCALE",
     "SETTLE_FORCE_BAND_N",
     "SETTLE_VELOCITY_RAD_S",
     "SETTLE_WINDOW_S",
@@ -117,6 +122,27 @@ VIDEO_HEIGHT_PX = 480
 #: Geom groups the rig camera sees (0 floor and tags, 1 robot/shoes; not
 #: group 3, the camera's own housing).
 _RIG_CAMERA_GROUPS = (1, 1, 1, 0, 0, 0)
+#: Rendering effects the rig camera leaves off: the tag detector needs none of
+#: them, and each costs a pass over the frame (the rig's lights cast no
+#: shadows and its materials do not reflect; sky and haze lie outside the
+#: view of a camera looking down at the bench).
+_RIG_CAMERA_EFFECTS_OFF = (
+    mujoco.mjtRndFlag.mjRND_SHADOW,
+    mujoco.mjtRndFlag.mjRND_REFLECTION,
+    mujoco.mjtRndFlag.mjRND_SKYBOX,
+    mujoco.mjtRndFlag.mjRND_FOG,
+    mujoco.mjtRndFlag.mjRND_HAZE,
+)
+#: Region readout (:meth:`SimDriver.capture_regions`): each tag's region is the
+#: bounding box of a square REGION_TAG_SCALE times its marker's edge around
+#: the tag centre (the printed square with its white quiet zone is 1.25
+#: times), grown by REGION_MARGIN_PX pixels each side.  The detector's
+#: result depends only on pixels within about 12 px of the marker's border
+#: (adaptive-threshold windows up to 23 px, corner windows of 11 px, edge
+#: profiles of 4 px), so a tag found in its region has the corners it has in
+#: the full frame.
+REGION_TAG_SCALE = 1.5
+REGION_MARGIN_PX = 16
 
 
 @dataclass(frozen=True)
@@ -315,7 +341,7 @@ class SimDriver:
         self._delay: deque[np.ndarray] = deque()
         self._active_move: SimMove | None = None
 
-        self._renderer: mujoco.Renderer | None = None
+        self._renderer: _RigCameraRenderer | None = None
         self._noise_bank: np.ndarray | None = None
         self._video_renderer: mujoco.Renderer | None = None
         self._video_writer: Any = None
@@ -412,35 +438,106 @@ class SimDriver:
     def capture(self) -> CameraFrame:
         """Render the rig camera (RGB uint8, the rig's resolution), plus pixel noise."""
         self._check_open()
+        renderer = self._rig_camera()
+        renderer.update(self.data)
+        return CameraFrame(t=self.now(), image=self._add_camera_noise(renderer.render()))
+
+    def capture_regions(self) -> RegionFrame:
+        """Render only the regions of the rig camera's frame around the three tags.
+
+        A region readout (:class:`proprio.drivers.base.RegionCamera`): the
+        driver projects each tag's square (REGION_TAG_SCALE times the
+        marker, plus REGION_MARGIN_PX) into the image with its own knowledge
+        of where the tags are, merges regions that overlap, and renders each
+        as a small image whose frustum is that part of the camera's; pixel
+        noise is added per pixel as in :meth:`capture`.  The pixels are the
+        full frame's (the rasteriser may round a few edge pixels by one grey
+        level), and the detector must still find each tag in them.  A tag
+        wholly outside the image has no region.
+        """
+        self._check_open()
         cam = self._rig.camera
+        renderer = self._rig_camera()
+        renderer.update(self.data)
+        regions = tuple(
+            ImageRegion(x0=x0, y0=y0, image=self._add_camera_noise(renderer.render((x0, y0, w, h))))
+            for x0, y0, w, h in self._tag_regions()
+        )
+        return RegionFrame(
+            t=self.now(), width_px=cam.width_px, height_px=cam.height_px, regions=regions
+        )
+
+    def _rig_camera(self) -> _RigCameraRenderer:
+        """The one renderer of the rig camera, made on first use."""
         if self._renderer is None:
-            self._renderer = _make_renderer(self.model, cam.height_px, cam.width_px)
-        opt = mujoco.MjvOption()
-        opt.geomgroup[:] = _RIG_CAMERA_GROUPS
-        self._renderer.update_scene(self.data, camera=self._cam_id, scene_option=opt)
-        img = self._renderer.render()
-        if self._opts.camera_noise > 0:
-            noisy = img.astype(np.float32)
-            noisy += self._camera_noise_like(img.shape)
-            np.rint(noisy, out=noisy)
-            np.clip(noisy, 0.0, 255.0, out=noisy)
-            img = noisy.astype(np.uint8)
-        else:
-            img = img.copy()
-        return CameraFrame(t=self.now(), image=img)
+            cam = self._rig.camera
+            self._renderer = _RigCameraRenderer(
+                self.model, self._cam_id, cam.width_px, cam.height_px
+            )
+        return self._renderer
+
+    def _tag_regions(self) -> list[tuple[int, int, int, int]]:
+        """``(x0, y0, w, h)`` pixel windows around the tags, overlapping ones merged.
+
+        Each tag's square of REGION_TAG_SCALE times its marker edge is
+        projected with the rig intrinsics from the camera's current pose;
+        its bounding box, grown by REGION_MARGIN_PX and clipped to the image,
+        is the tag's window.
+        """
+        cam = self._rig.camera
+        d = self.data
+        K = cam.matrix()
+        R_cam = d.cam_xmat[self._cam_id].reshape(3, 3)
+        p_cam = d.cam_xpos[self._cam_id]
+        sizes = {
+            "world": self._rig.world_tag.size_m,
+            "left": self._rig.left.tag.size_m,
+            "right": self._rig.right.tag.size_m,
+        }
+        boxes: list[tuple[int, int, int, int]] = []
+        for key, site in self._tag_sites.items():
+            h = 0.5 * REGION_TAG_SCALE * sizes[key]
+            square = np.array([[-h, -h, 0.0], [h, -h, 0.0], [h, h, 0.0], [-h, h, 0.0]])
+            world = d.site_xpos[site] + square @ d.site_xmat[site].reshape(3, 3).T
+            # MuJoCo camera axes (x right, y up, looking along -z) -> OpenCV's
+            local = (world - p_cam) @ R_cam * np.array([1.0, -1.0, -1.0])
+            if np.any(local[:, 2] <= 0.0):
+                continue  # behind the camera: not in the image
+            uv = local @ K.T
+            uv = uv[:, :2] / uv[:, 2:]
+            lo = np.floor(uv.min(axis=0) - REGION_MARGIN_PX)
+            hi = np.ceil(uv.max(axis=0) + REGION_MARGIN_PX) + 1.0
+            x0, y0 = int(max(lo[0], 0.0)), int(max(lo[1], 0.0))
+            x1, y1 = int(min(hi[0], cam.width_px)), int(min(hi[1], cam.height_px))
+            if x1 > x0 and y1 > y0:
+                boxes.append((x0, y0, x1, y1))
+        return [(x0, y0, x1 - x0, y1 - y0) for x0, y0, x1, y1 in _merge_overlapping(boxes)]
+
+    def _add_camera_noise(self, img: np.ndarray) -> np.ndarray:
+        """``img`` plus Gaussian pixel noise of std camera_noise, rounded and clipped (a copy)."""
+        if not self._opts.camera_noise > 0:
+            return img.copy()
+        noisy = img.astype(np.float32)
+        noisy += self._camera_noise_like(img.shape)
+        np.rint(noisy, out=noisy)
+        np.clip(noisy, 0.0, 255.0, out=noisy)
+        return noisy.astype(np.uint8)
 
     def _camera_noise_like(self, shape: tuple[int, ...]) -> np.ndarray:
         """Gaussian pixel noise (std camera_noise) of ``shape``, cheaply.
 
         Drawing ~3.7 M normals per frame costs more than rendering it, so a
-        bank of CAMERA_NOISE_BANK_FRAMES frames of noise is drawn once and each
-        frame takes a window at a random offset (with a random sign): frames
-        get different noise, pixels within a frame stay independent.
+        bank of CAMERA_NOISE_BANK_FRAMES full frames of noise is drawn once
+        and each image (a frame or a region of one) takes a window at a random
+        offset (with a random sign): images get different noise, pixels
+        within one stay independent.
         """
         n = int(np.prod(shape))
-        if self._noise_bank is None or self._noise_bank.size < n * CAMERA_NOISE_BANK_FRAMES:
+        cam = self._rig.camera
+        bank = CAMERA_NOISE_BANK_FRAMES * max(n, cam.width_px * cam.height_px * 3)
+        if self._noise_bank is None or self._noise_bank.size < bank:
             self._noise_bank = np.float32(self._opts.camera_noise) * self._cam_rng.standard_normal(
-                n * CAMERA_NOISE_BANK_FRAMES, dtype=np.float32
+                bank, dtype=np.float32
             )
         start = int(self._cam_rng.integers(0, self._noise_bank.size - n + 1))
         window = self._noise_bank[start : start + n].reshape(shape)
@@ -832,16 +929,182 @@ class SimDriver:
         return cam
 
 
+class _RigCameraRenderer:
+    """The rig camera's offscreen renderer: the whole frame, or any window of it.
+
+    One GL context, MuJoCo render context and scene for the driver's life.
+    A window ``(x0, y0, w, h)`` (pixels, rows from the top) is rendered as a
+    ``w`` x ``h`` image through the matching part of the camera's frustum:
+    after ``mjv_updateScene`` the scene's GL camera gets the off-axis
+    frustum whose near-plane rectangle is that window's (with the full
+    image's pixel pitch ``s = (top - bottom) / H`` on the near plane: left
+    edge ``centre - half_width + x0 s``, top edge ``top - y0 s``), so the
+    window's pixels are the full frame's pixels there.
+
+    Cost is mostly per geom, not per pixel, so a window draws only the geoms
+    whose bounding sphere (centre c, radius r, in camera axes right/up/
+    forward) can reach its frustum: for each side plane through the eye
+    with inward unit normal n, ``n . c >= -r``, and ``c_forward + r >=
+    near``.  A geom that fails is wholly outside the window and would draw
+    no pixel of it.  Planes (unbounded) are always drawn.  The effects in
+    _RIG_CAMERA_EFFECTS_OFF are off.
+    """
+
+    def __init__(self, model: mujoco.MjModel, camera_id: int, width: int, height: int) -> None:
+        self._model = model
+        self._width, self._height = width, height
+        self._gl: Any = None
+        self._context: mujoco.MjrContext | None = None
+        try:
+            from mujoco import gl_context
+
+            if getattr(gl_context, "GLContext", None) is None:
+                raise ImportError("MuJoCo has no OpenGL context class for this MUJOCO_GL")
+            self._gl = gl_context.GLContext(width, height)
+            self._gl.make_current()
+            self._context = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_150.value)
+        except (mujoco.FatalError, ImportError, RuntimeError) as exc:
+            self.close()
+            raise _no_renderer_error(exc) from exc
+        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, self._context)
+        self._scene = mujoco.MjvScene(model, maxgeom=max(1000, 4 * model.ngeom))
+        for flag in _RIG_CAMERA_EFFECTS_OFF:
+            self._scene.flags[flag] = 0
+        self._option = mujoco.MjvOption()
+        self._option.geomgroup[:] = _RIG_CAMERA_GROUPS
+        self._camera = mujoco.MjvCamera()
+        self._camera.type = mujoco.mjtCamera.mjCAMERA_FIXED
+        self._camera.fixedcamid = camera_id
+        self._updated = False
+
+    def update(self, data: mujoco.MjData) -> None:
+        """Take the scene (geometry, camera pose and frustum) from ``data``."""
+        scn = self._scene
+        mujoco.mjv_updateScene(
+            self._model,
+            data,
+            self._option,
+            None,
+            self._camera,
+            mujoco.mjtCatBit.mjCAT_ALL.value,
+            scn,
+        )
+        W, H = self._width, self._height
+        # a mono render uses the average of the scene's two (stereo) eyes
+        cam = mujoco.mjv_averageCamera(scn.camera[0], scn.camera[1])
+        self._near = float(cam.frustum_near)
+        half_w = cam.frustum_width or 0.5 * W / H * (cam.frustum_top - cam.frustum_bottom)
+        self._full = (float(cam.frustum_center), float(half_w))
+        self._full_bt = (float(cam.frustum_bottom), float(cam.frustum_top))
+        # the eye and its axes (right, up, forward), for the per-window cull
+        forward = np.asarray(cam.forward, dtype=float)
+        up = np.asarray(cam.up, dtype=float)
+        self._eye = np.asarray(cam.pos, dtype=float)
+        self._axes = np.array([np.cross(forward, up), up, forward])
+        self._geoms = scn.geoms[: scn.ngeom]
+        self._types = [g.type for g in self._geoms]
+        self._centres = np.array([g.pos for g in self._geoms], dtype=float).reshape(-1, 3)
+        radius = np.array([g.modelrbound for g in self._geoms], dtype=float)
+        bounded = np.array([t != mujoco.mjtGeom.mjGEOM_PLANE for t in self._types], dtype=bool)
+        # a small allowance for the float32 scene poses
+        self._radius = np.where(bounded & (radius > 0.0), 1.001 * radius + 1e-4, np.inf)
+        self._updated = True
+
+    def render(self, window: tuple[int, int, int, int] | None = None) -> np.ndarray:
+        """``(h, w, 3)`` RGB uint8 of ``window`` ``(x0, y0, w, h)`` (default: the whole frame)."""
+        if self._context is None:
+            raise DriverError("the rig camera renderer is closed")
+        if not self._updated:
+            raise DriverError("the rig camera renderer has no scene yet (call update first)")
+        W, H = self._width, self._height
+        x0, y0, w, h = (0, 0, W, H) if window is None else window
+        if not (0 <= x0 < x0 + w <= W and 0 <= y0 < y0 + h <= H):
+            raise DriverError(f"window {window} is not inside the {W}x{H} image")
+        centre, half_w = self._full
+        bottom, top = self._full_bt
+        s = (top - bottom) / H  # pixel pitch on the near plane
+        left = centre - half_w + x0 * s
+        right, win_top = left + w * s, top - y0 * s
+        win_bottom = win_top - h * s
+        for c in self._scene.camera:
+            c.frustum_center = 0.5 * (left + right)
+            c.frustum_width = 0.5 * (right - left)
+            c.frustum_top = win_top
+            c.frustum_bottom = win_bottom
+        self._cull(left, right, win_bottom, win_top)
+        self._gl.make_current()
+        rect = mujoco.MjrRect(0, 0, w, h)
+        mujoco.mjr_render(rect, self._scene, self._context)
+        buf = np.empty((h, w, 3), dtype=np.uint8)
+        mujoco.mjr_readPixels(buf, None, rect, self._context)
+        return np.ascontiguousarray(buf[::-1])  # GL rows run bottom-up
+
+    def _cull(self, left: float, right: float, bottom: float, top: float) -> None:
+        """Mark the geoms that cannot reach the window's frustum as not drawn (type NONE)."""
+        near = self._near
+        c = (self._centres - self._eye) @ self._axes.T  # (n, 3): right, up, forward
+        # inward normals of the four side planes, from their near-plane edges
+        planes = np.array(
+            [[near, 0.0, -left], [-near, 0.0, right], [0.0, near, -bottom], [0.0, -near, top]]
+        )
+        planes /= np.linalg.norm(planes, axis=1, keepdims=True)
+        r = self._radius
+        reach = np.all(c @ planes.T >= -r[:, None], axis=1) & (c[:, 2] + r >= near)
+        for geom, kind, drawn in zip(self._geoms, self._types, reach, strict=True):
+            geom.type = kind if drawn else mujoco.mjtGeom.mjGEOM_NONE
+
+    def close(self) -> None:
+        """Free the render context, then the GL context (idempotent)."""
+        if self._context is not None:
+            if self._gl is not None:
+                self._gl.make_current()
+            self._context.free()
+            self._context = None
+        if self._gl is not None:
+            self._gl.free()
+            self._gl = None
+
+    def __del__(self) -> None:
+        # at interpreter exit the GL bindings may already be gone
+        with contextlib.suppress(Exception):
+            self.close()
+
+
+def _merge_overlapping(
+    boxes: list[tuple[int, int, int, int]],
+) -> list[tuple[int, int, int, int]]:
+    """``(x0, y0, x1, y1)`` boxes with every overlapping pair replaced by its bounding box."""
+    out = list(boxes)
+    merged = True
+    while merged:
+        merged = False
+        for i in range(len(out)):
+            for j in range(i + 1, len(out)):
+                a, b = out[i], out[j]
+                if a[0] < b[2] and b[0] < a[2] and a[1] < b[3] and b[1] < a[3]:
+                    out[i] = (min(a[0], b[0]), min(a[1], b[1]), max(a[2], b[2]), max(a[3], b[3]))
+                    del out[j]
+                    merged = True
+                    break
+            if merged:
+                break
+    return sorted(out)
+
+
+def _no_renderer_error(exc: BaseException) -> DriverError:
+    return DriverError(
+        f"cannot create an offscreen MuJoCo renderer ({exc}); MuJoCo chose its OpenGL "
+        f"backend at its first import with MUJOCO_GL={os.environ.get('MUJOCO_GL')!r}: "
+        "import proprio.drivers.sim before mujoco, or run with MUJOCO_GL=egl"
+    )
+
+
 def _make_renderer(model: mujoco.MjModel, height: int, width: int) -> mujoco.Renderer:
     """An offscreen renderer; a clear error when MuJoCo picked no headless GL backend."""
     try:
         return mujoco.Renderer(model, height, width)
     except (mujoco.FatalError, ImportError, RuntimeError) as exc:
-        raise DriverError(
-            f"cannot create an offscreen MuJoCo renderer ({exc}); MuJoCo chose its OpenGL "
-            f"backend at its first import with MUJOCO_GL={os.environ.get('MUJOCO_GL')!r}: "
-            "import proprio.drivers.sim before mujoco, or run with MUJOCO_GL=egl"
-        ) from exc
+        raise _no_renderer_error(exc) from exc
 
 
 def _overview_option() -> mujoco.MjvOption:
