@@ -434,10 +434,13 @@ def test_world_tag_frame_is_forward_left_up(sim: SimDriver) -> None:
     assert abs(gt.shoe_poses["left"][2, 3]) < 0.001  # shoe z = 0 on the bench
 
 
-#: Region readout vs full frame: the rasteriser may round a few edge pixels of
-#: an off-axis window differently, by one grey level; corners then agree to
-#: well under a hundredth of a pixel (~0.1 mm of shoe position at most).
-REGION_PIXEL_FRACTION = 0.02
+#: Region readout vs full frame: the rasteriser rounds some pixels of an
+#: off-axis window differently, most by one grey level (up to 0.3 % of them
+#: over 25 postures) and a few edge pixels by one multisample (up to 1/8 of
+#: the edge's contrast: 2 pixels in 88 000); corners then agree to 0.002 px
+#: (~0.02 mm of shoe position).
+REGION_PIXEL_FRACTION = 0.01
+REGION_EDGE_PIXEL_FRACTION = 5e-4
 REGION_CORNER_PX = 0.01
 
 
@@ -455,7 +458,8 @@ def test_region_readout_is_the_full_frame_around_the_tags(sim: SimDriver) -> Non
             assert r.image.dtype == np.uint8 and r.image.shape[2] == 3
             assert 0 <= r.x0 < r.x0 + w <= cam.width_px and 0 <= r.y0 < r.y0 + h <= cam.height_px
             diff = np.abs(r.image.astype(int) - full[r.y0 : r.y0 + h, r.x0 : r.x0 + w].astype(int))
-            assert diff.max() <= 1 and np.mean(diff > 0) < REGION_PIXEL_FRACTION
+            assert np.mean(diff > 0) < REGION_PIXEL_FRACTION
+            assert np.mean(diff > 1) < REGION_EDGE_PIXEL_FRACTION
             boxes.append((r.x0, r.y0, r.x0 + w, r.y0 + h))
         for i, a in enumerate(boxes):  # overlapping windows are merged
             for b in boxes[i + 1 :]:

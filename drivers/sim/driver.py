@@ -451,9 +451,10 @@ class SimDriver:
         of where the tags are, merges regions that overlap, and renders each
         as a small image whose frustum is that part of the camera's; pixel
         noise is added per pixel as in :meth:`capture`.  The pixels are the
-        full frame's (the rasteriser may round a few edge pixels by one grey
-        level), and the detector must still find each tag in them.  A tag
-        wholly outside the image has no region.
+        full frame's up to rasterisation (a fraction of a percent differ by
+        one grey level, a few edge pixels by one multisample), and the
+        detector must still find each tag in them.  A tag wholly outside the
+        image has no region.
         """
         self._check_open()
         cam = self._rig.camera
@@ -939,7 +940,9 @@ class _RigCameraRenderer:
     frustum whose near-plane rectangle is that window's (with the full
     image's pixel pitch ``s = (top - bottom) / H`` on the near plane: left
     edge ``centre - half_width + x0 s``, top edge ``top - y0 s``), so the
-    window's pixels are the full frame's pixels there.
+    window's pixels are the full frame's pixels there, up to rasterisation
+    (a fraction of a percent by one grey level, a few edge pixels by one of
+    the multisamples).
 
     Cost is mostly per geom, not per pixel, so a window draws only the geoms
     whose bounding sphere (centre c, radius r, in camera axes right/up/
