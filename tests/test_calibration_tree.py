@@ -518,7 +518,6 @@ parameters:
   w: {measure: half_foot_spacing, nominal: 0.056}
   W: 2*w
 joint_groups:
-  roll: [LHipRoll, LAnkleRoll, RHipRoll, RAnkleRoll]
   ankle_pitch: [LAnklePitch, RAnklePitch]
 defaults:
   perturbation_rad: 0.005
@@ -528,10 +527,15 @@ defaults:
 driver_options:
   sim: {payload_kg: 0.3, payload_at: start, loadcell_drift: 0.15, hardware_change: on_request}
 sequence:
-  - transition: {name: left, base: right, joints: roll, cop: [0, w + 0.02],
-                 feet: {left: [0, W, 0], right: [0, 0, 0]}}
-  - transition: {name: right, base: right, joints: roll, cop: [0, w - 0.02],
-                 feet: {left: [0, W, 0], right: [0, 0, 0]}}
+  # the lateral sway: the four rolls coupled, so the closed chain moves without
+  # straining the shoes (searched freely, they slip and the replay stands elsewhere)
+  - transition: {name: left, base: right, joints: [LHipRoll],
+                 coupled: &sway {LAnkleRoll: {joint: LHipRoll, ratio: -1},
+                                 RHipRoll: {joint: LHipRoll, ratio: 1},
+                                 RAnkleRoll: {joint: LHipRoll, ratio: -1}},
+                 cop: [0, w + 0.02], feet: {left: [0, W, 0], right: [0, 0, 0]}}
+  - transition: {name: right, base: right, joints: [LHipRoll], coupled: *sway,
+                 cop: [0, w - 0.02], feet: {left: [0, W, 0], right: [0, 0, 0]}}
   - transition: {name: front, base: right, joints: ankle_pitch, cop: [0.012, w],
                  feet: {left: [0, W, 0], right: [0, 0, 0]}}
   - transition: {name: back, base: right, joints: ankle_pitch, cop: [-0.012, w],

@@ -153,10 +153,9 @@ def watched_run(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
                 page.screenshot(path=shots / "live_running.png")
                 publisher.release.set()
                 page.wait_for_function(
-                    "() => window.proprioLive.state.data.summary !== null &&"
+                    "() => document.body.dataset.final === '1' &&"
                     " document.getElementById('frame').naturalWidth > 0"
                 )
-                page.wait_for_function("() => document.body.dataset.ready === '1'")
                 seen["done"] = _dom(page)
                 page.screenshot(path=shots / "live_done.png", full_page=True)
         except BaseException as e:  # noqa: BLE001 - re-raised in the test's thread

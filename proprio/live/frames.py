@@ -17,7 +17,14 @@ import numpy as np
 
 from proprio.sensing.vision import detect_tags
 
-__all__ = ["FRAME_JPEG_QUALITY", "FRAME_WIDTH_PX", "TAG_COLORS_BGR", "annotated_jpeg"]
+__all__ = [
+    "FRAME_JPEG_QUALITY",
+    "FRAME_WIDTH_PX",
+    "REGION_CANVAS_GREY",
+    "TAG_COLORS_BGR",
+    "annotated_jpeg",
+    "frame_image",
+]
 
 #: Width of the frame sent to the page (px); the camera's 1280 px is more than a panel shows.
 FRAME_WIDTH_PX = 640
@@ -31,6 +38,26 @@ TAG_COLORS_BGR: dict[str, tuple[int, int, int]] = {
     "other": (0, 200, 230),
 }
 _LINE_PX = 2
+#: Grey level of the pixels a region readout did not read (the page shows the regions
+#: where they are in the full image, on this background).
+REGION_CANVAS_GREY = 40
+
+
+def frame_image(frame: Any) -> np.ndarray | None:
+    """The picture of a captured frame: a full frame's image, or a region readout's
+    regions pasted where they are in the full image (the rest grey); None without either."""
+    image = getattr(frame, "image", None)
+    if image is not None:
+        return np.asarray(image)
+    regions = getattr(frame, "regions", None)
+    if not regions:
+        return None
+    canvas = np.full((frame.height_px, frame.width_px, 3), REGION_CANVAS_GREY, dtype=np.uint8)
+    for region in regions:
+        crop = np.asarray(region.image)
+        h, w = crop.shape[:2]
+        canvas[region.y0 : region.y0 + h, region.x0 : region.x0 + w] = crop[..., :3]
+    return canvas
 
 
 def annotated_jpeg(image: np.ndarray, tag_ids: Mapping[str, int]) -> tuple[bytes, dict[str, Any]]:

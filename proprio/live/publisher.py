@@ -113,7 +113,15 @@ class _CameraTee:
         self._publisher._new_frame(frame)
         return frame
 
+    def capture_regions(self) -> Any:
+        """A driver's region readout, published as it is (the page shows the regions)."""
+        frame = self._driver.capture_regions()
+        self._publisher._new_frame(frame)
+        return frame
+
     def __getattr__(self, name: str) -> Any:
+        if name == "capture_regions" and not hasattr(self._driver, name):
+            raise AttributeError(name)  # the sensor then takes full frames
         return getattr(self._driver, name)
 
 

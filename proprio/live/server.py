@@ -47,7 +47,7 @@ from typing import Any
 from aiohttp import web
 
 from proprio.live.errors import LiveError
-from proprio.live.frames import annotated_jpeg
+from proprio.live.frames import annotated_jpeg, frame_image
 from proprio.live.publisher import LivePublisher
 from proprio.live.record import RunRecord, load_run_dir
 
@@ -402,7 +402,7 @@ class LiveServer:
     async def _frame(self, request: web.Request) -> web.Response:
         assert self.publisher is not None and self._jpeg_lock is not None
         latest = self.publisher.latest_frame()
-        image = getattr(latest[1], "image", None) if latest is not None else None
+        image = frame_image(latest[1]) if latest is not None else None
         if latest is None or image is None:
             return web.Response(status=404, text="no camera frame yet\n")
         async with self._jpeg_lock:

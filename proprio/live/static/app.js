@@ -606,6 +606,8 @@
     const f = $("footer");
     f.textContent = state.data.meta.out_dir ? `run directory: ${state.data.meta.out_dir}` : "";
     document.body.dataset.ready = "1";
+    // the run's end drawn (its summary in): what a reader of the page may wait for
+    document.body.dataset.final = state.data.summary ? "1" : "0";
   }
   function schedule() {
     if (state.pending) return;
