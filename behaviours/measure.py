@@ -40,6 +40,7 @@ from proprio.contracts import Driver, ImuSample
 from proprio.errors import ProprioError
 from proprio.sensing.measurement import Measurement, SensingError, UndefinedCopError
 from proprio.tasks.plan import Objective
+from proprio.tasks.terms import readings
 
 __all__ = [
     "Measure",
@@ -72,7 +73,8 @@ def read_for_cost(
     """One measurement with everything the cost of ``objective`` reads.
 
     The sensor's measurement, the torso tilt from the inertial unit, and the
-    joint angles when the objective has a posture term.  Every leaf that
+    joint angles when a term of the objective reads them (the posture term:
+    :func:`proprio.tasks.terms.readings`).  Every leaf that
     measures for the cost takes it here, so none misses a term (the noise
     estimate once lacked the joint angles and failed on the walk's slides).
     Raises what ``sensor.measure`` raises (SensingError).
@@ -80,7 +82,7 @@ def read_for_cost(
     m = sensor.measure(objective.base_side)
     imu = driver.read_imu()
     m = with_imu(m, imu)
-    if objective.posture_targets and m.joints_rad is None:
+    if "joints_rad" in readings(objective) and m.joints_rad is None:
         m = replace(m, joints_rad=dict(driver.read_joints()))
     return m, imu
 

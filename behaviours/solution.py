@@ -43,7 +43,7 @@ def summarise(state: SearchState, t_end: float) -> TransitionResult:
     if state.base_measurement is not None:
         b = evaluate(state.base_measurement, state.spec.objective)
         cop_mm, foot_mm = b.cop_error_mm, b.foot_error_mm
-        gap_m = state.base_measurement.extra.get("shoe_gap_m")
+        gap_m = state.base_measurement.shoe_gap_m
         gap_mm = None if gap_m is None else 1000.0 * float(gap_m)
     misses = goal_misses(b, state.spec.goals)
     nan = float("nan")

@@ -88,6 +88,7 @@ def measurement_to_dict(m: Measurement) -> dict[str, Any]:
         "raw_v": to_jsonable(m.raw_v),
         "cells_base": to_jsonable(m.cells_base),
         "tags_detected": list(m.tags_detected),
+        "shoe_gap_m": to_jsonable(m.shoe_gap_m),
         "extra": to_jsonable(m.extra),
     }
 

@@ -52,6 +52,11 @@ class Measurement:
       unit, or None when the measurement was taken without it.
     - ``joints_rad``: the measured joint angles at the measurement, or None
       when taken without them (the cost's posture term reads them).
+    - ``shoe_gap_m``: the gap between the two shoe plates on the floor
+      (:mod:`proprio.sensing.clearance`, from the shoe poses vision
+      measured), 0 when they touch, or None when not measured (the cost's
+      clearance term reads it).
+    - ``extra``: diagnostics by name (reading counts, noise, reprojection errors).
     """
 
     t: float
@@ -70,3 +75,4 @@ class Measurement:
     torso_tilt_rad: tuple[float, float] | None = None
     extra: dict[str, float] = field(default_factory=dict)
     joints_rad: dict[str, float] | None = None
+    shoe_gap_m: float | None = None

@@ -104,8 +104,6 @@ def measure(
         extra["raw_std_max_v"] = float(raw_arr.std(axis=0, ddof=1).max())
     for name, err in obs.reprojection_px.items():
         extra[f"reprojection_px_{name}"] = err
-    # how far apart the shoe plates are: pressed together, a foot cannot slide
-    extra["shoe_gap_m"] = shoe_gap_m(rig, obs.feet_world)
 
     return Measurement(
         t=float(t),
@@ -122,6 +120,8 @@ def measure(
         tags_detected=obs.tags_detected,
         cop_undefined_reason=reason,
         extra=extra,
+        # how far apart the shoe plates are: pressed together, a foot cannot slide
+        shoe_gap_m=shoe_gap_m(rig, obs.feet_world),
     )
 
 
@@ -145,5 +145,6 @@ def measurement_to_dict(m: Measurement) -> dict[str, Any]:
         "cop_undefined_reason": m.cop_undefined_reason,
         "cells_base": _floats(m.cells_base),
         "tags_detected": [int(i) for i in m.tags_detected],
+        "shoe_gap_m": None if m.shoe_gap_m is None else float(m.shoe_gap_m),
         "extra": {k: float(v) for k, v in m.extra.items()},
     }

@@ -30,7 +30,7 @@ from proprio.tasks.loader import (
     resolve,
     validate_file,
 )
-from proprio.tasks.mirroring import mirror_joint_name, mirror_objective, mirror_posture
+from proprio.tasks.mirroring import mirror_joint_name, mirror_posture
 from proprio.tasks.plan import (
     CalibrationSpec,
     ConvergenceSpec,
@@ -44,10 +44,12 @@ from proprio.tasks.plan import (
 )
 from proprio.tasks.registry import find_task, shipped_tasks
 from proprio.tasks.schema import MEASURABLE_QUANTITIES, TaskFile
+from proprio.tasks.terms import TERMS, mirror_objective
 
 __all__ = [
     "CONTACT_Z_TOLERANCE_M",
     "MEASURABLE_QUANTITIES",
+    "TERMS",
     "CalibrationSpec",
     "ConvergenceSpec",
     "Expression",

@@ -21,15 +21,27 @@ Composition rules (documented in the schema too):
   override e.g. the step length ``s`` of an included walk.
 - A parameter expression may only use parameters defined before it in the
   same file, or in files that file includes.
+- ``profiles`` are named settings; a transition or a mirror takes one with
+  ``profile: NAME``, and a profile may ``extend`` another.  A transition's
+  settings are, per field (nested ones too): the built-in values < included
+  files' ``defaults`` < this file's ``defaults`` < the profile chain (the
+  base profile first) < its own fields.  Profiles of included files merge
+  under the includer's, like joint groups.
 - ``repeat`` unrolls its body ``times`` times.  In iteration k > 1 every
   transition is renamed ``NAME@k`` (``NAME@k.j`` for nested repeats) and
-  warm-starts from its first occurrence (``start_from = NAME``, not mirrored),
-  or with ``warm_from: latest`` from the most recent instance of NAME or of
-  its mirror partner (mirrored when it is the partner's).  A transition's
-  own ``start_from: NAME`` takes ``warm_from: latest`` the same way.
-  Each iteration is one walking step (``TransitionSpec.step_index``).
-- ``mirror`` copies an earlier transition with left and right swapped (see
-  :mod:`proprio.tasks.mirroring`) and warm-starts from its mirrored solution.
+  warm-starts from its first occurrence (``TransitionSpec.start_from =
+  NAME``, not mirrored), or with ``warm: {pick: latest}`` from the most
+  recent instance of NAME or of its mirror partner (mirrored when it is the
+  partner's).  A transition's own ``warm: {from: NAME, pick: latest}``
+  picks the same way.  Each iteration is one walking step
+  (``TransitionSpec.step_index``).
+- ``mirror`` copies an earlier transition with left and right swapped (each
+  cost term by its own rule, :mod:`proprio.tasks.terms`) and warm-starts
+  from its mirrored solution.
+- The cost terms' keys (``cop``, ``feet``, ``load``, ``torso``,
+  ``posture``, ``min_shoe_gap`` and their ``weights``) are resolved by the
+  terms themselves (:meth:`proprio.tasks.terms.base.Term.resolve`), in the
+  registry's order.
 
 Every failure is a :class:`TaskError` naming the file, line, path inside the
 document and the offending value.
@@ -51,7 +63,7 @@ from proprio.contracts import SIDES, RigLayout, Side
 from proprio.sensing.noise import LoadCellAveraging
 from proprio.tasks.errors import MISSING, TaskError, format_path
 from proprio.tasks.expressions import ExpressionError, parse_expression
-from proprio.tasks.mirroring import mirror_joint_name, mirror_objective, mirror_posture
+from proprio.tasks.mirroring import mirror_joint_name, mirror_posture, other_side
 from proprio.tasks.plan import (
     CalibrationSpec,
     ConvergenceSpec,
@@ -78,6 +90,7 @@ from proprio.tasks.schema import (
 )
 from proprio.tasks.source import PathKey, SourceMap, read_yaml
 from proprio.tasks.support import support_polygon
+from proprio.tasks.terms import TERMS
 
 __all__ = [
     "CONTACT_Z_TOLERANCE_M",
@@ -97,8 +110,9 @@ CONTACT_Z_TOLERANCE_M = 1e-3
 #: The base foot's target must be this close to the origin (m, rad).
 _BASE_TOLERANCE = 1e-9
 _SETTINGS_FIELDS = frozenset(Settings.model_fields)
-#: A min_shoe_gap above this (m) is surely a unit mistake (mm for m).
-MAX_SHOE_GAP_M = 0.1
+#: Keys of the ``warm`` block that the settings carry (``from`` and ``pick``
+#: belong to one transition: they are not inherited).
+_WARM_SETTINGS = ("replay",)
 
 
 # =============================================================================== loading
@@ -167,10 +181,61 @@ def _validate(data: object, source: SourceMap) -> TaskFile:
             (),
             MISSING if data is None else data,
         )
+    _refuse_replaced_keys(data, source)
     try:
         return TaskFile.model_validate(data)
     except ValidationError as exc:
         raise _validation_error(exc, data, source) from exc
+
+
+#: Keys a task file no longer has -> the ``warm`` key that replaces each.
+_REPLACED_BY_WARM = {"start_from": "from", "warm_from": "pick", "warm_start": "replay"}
+
+
+def _warm_suggestion(node: Mapping[str, Any]) -> str:
+    """The ``warm:`` block that says what the replaced keys of ``node`` said."""
+    parts = [
+        f"{new}: {value}" if isinstance(value, str) else f"{new}: {value!r}"
+        for old, new in _REPLACED_BY_WARM.items()
+        if old in node
+        for value in (node[old],)
+    ]
+    return "warm: {" + ", ".join(parts) + "}"
+
+
+def _refuse_replaced_keys(data: Mapping[str, Any], source: SourceMap) -> None:
+    """A clear error for ``start_from``, ``warm_from`` and ``warm_start``: one ``warm:``
+    block replaces the three (in defaults, profiles, transitions, mirrors, repeats)."""
+
+    def check(node: object, path: PathKey) -> None:
+        if not isinstance(node, Mapping):
+            return
+        for key in node:
+            if key in _REPLACED_BY_WARM:
+                raise source.error(
+                    f"{key!r} is replaced by the warm block: write {_warm_suggestion(node)}",
+                    path + (key,),
+                    node[key],
+                )
+
+    def items(seq: object, path: PathKey) -> None:
+        if not isinstance(seq, list):
+            return
+        for i, item in enumerate(seq):
+            if not isinstance(item, Mapping):
+                continue
+            for kind in ("transition", "mirror", "repeat"):
+                check(item.get(kind), path + (i, kind))
+            repeat = item.get("repeat")
+            if isinstance(repeat, Mapping):
+                items(repeat.get("sequence"), path + (i, "repeat", "sequence"))
+
+    check(data.get("defaults"), ("defaults",))
+    profiles = data.get("profiles")
+    if isinstance(profiles, Mapping):
+        for name, profile in profiles.items():
+            check(profile, ("profiles", name))
+    items(data.get("sequence"), ("sequence",))
 
 
 def _clean_loc(loc: Sequence[str | int], data: object, missing: bool) -> PathKey:
@@ -203,13 +268,18 @@ def _model_class(annotation: object) -> type[BaseModel] | None:
     return None
 
 
+def _keys_of(cls: type[BaseModel]) -> dict[str, Any]:
+    """A model's keys as a task file writes them (aliases: ``from``) -> their fields."""
+    return {f.alias or name: f for name, f in cls.model_fields.items()}
+
+
 def _allowed_keys(loc: Sequence[str | int]) -> list[str]:
     """The keys the model at ``loc`` accepts (for 'did you mean' on unknown keys)."""
     cls: type[BaseModel] | None = TaskFile
     for part in loc[:-1]:
-        if cls is not None and isinstance(part, str) and part in cls.model_fields:
-            cls = _model_class(cls.model_fields[part].annotation)
-    return sorted(cls.model_fields) if cls is not None else []
+        if cls is not None and isinstance(part, str) and part in _keys_of(cls):
+            cls = _model_class(_keys_of(cls)[part].annotation)
+    return sorted(_keys_of(cls)) if cls is not None else []
 
 
 def _validation_error(exc: ValidationError, data: object, source: SourceMap) -> TaskError:
@@ -284,6 +354,13 @@ class _Param:
     visible: frozenset[str]
 
 
+@dataclass(frozen=True)
+class _ProfileDef:
+    settings: dict[str, Any]
+    extends: str | None
+    at: _At
+
+
 @dataclass
 class _Scope:
     """Everything a task and its includes define, merged (the includer wins)."""
@@ -291,6 +368,7 @@ class _Scope:
     params: dict[str, _Param] = field(default_factory=dict)
     groups: dict[str, tuple[list[str], _At]] = field(default_factory=dict)
     defaults: dict[str, Any] = field(default_factory=dict)
+    profiles: dict[str, _ProfileDef] = field(default_factory=dict)
     start_posture: dict[str, tuple[float, _At]] = field(default_factory=dict)
     mirror: dict[str, Any] = field(default_factory=dict)
     mirror_at: _At | None = None
@@ -302,6 +380,7 @@ class _Scope:
         self.params.update(other.params)
         self.groups.update(other.groups)
         self.defaults = _deep_merge(self.defaults, other.defaults)
+        self.profiles.update(other.profiles)
         self.start_posture.update(other.start_posture)
         self.mirror.update(other.mirror)
         self.mirror_at = other.mirror_at or self.mirror_at
@@ -337,9 +416,14 @@ def _convergence(raw: dict[str, Any]) -> ConvergenceSpec:
     return ConvergenceSpec(**rest, tolerance=None if not tol else ToleranceSpec(**tol))
 
 
-def _overrides(item: Settings) -> dict[str, Any]:
+def _overrides(item: BaseModel) -> dict[str, Any]:
     """The settings a model sets explicitly (None means "inherit")."""
-    return item.model_dump(include=set(_SETTINGS_FIELDS), exclude_none=True)
+    out = item.model_dump(include=set(_SETTINGS_FIELDS), exclude_none=True)
+    if "warm" in out:
+        out["warm"] = {k: v for k, v in out["warm"].items() if k in _WARM_SETTINGS}
+        if not out["warm"]:
+            del out["warm"]
+    return out
 
 
 def _collect(task: LoadedTask) -> _Scope:
@@ -361,6 +445,10 @@ def _collect(task: LoadedTask) -> _Scope:
     }
     if model.defaults is not None:
         own.defaults = _overrides(model.defaults)
+    own.profiles = {
+        name: _ProfileDef(_overrides(profile), profile.extends, _At(src, ("profiles", name)))
+        for name, profile in model.profiles.items()
+    }
     own.start_posture = {
         joint: (angle, _At(src, ("start_posture", joint)))
         for joint, angle in model.start_posture.items()
@@ -565,6 +653,24 @@ def _joint_limits(value: object) -> tuple[float, float]:
     return float(lo), float(hi)
 
 
+class _TermContext:
+    """How a cost term evaluates and checks its keys in one item
+    (:class:`proprio.tasks.terms.base.ResolveContext`)."""
+
+    def __init__(self, resolver: _Resolver, at: _At) -> None:
+        self._resolver = resolver
+        self._at = at
+
+    def number(self, raw: float | str, *path: str | int) -> float:
+        return self._resolver._eval(raw, self._at.child(*path))
+
+    def joint(self, name: str, *path: str | int) -> str:
+        return self._resolver._joint(name, self._at.child(*path))
+
+    def error(self, problem: str, value: object, *path: str | int) -> TaskError:
+        return self._at.child(*path).error(problem, value)
+
+
 class _Resolver:
     """Walks the composed sequence once and builds the plan's steps."""
 
@@ -591,8 +697,10 @@ class _Resolver:
         self.instances: list[tuple[str, str]] = []
         #: motion -> the motions it mirrors or that mirror it
         self.partners: dict[str, set[str]] = {}
-        #: the innermost repeat's ``warm_from`` ("first" outside any repeat)
-        self.warm_from = "first"
+        #: the innermost repeat's ``warm.pick`` ("first" outside any repeat)
+        self.repeat_pick = "first"
+        #: profile name -> its settings over the profiles it extends
+        self.profile_settings: dict[str, dict[str, Any]] = {}
 
     # -- walking
 
@@ -613,14 +721,16 @@ class _Resolver:
             elif item.mirror is not None:
                 self._add(self._mirror(item.mirror, at, iterations))
             elif item.repeat is not None:
-                outer, self.warm_from = self.warm_from, item.repeat.warm_from
+                warm = item.repeat.warm
+                pick = "first" if warm is None or warm.pick is None else warm.pick
+                outer, self.repeat_pick = self.repeat_pick, pick
                 for k in range(1, item.repeat.times + 1):
                     self.counter.boundary()
                     self.run(
                         task, item.repeat.sequence, path + ("repeat", "sequence"), iterations + (k,)
                     )
                 self.counter.boundary()
-                self.warm_from = outer
+                self.repeat_pick = outer
             elif item.include is not None:
                 child = task.includes[path]
                 self.run(child, child.model.sequence, ("sequence",), iterations)
@@ -652,8 +762,8 @@ class _Resolver:
         self.steps.append(PlanStep(transition=resolved.spec))
 
     def _repeat_source(self, motion: str) -> tuple[str, bool]:
-        """(start_from, mirror) of a later iteration of ``motion`` (see ``warm_from``)."""
-        if self.warm_from == "latest":
+        """(start_from, mirror) of a later iteration of ``motion`` (see ``warm.pick``)."""
+        if self.repeat_pick == "latest":
             return self._latest(motion)
         return motion, False
 
@@ -664,6 +774,42 @@ class _Resolver:
             if earlier in family:
                 return name, earlier != motion
         return motion, False
+
+    # -- profiles
+
+    def profile(self, name: str, at: _At) -> dict[str, Any]:
+        """The settings of profile ``name`` (referred to at ``at``), over its bases."""
+        if name not in self.scope.profiles:
+            raise at.error(
+                f"unknown profile {name!r}{_hint(name, self.scope.profiles, 'profiles')}", name
+            )
+        return self._profile_chain(name, ())
+
+    def _profile_chain(self, name: str, active: tuple[str, ...]) -> dict[str, Any]:
+        if name in self.profile_settings:
+            return self.profile_settings[name]
+        entry = self.scope.profiles[name]
+        chain = active + (name,)
+        base: dict[str, Any] = {}
+        if entry.extends is not None:
+            at = entry.at.child("extends")
+            if entry.extends in chain:
+                loop = " -> ".join(chain[chain.index(entry.extends) :] + (entry.extends,))
+                raise at.error(f"profiles extend each other in a cycle: {loop}", entry.extends)
+            if entry.extends not in self.scope.profiles:
+                raise at.error(
+                    f"unknown profile {entry.extends!r}"
+                    f"{_hint(entry.extends, self.scope.profiles, 'profiles')}",
+                    entry.extends,
+                )
+            base = self._profile_chain(entry.extends, chain)
+        self.profile_settings[name] = _deep_merge(base, entry.settings)
+        return self.profile_settings[name]
+
+    def _stated(self, item: TransitionItem | MirrorItem, at: _At) -> dict[str, Any]:
+        """The settings ``item`` states: its profile's, under its own fields."""
+        chain = {} if item.profile is None else self.profile(item.profile, at.child("profile"))
+        return _deep_merge(chain, _overrides(item))
 
     # -- checks shared by transitions and mirrors
 
@@ -791,62 +937,6 @@ class _Resolver:
                 cop_value,
             )
 
-    @staticmethod
-    def _objective(
-        base: Side,
-        cop: tuple[float, float] | None,
-        feet: dict[Side, tuple[float, float, float, float, float, float]],
-        settings: dict[str, Any],
-        load: dict[Side, float] | None = None,
-        torso: tuple[float, float] | None = None,
-        posture: dict[str, float] | None = None,
-        min_gap: float | None = None,
-    ) -> Objective:
-        return Objective(
-            base_side=base,
-            cop_target_m=cop,
-            feet_targets=feet,
-            w_c=tuple(settings["weights"]["cop"]),  # type: ignore[arg-type]
-            w_p=tuple(settings["weights"]["foot"]),  # type: ignore[arg-type]
-            load_targets=dict(load or {}),
-            w_load=float(settings["weights"].get("load", 0.0)),
-            torso_target_rad=torso,
-            w_torso=tuple(settings["weights"]["torso"]),  # type: ignore[arg-type]
-            posture_targets=dict(posture or {}),
-            w_posture=float(settings["weights"].get("posture", 0.0)),
-            min_shoe_gap_m=min_gap,
-            w_clearance=float(settings["weights"].get("clearance", 0.0)),
-        )
-
-    def _min_gap(self, settings: dict[str, Any], at: _At) -> float | None:
-        raw = settings.get("min_shoe_gap")
-        if raw is None:
-            return None
-        gap = self._eval(raw, at.child("min_shoe_gap"))
-        if not 0.0 <= gap < MAX_SHOE_GAP_M:
-            raise at.child("min_shoe_gap").error(
-                f"a shoe gap is metres between the plates, 0 <= gap < {MAX_SHOE_GAP_M} m", raw
-            )
-        if float(settings["weights"].get("clearance", 0.0)) <= 0.0:
-            raise at.child("min_shoe_gap").error(
-                "min_shoe_gap needs weights.clearance > 0 (the weight of the term)", raw
-            )
-        return gap
-
-    def _posture(self, settings: dict[str, Any], at: _At) -> dict[str, float]:
-        raw = settings.get("posture") or {}
-        out: dict[str, float] = {}
-        for joint, value in raw.items():
-            self._joint(joint, at.child("posture", joint))
-            out[joint] = self._eval(value, at.child("posture", joint))
-        return out
-
-    def _torso(self, settings: dict[str, Any], at: _At) -> tuple[float, float] | None:
-        raw = settings.get("torso")
-        if raw is None:
-            return None
-        return (self._eval(raw[0], at.child("torso", 0)), self._eval(raw[1], at.child("torso", 1)))
-
     def _spec(
         self,
         *,
@@ -877,7 +967,7 @@ class _Resolver:
             goals=GoalSpec(**settings["goals"]),
             start_from=start_from,
             mirror=mirror,
-            warm_start=settings["warm_start"],
+            warm_start=settings["warm"]["replay"],
             step_index=self.counter.take(),
             planned_advance_m=advance,
             coupled=coupled,
@@ -889,54 +979,30 @@ class _Resolver:
         name = _instance_name(t.name, iterations)
         self._unique(name, at.child("name"))
         joints = self._joint_set(t.joints, at.child("joints"))
-        settings = _deep_merge(self.base_settings, _overrides(t))
-        cop = (
-            None
-            if t.cop is None
-            else (
-                self._eval(t.cop[0], at.child("cop", 0)),
-                self._eval(t.cop[1], at.child("cop", 1)),
-            )
-        )
-        feet: dict[Side, tuple[float, float, float, float, float, float]] = {}
-        for side in SIDES:
-            raw = getattr(t.feet, side)
-            if raw is not None:
-                vals = [self._eval(v, at.child("feet", side, i)) for i, v in enumerate(raw)]
-                vals += [0.0] * (6 - len(vals))
-                feet[side] = tuple(vals)  # type: ignore[assignment]
-        load: dict[Side, float] = {}
-        if t.load is not None:
-            for side in SIDES:
-                raw_share = getattr(t.load, side)
-                if raw_share is not None:
-                    share = self._eval(raw_share, at.child("load", side))
-                    if not 0.0 <= share <= 1.0:
-                        raise at.child("load", side).error(
-                            "a load share is a fraction of the GRF, between 0 and 1", raw_share
-                        )
-                    load[side] = share
-        objective = self._objective(
-            t.base,
-            cop,
-            feet,
-            settings,
-            load,
-            self._torso(settings, at),
-            self._posture(settings, at),
-            self._min_gap(settings, at),
-        )
+        settings = _deep_merge(self.base_settings, self._stated(t, at))
+        ctx = _TermContext(self, at)
+        terms: dict[str, Any] = {}
+        for term in TERMS:
+            values = {k: getattr(t, k) for k in term.item_fields()}
+            values.update({k: settings.get(k) for k in term.setting_fields()})
+            spec = term.resolve(values, settings["weights"], ctx)
+            if spec is not None:
+                terms[term.name] = spec
+        objective = Objective(base_side=t.base, terms=terms)
         self._check_objective(
             objective, at, at.child("cop"), None if t.cop is None else list(t.cop)
         )
-        start_from, mirror = t.start_from, False
-        if t.start_from is not None:
-            self._reference(t.start_from, at.child("start_from"), "start_from")
-            if t.warm_from == "latest":
-                start_from, mirror = self._latest(_motion_name(t.start_from))
-        elif t.warm_from != "named":
-            raise at.child("warm_from").error(
-                "warm_from says which solution start_from replays: give start_from too", t.warm_from
+        start_from = None if t.warm is None else t.warm.from_
+        pick = None if t.warm is None else t.warm.pick
+        mirror = False
+        if start_from is not None:
+            self._reference(start_from, at.child("warm", "from"), "warm.from")
+            if pick == "latest":
+                start_from, mirror = self._latest(_motion_name(start_from))
+        elif pick is not None:
+            raise at.child("warm", "pick").error(
+                "warm.pick says which solution of warm.from to start from: give warm.from too",
+                pick,
             )
         spec = self._spec(
             name=name,
@@ -969,27 +1035,24 @@ class _Resolver:
                     m.of,
                 )
             joints.append(mirrored)
-        settings = _deep_merge(original.settings, _overrides(m))
-        flipped = mirror_objective(original.spec.objective)
-        # a torso target the mirror item states itself is taken as written (not negated)
-        torso = self._torso(_overrides(m), at) if m.torso is not None else flipped.torso_target_rad
-        # a posture the mirror item states itself is taken as written (not mirrored)
-        posture = (
-            self._posture(_overrides(m), at)
-            if m.posture is not None
-            else mirror_posture(original.spec.objective.posture_targets, self.rule)
-        )
-        # the gap is symmetric: the mirror keeps it (or the one it states itself)
-        objective = self._objective(
-            flipped.base_side,
-            flipped.cop_target_m,
-            flipped.feet_targets,
-            settings,
-            flipped.load_targets,
-            torso,
-            posture,
-            self._min_gap(settings, at),
-        )
+        stated = self._stated(m, at)
+        settings = _deep_merge(original.settings, stated)
+        # each term mirrors the original's spec by its own rule; a key the mirror
+        # item states itself (or through its profile) is taken as written
+        ctx = _TermContext(self, at)
+        terms: dict[str, Any] = {}
+        for term in TERMS:
+            spec = term.resolve_mirror(
+                original.spec.objective.term(term.name),
+                {k: stated.get(k) for k in term.setting_fields()},
+                {k: settings.get(k) for k in term.setting_fields()},
+                settings["weights"],
+                ctx,
+                self.rule,
+            )
+            if spec is not None:
+                terms[term.name] = spec
+        objective = Objective(base_side=other_side(original.spec.objective.base_side), terms=terms)
         self._check_objective(objective, at, at.child("of"), m.of)
         coupled = []
         for follower, leader, ratio in original.spec.coupled:
@@ -1098,6 +1161,8 @@ def _build_plan(
     rule = _mirror_rule(scope)
     resolver = _Resolver(scope, values, joint_names, rig, rule)
     _check_joint_groups(scope, resolver)
+    for name, entry in scope.profiles.items():
+        resolver.profile(name, entry.at)
     posture = _check_start_posture(scope, resolver, joint_limits)
     resolver.run(task, task.model.sequence, ("sequence",), ())
     if not resolver.steps:

@@ -8,13 +8,14 @@ signs, given a :class:`proprio.tasks.plan.MirrorRule`:
   (``HeadYaw``) keep their name;
 - in a posture, joints whose suffix is in ``rule.negate`` (roll and yaw
   joints) change sign;
-- in an objective (floating-base coordinates, y to the left), the base side
-  swaps, the CoP's y changes sign, and the foot targets swap sides with y,
-  roll and yaw negated (x, z and pitch are unchanged by a reflection in the
-  sagittal plane).
+- a CoP target (floating-base coordinates, y to the left) has its y
+  negated, and a foot target its y, roll and yaw (x, z and pitch are
+  unchanged by a reflection in the sagittal plane).
 
-The loader uses this for ``mirror`` items, the behaviours to replay a stored
-solution and its model on the other side.
+How a whole objective mirrors is each cost term's own rule
+(:func:`proprio.tasks.terms.mirror_objective`).  The loader uses this for
+``mirror`` items, the behaviours to replay a stored solution and its model
+on the other side.
 """
 
 from __future__ import annotations
@@ -22,14 +23,13 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 
 from proprio.contracts import Side
-from proprio.tasks.plan import MirrorRule, Objective
+from proprio.tasks.plan import MirrorRule
 
 __all__ = [
     "mirror_cop",
     "mirror_foot_target",
     "mirror_joint_name",
     "mirror_joints",
-    "mirror_objective",
     "mirror_posture",
     "mirror_side",
     "mirror_sign",
@@ -108,27 +108,3 @@ def mirror_foot_target(
     """[x, y, z, roll, pitch, yaw] -> [x, -y, z, -roll, pitch, -yaw]."""
     x, y, z, roll, pitch, yaw = target
     return (x, _neg(y), z, _neg(roll), pitch, _neg(yaw))
-
-
-def mirror_objective(objective: Objective) -> Objective:
-    """The same objective for the other side, in the other foot's floating base."""
-    return Objective(
-        base_side=other_side(objective.base_side),
-        cop_target_m=None if objective.cop_target_m is None else mirror_cop(objective.cop_target_m),
-        feet_targets={
-            other_side(side): mirror_foot_target(t) for side, t in objective.feet_targets.items()
-        },
-        w_c=objective.w_c,
-        w_p=objective.w_p,
-        load_targets={other_side(s): v for s, v in objective.load_targets.items()},
-        w_load=objective.w_load,
-        torso_target_rad=None
-        if objective.torso_target_rad is None
-        else (_neg(objective.torso_target_rad[0]), objective.torso_target_rad[1]),
-        w_torso=objective.w_torso,
-        # joint names need the mirror rule: the loader mirrors posture targets
-        posture_targets=dict(objective.posture_targets),
-        w_posture=objective.w_posture,
-        min_shoe_gap_m=objective.min_shoe_gap_m,
-        w_clearance=objective.w_clearance,
-    )

@@ -10,10 +10,14 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 from proprio.contracts import Side
 from proprio.sensing.noise import LoadCellAveraging
+
+if TYPE_CHECKING:
+    from proprio.tasks.terms.cop import CopSpec
+    from proprio.tasks.terms.feet import FeetSpec
 
 __all__ = [
     "CalibrationSpec",
@@ -37,47 +41,48 @@ OptimizerKind = Literal["gradient_descent", "armijo", "levenberg_marquardt", "tr
 class Objective:
     """Targets of one transition, in the floating base of ``base_side``.
 
-    ``cop_target_m`` is [x, y] or None (no CoP term).  ``feet_targets`` maps a
-    side to [x, y, z, alpha, beta, gamma]; a side absent from it has no term.
-    ``w_c`` (2 weights, 1/m^2) and ``w_p`` (6 weights: 1/m^2 for x, y, z and
-    1/rad^2 for the angles) weight Eq. 1.
-
-    ``load_targets`` (an extension of Eq. 1, empty by default) maps a side to
-    the fraction of the GRF its shoe should carry, weighted by ``w_load``.  In
-    double support many force splits give the same CoP; "shift the weight
-    onto the right foot" is only said by the split itself.
-
-    ``torso_target_rad`` (another extension, None by default) is the torso's
-    [roll, pitch] as the robot's inertial unit reports it, weighted by
-    ``w_torso`` (1/rad^2).  With both feet down the searched joints are
-    redundant (six pitch joints move one foot in x), and nothing else in
-    Eq. 1 sees the torso lean, which then drifts from step to step.
-
-    ``posture_targets`` (a third extension, empty by default) maps a joint to
-    an angle (rad) its measured reading should stay near, weighted by
-    ``w_posture`` (1/rad^2): the redundant leg joints of a double-support
-    slide otherwise straighten the legs a little at every step (the knees
-    went from 0.70 rad to ~0 over six steps in the simulated walk).
-
-    ``min_shoe_gap_m`` (a fourth extension, None by default) is the gap the
-    two shoe plates should keep, with the one-sided residual
-    sqrt(w_clearance) * max(0, min_shoe_gap_m - gap) (1/m^2): a foot dragged
-    against the other shoe hangs on it, and no probe of its leg moves it.
+    ``terms`` maps a cost term's name to its spec: the targets and weights
+    of that term (:mod:`proprio.tasks.terms`; the registry's order is the
+    residual's).  The core terms are Eq. 1's: ``cop`` (the CoP target
+    [x, y] and its weights) and ``feet`` (each targeted side's
+    [x, y, z, alpha, beta, gamma] and the six weights); the plug-ins add
+    ``load`` (the share of the GRF a shoe should carry), ``torso`` (the
+    inertial unit's [roll, pitch]), ``posture`` (joint angles to stay near)
+    and ``clearance`` (the gap the shoe plates should keep).  A term absent
+    from ``terms`` adds nothing to the cost.
     """
 
     base_side: Side
-    cop_target_m: tuple[float, float] | None
-    feet_targets: dict[Side, tuple[float, float, float, float, float, float]]
-    w_c: tuple[float, float]
-    w_p: tuple[float, float, float, float, float, float]
-    load_targets: dict[Side, float] = field(default_factory=dict)
-    w_load: float = 0.0
-    torso_target_rad: tuple[float, float] | None = None
-    w_torso: tuple[float, float] = (0.0, 0.0)
-    posture_targets: dict[str, float] = field(default_factory=dict)
-    w_posture: float = 0.0
-    min_shoe_gap_m: float | None = None
-    w_clearance: float = 0.0
+    terms: Mapping[str, Any] = field(default_factory=dict)
+
+    @classmethod
+    def of(cls, base_side: Side, *specs: Any) -> Objective:
+        """An objective with ``specs`` (each names its term: ``CopSpec.term == "cop"``)."""
+        return cls(base_side=base_side, terms={spec.term: spec for spec in specs})
+
+    def term(self, name: str) -> Any | None:
+        """The spec of term ``name``, or None when the objective lacks it."""
+        return self.terms.get(name)
+
+    @property
+    def cop(self) -> CopSpec | None:
+        """The CoP term's spec, or None (no CoP term)."""
+        return self.terms.get("cop")
+
+    @property
+    def feet(self) -> FeetSpec | None:
+        """The foot-pose term's spec, or None (no foot targeted)."""
+        return self.terms.get("feet")
+
+    @property
+    def cop_target_m(self) -> tuple[float, float] | None:
+        """C_d [x, y] (m), or None without a CoP term."""
+        return None if self.cop is None else self.cop.target_m
+
+    @property
+    def feet_targets(self) -> Mapping[Side, tuple[float, float, float, float, float, float]]:
+        """Side -> P_d [x, y, z, alpha, beta, gamma]; a side absent has no term."""
+        return {} if self.feet is None else self.feet.targets
 
 
 @dataclass(frozen=True)

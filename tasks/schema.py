@@ -19,7 +19,6 @@ named parameters, e.g. ``[s, W, 0]`` or ``[s/2, -w]`` (see
 from __future__ import annotations
 
 import keyword
-import math
 import re
 from typing import Annotated, Any, Literal
 
@@ -33,11 +32,24 @@ from pydantic import (
     Strict,
     Tag,
     WithJsonSchema,
-    field_validator,
+    create_model,
     model_validator,
 )
 
-from proprio.tasks.expressions import ExpressionError, parse_expression
+from proprio.tasks.terms import TERMS
+from proprio.tasks.terms.feet import FeetTargets
+from proprio.tasks.terms.load import LoadTargets
+from proprio.tasks.values import (
+    Count,
+    ExprValue,
+    Finite,
+    Fraction,
+    NonNegative,
+    Positive,
+    UnitOpen,
+)
+from proprio.tasks.values import NoNullModel as _NoNull
+from proprio.tasks.values import StrictModel as _Strict
 
 __all__ = [
     "BUILTIN_SETTINGS",
@@ -51,17 +63,22 @@ __all__ = [
     "GoalSettings",
     "HardwareChangeItem",
     "IncludeItem",
+    "LoadTargets",
     "MeasuredParameter",
     "MirrorItem",
     "MirrorRuleSettings",
     "NoiseSettings",
     "OptimizerSettings",
+    "Profile",
     "RepeatItem",
+    "RepeatWarm",
     "SensingSettings",
     "SequenceItem",
     "Settings",
     "TaskFile",
     "TransitionItem",
+    "TransitionWarm",
+    "WarmSettings",
     "Weights",
 ]
 
@@ -92,14 +109,8 @@ ITEM_KINDS: tuple[str, ...] = (
 BUILTIN_SETTINGS: dict[str, Any] = {
     "perturbation_rad": 0.01,
     "max_step_rad": 0.05,
-    "warm_start": "trajectory",
-    "weights": {
-        "cop": [1.0e4, 1.0e4],
-        "foot": [1.0e4, 1.0e4, 1.0e4, 1.0e3, 1.0e3, 1.0e3],
-        "load": 100.0,
-        "torso": [1.0e3, 1.0e3],
-        "posture": 0.0,
-    },
+    "warm": {"replay": "trajectory"},
+    "weights": {t.weight_key: t.builtin_weight for t in TERMS if t.builtin_weight is not None},
     "optimizer": {
         "kind": "gradient_descent",
         "step": 3.0e-4,
@@ -133,81 +144,6 @@ _PARAM_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 _STEP_NAME = re.compile(r"^[^@\s]+$")
 
 
-class _Strict(BaseModel):
-    """Unknown keys are errors: a typo must never be silently ignored."""
-
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
-
-class _NoNull(_Strict):
-    """A nested setting: ``null`` is an error, not a silent "inherit".
-
-    A setting left out inherits its default (deep-merged), and one written
-    as ``null`` did the same without a word: ``cop_mm: null``, meant as "no
-    CoP tolerance", kept the inherited 3 mm.
-    """
-
-    @field_validator("*", mode="before")
-    @classmethod
-    def _no_null(cls, value: object) -> object:
-        if value is None:
-            raise ValueError("null is not a value here: leave the key out to inherit its default")
-        return value
-
-
-# --------------------------------------------------------------------------- values
-
-
-def _expr_value(value: object) -> float | str:
-    """A finite number, or a string that parses as a whitelisted expression."""
-    if isinstance(value, bool):
-        raise ValueError(f"expected a number or an expression string, got {value!r}")
-    if isinstance(value, int | float):
-        if not math.isfinite(value):
-            raise ValueError(f"numbers must be finite, got {value!r}")
-        return float(value)
-    if isinstance(value, str):
-        try:
-            return parse_expression(value).text
-        except ExpressionError as exc:
-            raise ValueError(str(exc)) from exc
-    raise ValueError(f"expected a number or an expression string, got {value!r}")
-
-
-#: A number or an arithmetic expression over parameters: ``0.03``, ``"s/2"``, ``"-w"``.
-ExprValue = Annotated[
-    float | str,
-    PlainValidator(_expr_value),
-    WithJsonSchema(
-        {
-            "anyOf": [
-                {"type": "number"},
-                {
-                    "type": "string",
-                    "description": "arithmetic over parameter names: numbers, names, "
-                    "+ - * /, unary minus, parentheses (e.g. 's/2', '-w', '2*w')",
-                },
-            ]
-        }
-    ),
-]
-
-
-def _finite(value: float) -> float:
-    if not math.isfinite(value):
-        raise ValueError(f"must be finite, got {value!r}")
-    return value
-
-
-# Numbers are strict: "0.01" (a quoted string) is a type error, not silently a number.
-Finite = Annotated[float, Strict(), AfterValidator(_finite)]
-NonNegative = Annotated[float, Strict(), Field(ge=0.0), AfterValidator(_finite)]
-Positive = Annotated[float, Strict(), Field(gt=0.0), AfterValidator(_finite)]
-UnitOpen = Annotated[float, Strict(), Field(gt=0.0, lt=1.0)]
-Fraction = Annotated[float, Strict(), Field(ge=0.0, lt=1.0)]
-Count = Annotated[int, Strict(), Field(ge=1)]
-
-
 def _param_name(name: str) -> str:
     if not _PARAM_NAME.match(name) or keyword.iskeyword(name):
         raise ValueError(
@@ -237,6 +173,14 @@ StepName = Annotated[
     str,
     AfterValidator(_step_name),
     Field(description="unique name; '@' is reserved for repetitions (a_b@2)"),
+]
+#: A profile's name (a key of ``profiles:``).
+ProfileName = Annotated[
+    str, AfterValidator(_step_name), Field(description="name of a profile (no whitespace)")
+]
+#: A reference to a profile by name.
+ProfileRef = Annotated[
+    str, AfterValidator(_step_ref), Field(description="name of a profile (profiles:)")
 ]
 #: A reference to a transition by name; may name a repetition (``a_b@2``).
 StepRef = Annotated[
@@ -298,40 +242,14 @@ ParameterDef = Annotated[
 # ------------------------------------------------------------------------- settings
 
 
-class LoadTargets(_Strict):
-    """Share of the total GRF a shoe should carry (fractions, 0..1)."""
-
-    left: ExprValue | None = None
-    right: ExprValue | None = None
-
-
-class Weights(_NoNull):
-    """Weights of Eq. 1 (the diagonal weighted norms)."""
-
-    load: NonNegative | None = Field(
-        default=None, description="weight of each load-share term (per unit share squared)"
-    )
-    torso: tuple[NonNegative, NonNegative] | None = Field(
-        default=None, description="[w_roll, w_pitch] of the torso-tilt term, 1/rad^2"
-    )
-    posture: NonNegative | None = Field(
-        default=None, description="weight of each joint of the posture term, 1/rad^2"
-    )
-    clearance: NonNegative | None = Field(
-        default=None,
-        description="weight of the shoe-clearance term, 1/m^2 (see min_shoe_gap)",
-    )
-
-    cop: tuple[NonNegative, NonNegative] | None = Field(
-        default=None, description="[w_x, w_y] of the CoP term, 1/m^2"
-    )
-    foot: (
-        tuple[NonNegative, NonNegative, NonNegative, NonNegative, NonNegative, NonNegative] | None
-    ) = Field(
-        default=None,
-        description="[x, y, z, roll, pitch, yaw] weights of each foot term, "
-        "1/m^2 for positions and 1/rad^2 for angles",
-    )
+#: Weights of Eq. 1: one key per cost term (:mod:`proprio.tasks.terms`), in residual order.
+Weights = create_model(
+    "Weights",
+    __base__=_NoNull,
+    __doc__="Weights of Eq. 1 (the diagonal weighted norms), one key per cost term.",
+    __module__=__name__,
+    **{t.weight_key: t.weight_field() for t in TERMS},  # type: ignore[arg-type]
+)
 
 
 class NoiseSettings(_NoNull):
@@ -540,20 +458,64 @@ class ConvergenceSettings(_NoNull):
     )
 
 
-class Settings(_Strict):
-    """Per-transition search settings; any field left out is inherited.
+#: How a warm-started transition gets to where it refines.
+WarmReplay = Literal["trajectory", "final", "model"]
 
-    Inheritance: built-in values < included files' ``defaults`` < this file's
-    ``defaults`` < the transition's own fields (per field, nested ones too).
+
+class WarmSettings(_NoNull):
+    """How a warm-started transition begins (a mirror, a repetition, ``warm.from``)."""
+
+    replay: WarmReplay | None = Field(
+        default=None,
+        description="trajectory (default): replay the stored solution's base points (mirrored "
+        "for a mirror) relative to where the robot is, then refine; final: move straight to "
+        "its final posture, then refine; model: no replay, refine from where the robot is "
+        "with the stored model of the residual (trust region, Levenberg-Marquardt)",
+    )
+
+
+class TransitionWarm(WarmSettings):
+    """A transition's warm start: the stored solution it begins from, and how.
+
+    ``{from: onto_left, pick: latest, replay: trajectory}``: replay the latest
+    solution of onto_left's motion (or of its mirror), then refine.
     """
 
+    from_: StepRef | None = Field(
+        default=None,
+        alias="from",
+        description="name of an earlier transition whose stored solution this one starts "
+        "from (a warm start); left out: it starts where the robot stands",
+    )
+    pick: Literal["named", "latest"] | None = Field(
+        default=None,
+        description="which solution of `from` (needs `from`): named (default): exactly that "
+        "transition's; latest: the most recent solved instance of its motion or of its "
+        "mirror (mirrored when that is the other leg's), e.g. a closing step after a repeat "
+        "replays the last cycle, not the first one",
+    )
+
+
+class RepeatWarm(_NoNull):
+    """Where iteration k > 1 of a repeat warm-starts each transition NAME."""
+
+    pick: Literal["first", "latest"] | None = Field(
+        default=None,
+        description="first (default): from NAME's first occurrence; latest: from the most "
+        "recent solved instance of NAME or of the transition it mirrors (or that mirrors "
+        "it), mirrored when that is the other leg's: the latest solution reflects where the "
+        "robot walks now, a first one solved from an unusual stance does not",
+    )
+
+
+class _SettingsFields(_Strict):
     perturbation_rad: Positive | None = Field(
         default=None, description="finite-difference probe: each joint moves by +/- this, rad"
     )
     max_step_rad: Positive | None = Field(
         default=None, description="largest joint change per update, rad"
     )
-    weights: Weights | None = None
+    weights: Weights | None = None  # type: ignore[valid-type]
     optimizer: OptimizerSettings | None = None
     convergence: ConvergenceSettings | None = None
     goals: GoalSettings | None = Field(
@@ -565,34 +527,42 @@ class Settings(_Strict):
     warm_convergence: ConvergenceSettings | None = Field(
         default=None,
         description="convergence settings that replace convergence's (field by field) in a "
-        "warm-started transition (start_from, a mirror, a repetition), e.g. {tolerance: "
+        "warm-started transition (warm.from, a mirror, a repetition), e.g. {tolerance: "
         "{cop_mm: 3, foot_mm: 3, load: 0.02}}: a replay that lands within the goals is done",
     )
-    torso: tuple[ExprValue, ExprValue] | None = Field(
+    warm: WarmSettings | None = Field(
         default=None,
-        description="torso [roll, pitch] target, rad, as the robot's inertial unit reports it "
-        "(e.g. the standing tilt, {measure: torso_pitch}): keeps redundant joints from "
-        "leaning the robot over; weighted by weights.torso; a mirror negates the roll",
+        description="how a warm-started transition (a mirror, a repetition, warm.from) "
+        "begins: {replay: trajectory | final | model}",
     )
-    posture: dict[str, ExprValue] | None = Field(
+
+
+#: Per-transition search settings, with each cost term's own keys (torso, posture, ...).
+Settings = create_model(
+    "Settings",
+    __base__=_SettingsFields,
+    __doc__="""Per-transition search settings; any field left out is inherited.
+
+    Inheritance: built-in values < included files' ``defaults`` < this file's
+    ``defaults`` < the named profile and the profiles it extends (the base
+    first) < the transition's own fields (per field, nested ones too).
+    """,
+    __module__=__name__,
+    **{k: f for t in TERMS for k, f in t.setting_fields().items()},  # type: ignore[arg-type]
+)
+
+
+class Profile(Settings):  # type: ignore[valid-type, misc]
+    """Named settings (``profiles:``) a transition or a mirror takes with ``profile:``.
+
+    A profile holds the tuning (weights, optimizer, convergence, goals, the
+    steering terms), so that a transition shows its goals.
+    """
+
+    extends: ProfileRef | None = Field(
         default=None,
-        description="joint -> angle (rad) its measured reading should stay near, weighted by "
-        "weights.posture: e.g. {LKneePitch: 0.7, RKneePitch: 0.7} keeps redundant leg joints "
-        "from straightening the legs step by step; a mirror mirrors it",
-    )
-    min_shoe_gap: ExprValue | None = Field(
-        default=None,
-        description="metres the two shoe plates should keep between them, as vision measures "
-        "them (sensing.clearance), weighted by weights.clearance: a foot pressed against the "
-        "other shoe hangs on it and cannot slide; the term is zero while the gap is wider",
-    )
-    warm_start: Literal["trajectory", "final", "model"] | None = Field(
-        default=None,
-        description="how a warm-started transition (a mirror, a repetition, start_from) "
-        "begins: trajectory (default): replay the stored solution's base points (mirrored "
-        "for a mirror) relative to where the robot is, then refine; final: move straight "
-        "to its final posture, then refine; model: no replay, refine from where the robot "
-        "is with the stored model of the residual (trust region, Levenberg-Marquardt)",
+        description="a profile whose settings this one builds on (this one's win, field by "
+        "field); profiles may extend each other in a chain, not in a cycle",
     )
 
 
@@ -611,32 +581,6 @@ class MirrorRuleSettings(_Strict):
 # ---------------------------------------------------------------------------- items
 
 
-def _foot_target(value: list[float | str]) -> list[float | str]:
-    if len(value) not in (3, 6):
-        raise ValueError(
-            f"a foot target is [x, y, z] or [x, y, z, roll, pitch, yaw], got {len(value)} values"
-        )
-    return value
-
-
-FootTarget = Annotated[
-    list[ExprValue],
-    AfterValidator(_foot_target),
-    Field(
-        description="[x, y, z] (m) or [x, y, z, roll, pitch, yaw] (m, rad) in the floating "
-        "base; angles default to 0",
-        json_schema_extra={"minItems": 3, "maxItems": 6},
-    ),
-]
-
-
-class FeetTargets(_Strict):
-    """Foot-pose targets; a side left out has no foot term in the cost."""
-
-    left: FootTarget | None = None
-    right: FootTarget | None = None
-
-
 def _joints_kind(value: object) -> str:
     return "group" if isinstance(value, str) else "list"
 
@@ -649,44 +593,32 @@ JointsDef = Annotated[
 ]
 
 
-class TransitionItem(Settings):
-    """One posture transition searched by the model-free method (Eq. 1).
+class Coupling(_Strict):
+    """A joint that follows a searched joint: it moves by ``ratio`` times the
+    searched joint's change (see :mod:`proprio.behaviours.coupling`)."""
 
-    Targets are in the floating base of ``base``: that foot's frame with its
-    roll and pitch removed (x forward, y left, z up, metres).
-    """
+    joint: str = Field(description="the searched joint it follows (one of the transition's joints)")
+    ratio: Finite = Field(description="its change per radian of that joint's change, e.g. -1")
 
+
+class _TransitionFields(Settings):  # type: ignore[valid-type, misc]
     name: StepName
     base: Literal["left", "right"] = Field(
         description="support foot whose frame is the floating base"
     )
     joints: JointsDef
-    cop: tuple[ExprValue, ExprValue] | None = Field(
-        description="CoP target [x, y], m, or null for no CoP term (the key is required)"
-    )
-    feet: FeetTargets = Field(default_factory=FeetTargets)
-    load: LoadTargets | None = Field(
-        default=None,
-        description="share of the GRF each shoe should carry (0..1), e.g. {left: 0.05} to "
-        "unload the left foot before sliding it; weighted by weights.load",
+    profile: ProfileRef | None = Field(
+        default=None, description="the profile (profiles:) whose settings this transition takes"
     )
     advance_m: ExprValue = Field(
         default=0.0,
         description="planned forward advance of the robot (midpoint of the shoes) during "
         "this transition, m; summed into the plan's planned distance",
     )
-    start_from: StepRef | None = Field(
+    warm: TransitionWarm | None = Field(  # type: ignore[assignment]
         default=None,
-        description="name of an earlier transition whose final posture is replayed "
-        "first (a warm start)",
-    )
-    warm_from: Literal["named", "latest"] = Field(
-        default="named",
-        description="with start_from: named (default) replays exactly that transition; "
-        "latest replays the most recent solved instance of its motion or of its mirror "
-        "(mirrored when that is the other leg's), as a repeat's warm_from: latest does.  "
-        "A closing step after a repeat then replays the last cycle's solution, not the "
-        "first cycle's, which may have been solved from an unusual stance",
+        description="start from an earlier transition's stored solution (a warm start): "
+        "{from: NAME, pick: named | latest, replay: trajectory | final | model}",
     )
     coupled: dict[str, Coupling] | None = Field(
         default=None,
@@ -697,45 +629,51 @@ class TransitionItem(Settings):
     )
 
 
-class Coupling(_Strict):
-    """A joint that follows a searched joint: it moves by ``ratio`` times the
-    searched joint's change (see :mod:`proprio.behaviours.coupling`)."""
+#: A transition: its own keys and each cost term's goal keys (cop, feet, load).
+TransitionItem = create_model(
+    "TransitionItem",
+    __base__=_TransitionFields,
+    __doc__="""One posture transition searched by the model-free method (Eq. 1).
 
-    joint: str = Field(description="the searched joint it follows (one of the transition's joints)")
-    ratio: Finite = Field(description="its change per radian of that joint's change, e.g. -1")
+    Targets are in the floating base of ``base``: that foot's frame with its
+    roll and pitch removed (x forward, y left, z up, metres).
+    """,
+    __module__=__name__,
+    **{k: f for t in TERMS for k, f in t.item_fields().items()},  # type: ignore[arg-type]
+)
 
 
-class MirrorItem(Settings):
+class MirrorItem(Settings):  # type: ignore[valid-type, misc]
     """An earlier transition with left and right swapped (method.md, section 3).
 
-    Base side swapped, joints renamed by the mirror rule, CoP y negated, foot
-    targets swapped between sides with y, roll and yaw negated.  The search
-    warm-starts from the mirrored final posture of ``of``.  Settings given
-    here override the mirrored transition's own.
+    Base side swapped, joints renamed by the mirror rule, every cost term
+    mirrored by its own rule (CoP y negated, foot targets swapped between
+    sides with y, roll and yaw negated, ...).  The search warm-starts from
+    the mirrored final posture of ``of``.  Settings given here (or by its
+    profile) override the mirrored transition's own.
     """
 
     of: StepRef = Field(description="name of the earlier transition to mirror")
     name: StepName
+    profile: ProfileRef | None = Field(
+        default=None,
+        description="a profile (profiles:) whose settings override the mirrored transition's",
+    )
 
 
 class RepeatItem(_Strict):
     """Repeat a sub-sequence; iteration k > 1 names its transitions ``NAME@k``.
 
     Later iterations warm-start each transition from an earlier solution of
-    the same motion: its first occurrence (``warm_from: first``) or the
-    latest one of it or of its mirror (``latest``).
+    the same motion: its first occurrence (``warm: {pick: first}``) or the
+    latest one of it or of its mirror (``pick: latest``).
     Each iteration is one walking step (``step_index``).
     """
 
     times: Annotated[Count, Field(le=1000, description="number of iterations")]
-    warm_from: Literal["first", "latest"] = Field(
-        default="first",
-        description="where iteration k > 1 warm-starts each transition NAME: first "
-        "(default): from NAME's first occurrence; latest: from the most recent solved "
-        "instance of NAME or of the transition it mirrors (or that mirrors it), mirrored "
-        "when that is the other leg's.  A first occurrence solved from an unusual start "
-        "(a foot left off its place) stores an unusual path; the latest solution reflects "
-        "where the robot walks now",
+    warm: RepeatWarm | None = Field(
+        default=None,
+        description="where iteration k > 1 warm-starts each transition: {pick: first | latest}",
     )
     sequence: Annotated[list[SequenceItem], Field(min_length=1)]
 
@@ -857,8 +795,13 @@ class TaskFile(_Strict):
         default_factory=dict, description="joint -> angle (rad) to move to before the task"
     )
     mirror: MirrorRuleSettings | None = None
-    defaults: Settings | None = Field(
+    defaults: Settings | None = Field(  # type: ignore[valid-type]
         default=None, description="settings of every transition unless it says otherwise"
+    )
+    profiles: dict[ProfileName, Profile] = Field(
+        default_factory=dict,
+        description="name -> settings a transition or a mirror takes with profile: NAME "
+        "(over the defaults, under its own fields); a profile may extend another",
     )
     driver_options: dict[str, dict[str, DriverOptionValue]] = Field(
         default_factory=dict,

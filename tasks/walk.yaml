@@ -269,7 +269,7 @@ sequence:
       # not from the first cycle's: where the first half step left a foot off
       # its place (seeds 3 and 4), the first cycle's right leg was solved
       # from there, and replaying its path started right_forward@2 53 mm off.
-      warm_from: latest
+      warm: {pick: latest}
       sequence:
         # Right foot, in the left foot's base (it starts at [-s, -W]).
         - transition:
@@ -351,14 +351,13 @@ sequence:
       feet: {right: [-s, -W, 0], left: [0, 0, 0]}
       load: {right: 0.3}
       weights: *shift_weights
-      start_from: onto_left      # same targets: replay that solution first
+      warm: {from: onto_left, pick: latest}
       # ... the latest one of this motion or its mirror (onto_right@2, mirrored),
       # not the first cycle's: a first cycle solved from a dragged stance
       # stores that stance's corrections, and replaying them here began
       # close_unload_right 11-44 mm off its foot goal (seeds 2, 3, 5, 7, 9).
       # Seeds 0-9 (sixteenth session): the two closing warm steps took 2-53
       # searches together, were 2-169 (372 in all, now 122).
-      warm_from: latest
   - transition:
       name: close_unload_right
       base: left
@@ -368,8 +367,7 @@ sequence:
       load: {right: 0.0}
       weights: *unload_weights
       min_shoe_gap: gap
-      start_from: unload_right   # same targets: replay that solution first
-      warm_from: latest          # (unload_left@2, mirrored; see close_onto_left)
+      warm: {from: unload_right, pick: latest}
   - transition:
       name: close_right          # slide the right foot from -s to beside the left
       base: left

@@ -248,7 +248,7 @@ sequence:
       feet: {right: [-s, -W, 0], left: [0, 0, 0]}
       load: {right: 0.3}
       weights: *shift_weights
-      start_from: onto_left      # same targets: replay that solution first
+      warm: {from: onto_left}
   - transition:
       name: close_unload_right
       base: left
@@ -257,7 +257,7 @@ sequence:
       feet: {right: [-s, -W, 0], left: [0, 0, 0]}
       load: {right: 0.0}
       weights: {torso: [1.0e3, 100.0]}
-      start_from: unload_right
+      warm: {from: unload_right}
   - transition:
       name: close_lift_right
       base: left
@@ -268,7 +268,7 @@ sequence:
       weights: *free_foot_weights
       min_shoe_gap: gap
       posture: {LKneePitch: 0.7}
-      start_from: lift_right
+      warm: {from: lift_right}
   - transition:
       name: close_right          # put the right foot down beside the left
       base: left

@@ -45,6 +45,7 @@ from proprio.tasks.plan import (
     PlanStep,
     TransitionSpec,
 )
+from proprio.tasks.terms import CopSpec, FeetSpec
 
 __all__ = [
     "NAO_LEG_LIMITS",
@@ -353,12 +354,13 @@ def roll_spec(
     return TransitionSpec(
         name=name,
         joints=joints,
-        objective=Objective(
-            base_side="right",
-            cop_target_m=cop_target,
-            feet_targets={"left": (0.0, 0.1, 0.0, 0.0, 0.0, 0.0), "right": (0.0,) * 6},
-            w_c=(1e4, 1e4),
-            w_p=(1e4, 1e4, 1e4, 1.0, 1.0, 1.0),
+        objective=Objective.of(
+            "right",
+            CopSpec(target_m=cop_target, weight=(1e4, 1e4)),
+            FeetSpec(
+                targets={"left": (0.0, 0.1, 0.0, 0.0, 0.0, 0.0), "right": (0.0,) * 6},
+                weight=(1e4, 1e4, 1e4, 1.0, 1.0, 1.0),
+            ),
         ),
         perturbation_rad=perturbation_rad,
         max_step_rad=max_step_rad,
@@ -413,14 +415,19 @@ def start_search(driver: FakeDriver, spec: TransitionSpec) -> Any:
     return bb("search")
 
 
-def feet_objective(**kw: Any) -> Objective:
-    """A CoP and two-feet objective in the right foot's base (warm-start tests);
-    ``kw`` overrides any field."""
-    base: dict[str, Any] = {
-        "base_side": "right",
-        "cop_target_m": (0.0, 0.0),
-        "feet_targets": {"left": (0.0, 0.1, 0.0, 0.0, 0.0, 0.0), "right": (0.0,) * 6},
-        "w_c": (1e4, 1e4),
-        "w_p": (1e4, 1e4, 1e4, 1e3, 1e3, 1e3),
+def feet_objective(*extra: Any, **core: Any) -> Objective:
+    """A CoP and two-feet objective in the right foot's base (warm-start tests).
+
+    ``core`` replaces the ``cop`` or ``feet`` spec (None drops the term);
+    ``extra`` adds the specs of further terms.
+    """
+    terms: dict[str, Any] = {
+        "cop": CopSpec(target_m=(0.0, 0.0), weight=(1e4, 1e4)),
+        "feet": FeetSpec(
+            targets={"left": (0.0, 0.1, 0.0, 0.0, 0.0, 0.0), "right": (0.0,) * 6},
+            weight=(1e4, 1e4, 1e4, 1e3, 1e3, 1e3),
+        ),
     }
-    return Objective(**{**base, **kw})
+    terms.update(core)
+    terms.update({spec.term: spec for spec in extra})
+    return Objective("right", {k: v for k, v in terms.items() if v is not None})

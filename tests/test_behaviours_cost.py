@@ -8,21 +8,20 @@ from fakes import make_measurement
 
 from proprio.behaviours.cost import CostUndefinedError, cost, evaluate, residual, wrap_angle
 from proprio.tasks.plan import Objective
+from proprio.tasks.terms import CopSpec, FeetSpec
 
 W_C = (1e4, 4e4)
 W_P = (1e4, 1e4, 2e4, 1.0, 2.0, 3.0)
 
 
-def objective(**kw) -> Objective:
-    args = dict(
-        base_side="right",
-        cop_target_m=(0.01, -0.02),
-        feet_targets={"left": (0.0, 0.1, 0.0, 0.0, 0.0, 0.0)},
-        w_c=W_C,
-        w_p=W_P,
-    )
-    args.update(kw)
-    return Objective(**args)
+def objective(**terms) -> Objective:
+    """The CoP and left-foot terms; ``terms`` replaces a spec (None drops it)."""
+    specs = {
+        "cop": CopSpec(target_m=(0.01, -0.02), weight=W_C),
+        "feet": FeetSpec(targets={"left": (0.0, 0.1, 0.0, 0.0, 0.0, 0.0)}, weight=W_P),
+        **terms,
+    }
+    return Objective("right", {k: v for k, v in specs.items() if v is not None})
 
 
 def test_cost_is_zero_at_the_targets():
@@ -52,7 +51,7 @@ def test_residual_squared_is_twice_the_cost_and_ordered_cop_then_feet():
 
 
 def test_untargeted_foot_and_missing_cop_term_contribute_nothing():
-    obj = objective(cop_target_m=None, feet_targets={"right": (0.0,) * 6})
+    obj = objective(cop=None, feet=FeetSpec(targets={"right": (0.0,) * 6}, weight=W_P))
     m = make_measurement(cop=None, feet={"left": [9.0] * 6, "right": [0.0] * 6})
     b = evaluate(m, obj)
     assert b.cost == 0.0 and b.cop_error_mm is None and b.residual.shape == (6,)
@@ -94,4 +93,4 @@ def test_missing_foot_pose_raises():
 
 def test_negative_weight_raises():
     with pytest.raises(CostUndefinedError, match="weights"):
-        cost(make_measurement(), objective(w_c=(-1.0, 1.0)))
+        cost(make_measurement(), objective(cop=CopSpec(target_m=(0.01, -0.02), weight=(-1.0, 1.0))))

@@ -59,7 +59,7 @@ def test_the_measurement_reports_the_gap_vision_sees() -> None:
     cal = RIG.nominal_calibration()
     raw = (np.full(8, 6.0) - cal[:, 1]) / cal[:, 0]
     m = measure(raw, image, RIG, cal, "right")
-    assert m.extra["shoe_gap_m"] == pytest.approx(0.008, abs=1e-3)
+    assert m.shoe_gap_m == pytest.approx(0.008, abs=1e-3)
 
 
 def test_a_result_with_touching_shoes_is_flagged() -> None:

@@ -17,25 +17,16 @@ from fakes import make_measurement, resolve_text
 from proprio.behaviours.cost import CostUndefinedError, evaluate
 from proprio.behaviours.optimizers.warm import residual_layout, transfer_jacobian
 from proprio.tasks.plan import MirrorRule, Objective
+from proprio.tasks.terms import ClearanceSpec
 
 
-def _objective(**kw: object) -> Objective:
-    args: dict = dict(
-        base_side="right",
-        cop_target_m=None,
-        feet_targets={},
-        w_c=(1e4, 1e4),
-        w_p=(1e4,) * 3 + (1e3,) * 3,
-        min_shoe_gap_m=0.006,
-        w_clearance=1.0e6,
-    )
-    args.update(kw)
-    return Objective(**args)  # type: ignore[arg-type]
+def _objective() -> Objective:
+    """The clearance term alone: 6 mm, weight 1e6."""
+    return Objective.of("right", ClearanceSpec(min_gap_m=0.006, weight=1.0e6))
 
 
 def _with_gap(gap_m: float):  # noqa: ANN202
-    m = make_measurement()
-    return replace(m, extra={**m.extra, "shoe_gap_m": gap_m})
+    return replace(make_measurement(), shoe_gap_m=gap_m)
 
 
 @pytest.mark.parametrize(
@@ -56,7 +47,7 @@ def test_a_clearance_term_without_a_measured_gap_is_undefined() -> None:
 
 
 def test_without_the_term_the_gap_is_ignored() -> None:
-    assert evaluate(_with_gap(0.0), _objective(min_shoe_gap_m=None)).cost == 0.0
+    assert evaluate(_with_gap(0.0), Objective("right")).cost == 0.0
 
 
 def test_a_mirrored_model_keeps_the_clearance_row_unsigned() -> None:
@@ -90,7 +81,7 @@ sequence:
 def test_task_file_gap_resolves_and_mirrors(tmp_path: Path) -> None:
     objs = {t.name: t.objective for t in resolve_text(tmp_path, TASK).transitions}
     for name in ("slide", "slide_mirrored"):
-        assert objs[name].min_shoe_gap_m == 0.006 and objs[name].w_clearance == 1.0e6
+        assert objs[name].term("clearance") == ClearanceSpec(min_gap_m=0.006, weight=1.0e6)
 
 
 @pytest.mark.parametrize(

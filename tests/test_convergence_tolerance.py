@@ -26,22 +26,22 @@ from py_trees.common import Status
 from proprio.behaviours.convergence import CheckConvergence, convergence_reason, within_tolerance
 from proprio.behaviours.cost import evaluate
 from proprio.tasks.plan import ConvergenceSpec, Objective, ToleranceSpec
+from proprio.tasks.terms import CopSpec, FeetSpec, LoadSpec
 
 TOL = ToleranceSpec(cop_mm=3.0, foot_mm=3.0, load=0.01)
 
 
-def _objective(**kw: object) -> Objective:
-    args: dict = dict(
-        base_side="right",
-        cop_target_m=(0.0, 0.0),
-        feet_targets={"left": (0.0, 0.1, 0.0, 0.0, 0.0, 0.0), "right": (0.0,) * 6},
-        w_c=(1e4, 1e4),
-        w_p=(1e4,) * 3 + (1e3,) * 3,
-        load_targets={"left": 0.3},
-        w_load=300.0,
-    )
-    args.update(kw)
-    return Objective(**args)  # type: ignore[arg-type]
+def _objective(*drop: str) -> Objective:
+    """CoP, both feet and the left shoe's load share; ``drop`` names terms to leave out."""
+    terms = {
+        "cop": CopSpec(target_m=(0.0, 0.0), weight=(1e4, 1e4)),
+        "feet": FeetSpec(
+            targets={"left": (0.0, 0.1, 0.0, 0.0, 0.0, 0.0), "right": (0.0,) * 6},
+            weight=(1e4,) * 3 + (1e3,) * 3,
+        ),
+        "load": LoadSpec(targets={"left": 0.3}, weight=300.0),
+    }
+    return Objective("right", {k: v for k, v in terms.items() if k not in drop})
 
 
 def _measurement(cop_mm: float, foot_mm: float, share_left: float):  # noqa: ANN202
@@ -69,13 +69,11 @@ def test_every_applicable_tolerance_must_hold(
 
 
 def test_a_tolerance_for_a_term_the_objective_lacks_is_not_checked() -> None:
-    b = evaluate(_measurement(1.0, 50.0, 0.9), _objective(feet_targets={}, load_targets={}))
+    b = evaluate(_measurement(1.0, 50.0, 0.9), _objective("feet", "load"))
     assert within_tolerance(b, TOL)  # only the CoP applies
     assert not within_tolerance(b, None)
     # nothing applies: the rule never fires on its own
-    b = evaluate(
-        _measurement(1.0, 1.0, 0.3), _objective(cop_target_m=None, feet_targets={}, load_targets={})
-    )
+    b = evaluate(_measurement(1.0, 1.0, 0.3), _objective("cop", "feet", "load"))
     assert not within_tolerance(b, TOL)
 
 
@@ -188,7 +186,7 @@ sequence:
       joints: [LHipRoll]
       cop: [0, 0.01]
       feet: {left: [0, W, 0], right: [0, 0, 0]}
-      start_from: shift
+      warm: {from: shift}
 """
 
 

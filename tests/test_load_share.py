@@ -17,20 +17,12 @@ from proprio.drivers.nao_joints import NAO_JOINT_LIMITS
 from proprio.sensing.rig import default_rig
 from proprio.tasks.loader import TaskError, load_task, resolve
 from proprio.tasks.plan import Objective
+from proprio.tasks.terms import LoadSpec
 
 
-def _objective(**kw: object) -> Objective:
-    args: dict = dict(
-        base_side="right",
-        cop_target_m=None,
-        feet_targets={},
-        w_c=(1e4, 1e4),
-        w_p=(1e4,) * 3 + (1e3,) * 3,
-        load_targets={"left": 0.1},
-        w_load=100.0,
-    )
-    args.update(kw)
-    return Objective(**args)  # type: ignore[arg-type]
+def _objective(*specs: object) -> Objective:
+    """The left shoe's load-share term alone (or ``specs``)."""
+    return Objective.of("right", *(specs or (LoadSpec(targets={"left": 0.1}, weight=100.0),)))
 
 
 def test_load_share_error_enters_the_cost_weighted() -> None:
@@ -43,7 +35,7 @@ def test_load_share_error_enters_the_cost_weighted() -> None:
 
 def test_no_load_target_means_no_term() -> None:
     m = make_measurement(grf_side_n={"left": 15.0, "right": 35.0})
-    assert evaluate(m, _objective(load_targets={})).residual.shape == (0,)
+    assert evaluate(m, Objective("right")).residual.shape == (0,)
 
 
 def test_load_term_without_load_is_undefined_not_zero() -> None:
@@ -79,10 +71,9 @@ def _plan(tmp_path: Path, share: str) -> object:
 
 def test_task_file_load_targets_resolve_and_mirror(tmp_path: Path) -> None:
     first, mirrored = _plan(tmp_path, "0.05").transitions  # type: ignore[attr-defined]
-    assert first.objective.load_targets == {"left": 0.05}
-    assert first.objective.w_load == 250.0
+    assert first.objective.term("load") == LoadSpec(targets={"left": 0.05}, weight=250.0)
     assert mirrored.objective.base_side == "left"
-    assert mirrored.objective.load_targets == {"right": 0.05}
+    assert mirrored.objective.term("load") == LoadSpec(targets={"right": 0.05}, weight=250.0)
 
 
 @pytest.mark.parametrize("share", ["1.5", "-0.1"])

@@ -26,8 +26,9 @@ from proprio.behaviours.optimizers.noise import (
     repeats_for,
     residual_noise,
 )
-from proprio.tasks.plan import NoiseSpec, OptimizerSpec
+from proprio.tasks.plan import NoiseSpec, Objective, OptimizerSpec
 from proprio.tasks.schema import BUILTIN_SETTINGS, OptimizerSettings
+from proprio.tasks.terms import PostureSpec
 
 # --- pure functions -----------------------------------------------------------
 
@@ -200,7 +201,10 @@ def test_noise_estimate_raises_the_perturbation_of_a_drowned_joint():
 def test_the_noise_estimate_reads_what_a_posture_term_needs():
     """The estimate's extra measurements carry the joint angles, as every search does."""
     spec = roll_spec(cost_threshold=0.01, max_updates=10)
-    objective = replace(spec.objective, posture_targets={"LHipRoll": 0.0}, w_posture=10.0)
+    objective = Objective(
+        spec.objective.base_side,
+        {**spec.objective.terms, "posture": PostureSpec(targets={"LHipRoll": 0.0}, weight=10.0)},
+    )
     spec = replace(
         spec,
         objective=objective,

@@ -68,11 +68,12 @@ def test_optimizers_are_chosen_per_task_and_per_transition(tmp_path):
     assert plan.transitions[0].optimizer.warm_replay_correct_mm == 12.0
 
 
-def test_warm_start_is_a_setting_with_a_default(tmp_path):
+def test_warm_replay_is_a_setting_with_a_default(tmp_path):
     path = tmp_path / "t.yaml"
     path.write_text(
         TASK.replace(
-            "- mirror: {of: a_b, name: e_f,", "- mirror: {of: a_b, name: e_f, warm_start: model,"
+            "- mirror: {of: a_b, name: e_f,",
+            "- mirror: {of: a_b, name: e_f, warm: {replay: model},",
         )
     )
     plan = resolve(
@@ -84,9 +85,9 @@ def test_warm_start_is_a_setting_with_a_default(tmp_path):
     )
     assert [t.warm_start for t in plan.transitions] == ["trajectory", "trajectory", "model"]
     path.write_text(
-        TASK.replace("tr_radius: 0.02,", "tr_radius: 0.02}\n  warm_start: jump\n  dummy: {")
+        TASK.replace("tr_radius: 0.02,", "tr_radius: 0.02}\n  warm: {replay: jump}\n  dummy: {")
     )
-    with pytest.raises(Exception, match="warm_start"):
+    with pytest.raises(Exception, match=r"defaults\.warm\.replay"):
         load_task(path)
 
 

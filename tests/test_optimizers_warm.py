@@ -20,8 +20,9 @@ from py_trees.common import Status
 from proprio.behaviours import TrajectoryStore, ascii_tree, build_tree, run_until_done
 from proprio.behaviours.builder import MotionOptions
 from proprio.behaviours.optimizers.warm import residual_layout, transfer_jacobian
-from proprio.tasks.mirroring import mirror_objective, mirror_posture
+from proprio.tasks.mirroring import mirror_posture
 from proprio.tasks.plan import MirrorRule, OptimizerSpec
+from proprio.tasks.terms import CopSpec, FeetSpec, LoadSpec, mirror_objective
 
 RULE = MirrorRule()
 
@@ -30,8 +31,8 @@ def test_layout_follows_the_cost_order():
     lay = residual_layout(objective())
     assert [t for t, _, _ in lay] == ["cop"] * 2 + ["left"] * 6 + ["right"] * 6
     assert lay[5][2] == pytest.approx(np.sqrt(1e3))
-    assert len(residual_layout(objective(cop_target_m=None, feet_targets={}))) == 0
-    loaded = objective(load_targets={"right": 1.0, "left": 0.0}, w_load=100.0)
+    assert len(residual_layout(objective(cop=None, feet=None))) == 0
+    loaded = objective(LoadSpec(targets={"right": 1.0, "left": 0.0}, weight=100.0))
     assert [t for t, _, _ in residual_layout(loaded)][-2:] == ["load:left", "load:right"]
     assert residual_layout(loaded)[-1][2] == pytest.approx(10.0)
 
@@ -41,13 +42,13 @@ def test_layout_matches_the_cost_residual():
 
     from proprio.behaviours.cost import evaluate
 
-    obj = objective(load_targets={"left": 0.0}, w_load=100.0)
+    obj = objective(LoadSpec(targets={"left": 0.0}, weight=100.0))
     r = evaluate(make_measurement(), obj).residual
     assert r.shape == (len(residual_layout(obj)),)
 
 
 def test_mirrored_load_shares_swap_sides():
-    src = objective(load_targets={"left": 0.0}, w_load=100.0)
+    src = objective(LoadSpec(targets={"left": 0.0}, weight=100.0))
     dst = mirror_objective(src)
     J = np.arange(15 * 4, dtype=float).reshape(15, 4)
     out = transfer_jacobian(J, ROLL_JOINTS, src, ROLL_JOINTS, dst, mirror=True, rule=RULE)
@@ -65,7 +66,7 @@ def test_identity_transfer_and_reweighting():
     )
     # joints in another order, CoP weights x4 -> rows x2
     order = tuple(reversed(ROLL_JOINTS))
-    dst = objective(w_c=(4e4, 4e4))
+    dst = objective(cop=CopSpec(target_m=(0.0, 0.0), weight=(4e4, 4e4)))
     J2 = transfer_jacobian(J, ROLL_JOINTS, src, order, dst, mirror=False, rule=RULE)
     np.testing.assert_allclose(J2[:2], 2.0 * J[:2, ::-1])
     np.testing.assert_allclose(J2[2:], J[2:, ::-1])
@@ -74,12 +75,12 @@ def test_identity_transfer_and_reweighting():
 def test_nothing_transfers_without_a_term_or_a_joint():
     J = np.ones((14, 4))
     src = objective()
-    dst = objective(feet_targets={"left": (0.0,) * 6})
+    dst = objective(feet=FeetSpec(targets={"left": (0.0,) * 6}, weight=src.feet.weight))
     assert transfer_jacobian(J, ROLL_JOINTS, dst, ROLL_JOINTS, src, mirror=False, rule=RULE) is None
     assert (
         transfer_jacobian(J, ROLL_JOINTS, src, ("LHipPitch",), src, mirror=False, rule=RULE) is None
     )
-    zero = objective(w_c=(0.0, 1e4))
+    zero = objective(cop=CopSpec(target_m=(0.0, 0.0), weight=(0.0, 1e4)))
     assert (
         transfer_jacobian(J, ROLL_JOINTS, zero, ROLL_JOINTS, src, mirror=False, rule=RULE) is None
     )
@@ -116,7 +117,7 @@ def numeric_jacobian(fun, q0, joints, w):
 def test_mirrored_transfer_equals_the_jacobian_measured_on_the_mirrored_side():
     src = objective()
     dst = mirror_objective(src)
-    w = np.concatenate([src.w_c, src.w_p, src.w_p])
+    w = np.concatenate([src.cop.weight, src.feet.weight, src.feet.weight])
     q_src = {"LHipRoll": 0.1, "RHipRoll": 0.05, "LAnkleRoll": -0.1, "RAnkleRoll": -0.05}
     q_dst = mirror_posture(q_src, RULE)
     J_src = numeric_jacobian(symmetric_measure, q_src, ROLL_JOINTS, w)

@@ -202,16 +202,21 @@ def write_run(
                         "joints": list(ROLL_JOINTS),
                         "objective": {
                             "base_side": tr.base,
-                            "cop_target_m": list(tr.cop_target),
-                            "feet_targets": {
-                                tr.base: [0.0] * 6,
-                                ("left" if tr.base == "right" else "right"): [
-                                    *tr.moving_target,
-                                    0.0,
-                                    0.0,
-                                    0.0,
-                                    0.0,
-                                ],
+                            "terms": {
+                                "cop": {"target_m": list(tr.cop_target), "weight": [1e4, 1e4]},
+                                "feet": {
+                                    "targets": {
+                                        tr.base: [0.0] * 6,
+                                        ("left" if tr.base == "right" else "right"): [
+                                            *tr.moving_target,
+                                            0.0,
+                                            0.0,
+                                            0.0,
+                                            0.0,
+                                        ],
+                                    },
+                                    "weight": [1e4] * 6,
+                                },
                             },
                         },
                         "convergence": {"cost_threshold": 0.01},
@@ -300,7 +305,7 @@ def test_cop_target_is_placed_in_the_base_foots_yaw_frame(tmp_path: Path) -> Non
         name="t",
         attempt=1,
         first_index=0,
-        objective={"base_side": "right", "cop_target_m": [0.015, 0.0]},
+        objective={"base_side": "right", "terms": {"cop": {"target_m": [0.015, 0.0]}}},
     )
     seg.rows.append(
         {
@@ -369,11 +374,11 @@ def test_a_log_with_the_plate_gap_also_draws_the_gap(tmp_path: Path) -> None:
     path = run_dir / "searches.jsonl"
     rows = [json.loads(line) for line in path.read_text().splitlines()]
     for i, row in enumerate(rows):
-        row["measurement"]["extra"]["shoe_gap_m"] = max(0.0, 0.012 - 0.0005 * i)
+        row["measurement"]["shoe_gap_m"] = max(0.0, 0.012 - 0.0005 * i)
     path.write_text("".join(json.dumps(r) + "\n" for r in rows))
     written = {p.name: p for p in walk.plot(run_dir)}
     assert set(written) == {walk.COST_FILE, walk.COP_FILE, walk.FEET_FILE, walk.GAP_FILE}
     img = imread(written[walk.GAP_FILE])
     assert img.shape[0] > 300 and float(np.ptp(img)) > 0.5
-    # without the gap in the log (older runs) there is no gap figure
+    # without the gap in the log there is no gap figure
     assert walk.plot_gap(walk.load_run(write_run(tmp_path / "old")), tmp_path / "g.png") is None

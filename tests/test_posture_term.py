@@ -31,20 +31,13 @@ from proprio.drivers.nao_joints import NAO_JOINT_LIMITS
 from proprio.sensing.rig import default_rig
 from proprio.tasks.loader import load_task, resolve
 from proprio.tasks.plan import MirrorRule, Objective
+from proprio.tasks.terms import PostureSpec
 
 
-def _objective(**kw: object) -> Objective:
-    args: dict = dict(
-        base_side="right",
-        cop_target_m=None,
-        feet_targets={},
-        w_c=(1e4, 1e4),
-        w_p=(1e4,) * 3 + (1e3,) * 3,
-        posture_targets={"LKneePitch": 0.7, "RHipRoll": 0.1},
-        w_posture=25.0,
-    )
-    args.update(kw)
-    return Objective(**args)  # type: ignore[arg-type]
+def _objective(targets: dict[str, float] | None = None) -> Objective:
+    """The posture term alone (weight 25)."""
+    targets = {"LKneePitch": 0.7, "RHipRoll": 0.1} if targets is None else targets
+    return Objective.of("right", PostureSpec(targets=targets, weight=25.0))
 
 
 def test_posture_error_enters_the_cost_weighted_and_last() -> None:
@@ -67,7 +60,10 @@ def test_measure_reads_the_joints_only_when_the_objective_asks() -> None:
     spec = roll_spec()
     spec = replace(
         spec,
-        objective=replace(spec.objective, posture_targets={"LKneePitch": 0.7}, w_posture=100.0),
+        objective=Objective(
+            spec.objective.base_side,
+            {**spec.objective.terms, "posture": PostureSpec({"LKneePitch": 0.7}, 100.0)},
+        ),
     )
     start_search(d, spec)
     leaf = Measure("base")
@@ -86,8 +82,8 @@ def test_measure_reads_the_joints_only_when_the_objective_asks() -> None:
 
 def test_a_mirrored_model_maps_the_posture_rows_to_the_mirrored_joints() -> None:
     joints = ("LHipRoll", "RHipRoll")
-    src = _objective(posture_targets={"LKneePitch": 0.7, "RHipRoll": 0.1})
-    dst = _objective(posture_targets={"RKneePitch": 0.7, "LHipRoll": -0.1})
+    src = _objective({"LKneePitch": 0.7, "RHipRoll": 0.1})
+    dst = _objective({"RKneePitch": 0.7, "LHipRoll": -0.1})
     assert [t for t, _, _ in residual_layout(src)] == ["posture:LKneePitch", "posture:RHipRoll"]
     J = np.array([[1.0, 2.0], [3.0, 4.0]])
     out = transfer_jacobian(J, joints, src, joints, dst, mirror=True, rule=MirrorRule())
@@ -121,10 +117,9 @@ def test_task_file_postures_resolve_and_mirror(tmp_path: Path) -> None:
     path.write_text(TASK)
     plan = resolve(load_task(path), joint_names=tuple(NAO_JOINT_LIMITS), rig=default_rig())
     objs = {t.name: t.objective for t in plan.transitions}
-    assert objs["slide"].posture_targets == {"LKneePitch": 0.7, "RHipRoll": 0.05}
-    assert objs["slide"].w_posture == 40.0
-    assert objs["slide_mirrored"].posture_targets == {"RKneePitch": 0.7, "LHipRoll": -0.05}
-    assert objs["slide_own"].posture_targets == {"LKneePitch": 0.5}  # as written
+    assert objs["slide"].term("posture") == PostureSpec({"LKneePitch": 0.7, "RHipRoll": 0.05}, 40.0)
+    assert objs["slide_mirrored"].term("posture").targets == {"RKneePitch": 0.7, "LHipRoll": -0.05}
+    assert objs["slide_own"].term("posture").targets == {"LKneePitch": 0.5}  # as written
 
 
 def test_an_unknown_posture_joint_names_the_path(tmp_path: Path) -> None:

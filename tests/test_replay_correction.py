@@ -27,8 +27,9 @@ from proprio.behaviours.optimizers.warm import (
     transfer_jacobian,
     transfer_residual,
 )
-from proprio.tasks.mirroring import mirror_objective, mirror_posture
+from proprio.tasks.mirroring import mirror_posture
 from proprio.tasks.plan import MirrorRule, OptimizerSpec
+from proprio.tasks.terms import LoadSpec, mirror_objective
 
 RULE = MirrorRule()
 
@@ -37,7 +38,7 @@ def test_a_motion_transfers_as_the_jacobian_does():
     # J_src y is what a displacement y did to the source; mirrored, the same
     # displacement (mirrored) does transfer_residual of it to the destination
     rng = np.random.default_rng(1)
-    src = objective(load_targets={"left": 0.0}, w_load=100.0)
+    src = objective(LoadSpec(targets={"left": 0.0}, weight=100.0))
     dst = mirror_objective(src)
     J = rng.normal(size=(len(residual_layout(src)), 4))
     y = dict(zip(ROLL_JOINTS, rng.normal(size=4), strict=True))
@@ -65,7 +66,7 @@ def test_predicted_errors_are_the_reported_ones():
 
 def linear_case():
     rng = np.random.default_rng(2)
-    obj = objective(load_targets={"left": 0.0}, w_load=100.0)
+    obj = objective(LoadSpec(targets={"left": 0.0}, weight=100.0))
     J = rng.normal(size=(len(residual_layout(obj)), 4))
     return obj, J
 

@@ -150,7 +150,7 @@ def test_a_parameter_measured_at_a_transition_is_measured_there(
     assert abs(spacing - 0.113) < 0.005  # the rig's, not the nominal 0.14
     back = plan["transitions"][-1]
     assert back["name"] == "back"
-    assert back["objective"]["cop_target_m"][1] == pytest.approx(spacing / 2)
+    assert back["objective"]["terms"]["cop"]["target_m"][1] == pytest.approx(spacing / 2)
 
 
 class _FallsAfter:

@@ -22,6 +22,7 @@ from proprio.tasks import (
     MirrorRule,
     Plan,
     TaskError,
+    TransitionSpec,
     find_task,
     load_task,
     mirror_posture,
@@ -119,7 +120,25 @@ RESOLVE_ERRORS = [
     ),
     ("bad_mirror_of.yaml", "sequence[1].mirror.of", "'a_bb'", "did you mean 'a_b'"),
     ("bad_mirror_forward.yaml", "sequence[0].mirror.of", "'a_b'", "names no earlier transition"),
-    ("bad_start_from.yaml", "sequence[1].transition.start_from", "'a_c'", "did you mean 'a_b'"),
+    ("bad_warm_from.yaml", "sequence[1].transition.warm.from", "'a_c'", "did you mean 'a_b'"),
+    (
+        "bad_profile_unknown.yaml",
+        "sequence[0].transition.profile",
+        "'swya'",
+        "unknown profile 'swya'; did you mean 'sway'",
+    ),
+    (
+        "bad_profile_extends.yaml",
+        "profiles.slide.extends",
+        "'sawy'",
+        "unknown profile 'sawy'; did you mean 'sway'",
+    ),
+    (
+        "bad_profile_cycle.yaml",
+        "profiles.tilt.extends",
+        "'sway'",
+        "profiles extend each other in a cycle: sway -> lean -> tilt -> sway",
+    ),
     ("bad_start_posture.yaml", "start_posture.LHipRoll", "1.5", "outside its joint limits"),
     ("bad_start_posture_joint.yaml", "start_posture.LHipRol", "'LHipRol'", "unknown joint"),
     (
@@ -257,7 +276,7 @@ def test_mirror_swaps_sides_and_negates_y_roll_yaw(tmp_path: Path, rig: RigLayou
     assert (a_b.start_from, a_b.mirror) == (None, False)
     # settings and advance carry over; weights are per axis, so they do not flip
     assert e_f.max_step_rad == 0.07 and e_f.perturbation_rad == 0.02
-    assert e_f.objective.w_p == (1, 2, 3, 4, 5, 6) and e_f.objective.w_c == (1, 2)
+    assert e_f.objective.feet.weight == (1, 2, 3, 4, 5, 6) and e_f.objective.cop.weight == (1, 2)
     assert e_f.planned_advance_m == 0.01
     assert plan.planned_distance_m == pytest.approx(0.03)
     # mirroring twice is the identity on targets; overrides apply to the mirror
@@ -318,7 +337,7 @@ def test_repeat_unrolls_with_suffixes_warm_starts_and_steps(tmp_path: Path, rig:
                     joints: [LHipPitch]
                     cop: [0, 0]
                     advance_m: s
-                    start_from: first
+                    warm: {from: first}
                 - mirror: {of: go, name: og}
                 - calibration: {kind: record_reference, source: go}
           - transition: {name: last, base: right, joints: [LHipRoll], cop: [0, 0]}
@@ -361,7 +380,7 @@ def test_repeat_warm_from_latest_starts_from_the_latest_of_a_motion_or_its_mirro
           - transition: {name: first, base: right, joints: [LHipRoll], cop: [0, 0]}
           - repeat:
               times: 3
-              warm_from: latest
+              warm: {pick: latest}
               sequence:
                 - transition: {name: go, base: left, joints: [LHipPitch], cop: [0, 0]}
                 - mirror: {of: go, name: og}
@@ -391,18 +410,18 @@ def test_repeat_warm_from_latest_starts_from_the_latest_of_a_motion_or_its_mirro
     assert "MirrorStoredTrajectory" not in _subtree(text, "alone@2")
 
 
-def test_repeat_warm_from_names_the_field_and_value_when_wrong(
+def test_repeat_warm_pick_names_the_field_and_value_when_wrong(
     tmp_path: Path, rig: RigLayout
 ) -> None:
     path = write(
         tmp_path,
-        "bad_warm_from.yaml",
+        "bad_warm_pick.yaml",
         """\
         name: bad
         sequence:
           - repeat:
               times: 2
-              warm_from: last
+              warm: {pick: last}
               sequence:
                 - transition: {name: go, base: left, joints: [LHipPitch], cop: [0, 0]}
         """,
@@ -410,14 +429,14 @@ def test_repeat_warm_from_names_the_field_and_value_when_wrong(
     with pytest.raises(TaskError) as err:
         plan_of(path, rig)
     text = str(err.value)
-    assert "bad_warm_from.yaml" in text and "warm_from" in text and "'last'" in text
+    assert "bad_warm_pick.yaml" in text and "repeat.warm.pick" in text and "'last'" in text
 
 
-def test_transition_warm_from_latest_replays_the_last_cycle_of_its_motion(
+def test_transition_warm_pick_latest_replays_the_last_cycle_of_its_motion(
     tmp_path: Path, rig: RigLayout
 ) -> None:
     # a closing step after a repeat: "latest" replays the last solved instance of
-    # its motion or of its mirror (here the mirror's), "named" exactly start_from
+    # its motion or of its mirror (here the mirror's), "named" exactly warm.from
     path = write(
         tmp_path,
         "close.yaml",
@@ -426,14 +445,14 @@ def test_transition_warm_from_latest_replays_the_last_cycle_of_its_motion(
         sequence:
           - repeat:
               times: 2
-              warm_from: latest
+              warm: {pick: latest}
               sequence:
                 - transition: {name: go, base: left, joints: [LHipPitch], cop: [0, 0]}
                 - mirror: {of: go, name: og}
           - transition: {name: close, base: left, joints: [LHipPitch], cop: [0, 0],
-                         start_from: go, warm_from: latest}
+                         warm: {from: go, pick: latest}}
           - transition: {name: close_named, base: left, joints: [LHipPitch], cop: [0, 0],
-                         start_from: go}
+                         warm: {from: go}}
         """,
     )
     plan = plan_of(path, rig)
@@ -443,24 +462,22 @@ def test_transition_warm_from_latest_replays_the_last_cycle_of_its_motion(
     assert "MirrorStoredTrajectory og@2\n" in _subtree(ascii_tree(build_tree(plan)), "close")
 
 
-def test_transition_warm_from_without_start_from_is_an_error(
-    tmp_path: Path, rig: RigLayout
-) -> None:
+def test_transition_warm_pick_without_warm_from_is_an_error(tmp_path: Path, rig: RigLayout) -> None:
     path = write(
         tmp_path,
-        "bad_transition_warm_from.yaml",
+        "bad_transition_warm_pick.yaml",
         """\
         name: bad
         sequence:
           - transition: {name: go, base: left, joints: [LHipPitch], cop: [0, 0],
-                         warm_from: latest}
+                         warm: {pick: latest}}
         """,
     )
     with pytest.raises(TaskError) as err:
         plan_of(path, rig)
     text = str(err.value)
-    assert "bad_transition_warm_from.yaml" in text and "warm_from" in text
-    assert "'latest'" in text and "start_from" in text
+    assert "bad_transition_warm_pick.yaml" in text and "transition.warm.pick" in text
+    assert "'latest'" in text and "give warm.from too" in text
 
 
 def test_nested_repeats_get_unique_names(tmp_path: Path, rig: RigLayout) -> None:
@@ -657,12 +674,18 @@ def test_shift_cop_is_table_one_a_to_b(rig: RigLayout) -> None:
     assert t.objective.feet_targets["left"] == pytest.approx((0, 0.112, 0, 0, 0, 0))
 
 
+def _shares(t: TransitionSpec) -> dict[str, float]:
+    """The load-share targets of a transition ({} without that term)."""
+    load = t.objective.term("load")
+    return {} if load is None else dict(load.targets)
+
+
 def test_walk_makes_at_least_four_steps_and_ends_with_feet_together(rig: RigLayout) -> None:
     plan = validate_file("walk", joint_names=NAO_JOINTS, rig=rig)
     t = plan.transitions
     s, w = plan.parameters["s"], plan.parameters["w"]
     assert [x.name for x in t[:4]] == ["a_b", "b_unload", "b_d", "d_e"]
-    assert t[1].objective.load_targets == {"left": 0.0}  # unloaded where it stands
+    assert _shares(t[1]) == {"left": 0.0}  # unloaded where it stands
     assert t[1].objective.feet_targets["left"][:3] == pytest.approx((0, 2 * w, 0))
     assert t[2].objective.feet_targets["left"][:3] == pytest.approx((s, 2 * w, 0))
     assert t[3].objective.cop_target_m == pytest.approx((s / 2, w))
@@ -687,18 +710,15 @@ def test_walk_makes_at_least_four_steps_and_ends_with_feet_together(rig: RigLayo
     # pitch weigh as much as its position, so no edge of it digs in -- and
     # the plates apart
     for slide in footsteps:
-        assert slide.objective.w_p[3:5] == slide.objective.w_p[:2], slide.name
+        assert slide.objective.feet.weight[3:5] == slide.objective.feet.weight[:2], slide.name
     # every unload (a shoe's share to 0 where it stands) keeps the plates
     # apart too: a shoe that still carries some weight slips with the probes
-    unloads = [
-        x
-        for x in t
-        if x.planned_advance_m == 0.0 and set(x.objective.load_targets.values()) == {0.0}
-    ]
+    unloads = [x for x in t if x.planned_advance_m == 0.0 and set(_shares(x).values()) == {0.0}]
     assert len(unloads) >= 6
     for x in footsteps + unloads:
-        assert x.objective.min_shoe_gap_m == pytest.approx(plan.parameters["gap"]), x.name
-        assert x.objective.w_clearance > 0.0, x.name
+        gap = x.objective.term("clearance")
+        assert gap.min_gap_m == pytest.approx(plan.parameters["gap"]), x.name
+        assert gap.weight > 0.0, x.name
     assert plan.planned_distance_m == pytest.approx(sum(x.planned_advance_m for x in t))
     assert any(x.mirror for x in t)
     last = t[-1].objective
@@ -724,16 +744,17 @@ def test_walk_single_support_lifts_the_foot(rig: RigLayout) -> None:
         side = other_side(lift.objective.base_side)
         # the foot comes off the floor unloaded where it stands (as walk.yaml's
         # unloads), and the step that follows puts it down
-        assert before.objective.load_targets == {side: 0.0}, lift.name
+        assert _shares(before) == {side: 0.0}, lift.name
         assert before.objective.feet_targets[side][2] == pytest.approx(0.0)
         assert after.objective.feet_targets[side][2] == pytest.approx(0.0)
         assert after.planned_advance_m > 0.0, after.name
         # the lift and the placement keep the free shoe flat and the plates
         # apart, as walk.yaml's slides do
         for x in (lift, after):
-            assert x.objective.w_p[3:5] == x.objective.w_p[:2], x.name
-            assert x.objective.min_shoe_gap_m == pytest.approx(plan.parameters["gap"])
-            assert x.objective.w_clearance > 0.0
+            assert x.objective.feet.weight[3:5] == x.objective.feet.weight[:2], x.name
+            gap = x.objective.term("clearance")
+            assert gap.min_gap_m == pytest.approx(plan.parameters["gap"])
+            assert gap.weight > 0.0
     # the first weight shift sways (one roll joint searched, three follow)
     assert t[0].joints == ("LHipRoll",)
     assert {f for f, _, _ in t[0].coupled} == {"LAnkleRoll", "RHipRoll", "RAnkleRoll"}

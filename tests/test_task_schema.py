@@ -166,6 +166,30 @@ LOAD_ERRORS = [
         "null is not a value here",
     ),
     ("bad_name.yaml", "sequence[0].transition.name", "'a_b@2'", "'@'"),
+    (
+        "bad_old_start_from.yaml",
+        "sequence[1].transition.start_from",
+        "'a_b'",
+        "'start_from' is replaced by the warm block: write warm: {from: a_b, pick: latest}",
+    ),
+    (
+        "bad_old_warm_start.yaml",
+        "defaults.warm_start",
+        "'final'",
+        "'warm_start' is replaced by the warm block: write warm: {replay: final}",
+    ),
+    (
+        "bad_old_repeat_warm_from.yaml",
+        "sequence[0].repeat.sequence[0].repeat.warm_from",
+        "'latest'",
+        "'warm_from' is replaced by the warm block: write warm: {pick: latest}",
+    ),
+    (
+        "bad_old_profile_key.yaml",
+        "profiles.sway.warm_start",
+        "'model'",
+        "'warm_start' is replaced by the warm block: write warm: {replay: model}",
+    ),
     ("bad_include_missing.yaml", "sequence[0].include.task", "'no_such_task.yaml'", "not found"),
     ("cycle_a.yaml", "sequence[0].include.task", "'cycle_a.yaml'", "include cycle"),
     (

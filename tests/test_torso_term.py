@@ -22,27 +22,18 @@ from proprio.drivers.nao_joints import NAO_JOINT_LIMITS
 from proprio.runner import measure_start_parameters
 from proprio.sensing.rig import default_rig
 from proprio.tasks.loader import load_task, required_measurements, resolve
-from proprio.tasks.mirroring import mirror_objective
 from proprio.tasks.plan import MirrorRule, Objective
+from proprio.tasks.terms import LoadSpec, TorsoSpec, mirror_objective
 
 
-def _objective(**kw: object) -> Objective:
-    args: dict = dict(
-        base_side="right",
-        cop_target_m=None,
-        feet_targets={},
-        w_c=(1e4, 1e4),
-        w_p=(1e4,) * 3 + (1e3,) * 3,
-        torso_target_rad=(0.0, 0.1),
-        w_torso=(400.0, 100.0),
-    )
-    args.update(kw)
-    return Objective(**args)  # type: ignore[arg-type]
+def _objective(target: tuple[float, float] = (0.0, 0.1), *more: object) -> Objective:
+    """The torso term (weights 400, 100) and ``more`` specs."""
+    return Objective.of("right", TorsoSpec(target_rad=target, weight=(400.0, 100.0)), *more)
 
 
 def test_torso_error_enters_the_cost_weighted_and_last() -> None:
     m = replace(make_measurement(), torso_tilt_rad=(0.05, 0.13))
-    b = evaluate(m, _objective(load_targets={"left": 0.5}, w_load=100.0))
+    b = evaluate(m, _objective((0.0, 0.1), LoadSpec(targets={"left": 0.5}, weight=100.0)))
     np.testing.assert_allclose(b.torso_error_rad, [0.05, 0.03])
     np.testing.assert_allclose(b.residual[-2:], [20.0 * 0.05, 10.0 * 0.03])
     assert b.cost == pytest.approx(0.5 * (400 * 0.05**2 + 100 * 0.03**2))
@@ -62,11 +53,8 @@ def test_with_imu_fills_the_tilt_once() -> None:
 def test_mirror_negates_the_roll_target_and_the_jacobian_row() -> None:
     src = _objective()
     dst = mirror_objective(src)
-    assert dst.torso_target_rad == (0.0, 0.1)
-    assert mirror_objective(_objective(torso_target_rad=(0.03, 0.1))).torso_target_rad == (
-        -0.03,
-        0.1,
-    )
+    assert dst.term("torso").target_rad == (0.0, 0.1)
+    assert mirror_objective(_objective((0.03, 0.1))).term("torso").target_rad == (-0.03, 0.1)
     assert [t for t, _, _ in residual_layout(src)] == ["torso", "torso"]
     J = np.arange(8, dtype=float).reshape(2, 4)
     out = transfer_jacobian(J, ROLL_JOINTS, src, ROLL_JOINTS, dst, mirror=True, rule=MirrorRule())
@@ -118,11 +106,11 @@ def test_task_file_torso_targets_resolve_measure_and_mirror(tmp_path: Path) -> N
         rig=default_rig(),
     )
     objs = {t.name: t.objective for t in plan.transitions}
-    assert objs["sway"].torso_target_rad == (0.0, 0.12)
-    assert objs["sway"].w_torso == (500.0, 50.0)
-    assert objs["lean"].torso_target_rad == (0.02, 0.12)
-    assert objs["lean_mirrored"].torso_target_rad == (-0.02, 0.12)
-    assert objs["lean_own"].torso_target_rad == (0.01, 0.0)  # stated on the mirror: as written
+    assert objs["sway"].term("torso") == TorsoSpec(target_rad=(0.0, 0.12), weight=(500.0, 50.0))
+    assert objs["lean"].term("torso").target_rad == (0.02, 0.12)
+    assert objs["lean_mirrored"].term("torso").target_rad == (-0.02, 0.12)
+    # stated on the mirror: as written
+    assert objs["lean_own"].term("torso").target_rad == (0.01, 0.0)
 
 
 def test_start_tilt_is_measured_by_the_inertial_unit() -> None:

@@ -6,12 +6,12 @@ Jacobian was measured there too, so the Broyden and trust-region updates
 start from it instead of probing again: the same symmetry that mirrors the
 joint trajectory (method.md, section 3) maps the measured J.
 
-With the source's residual m_src (CoP, then the feet in ``SIDES`` order,
-then the load shares, then the torso tilt, as in :mod:`proprio.behaviours.cost`) and
-the mirror map q_src = M q_dst (joint names swapped, roll/yaw joints
-negated), the mirrored measurements are m_dst(q_dst) = S m_src(M q_dst) with
-S swapping the feet (and the shoes' load shares) and negating the y, roll
-and yaw components (and the CoP's and the torso's y / roll),
+With the source's residual m_src (rows in the order of the cost terms,
+:func:`residual_layout`) and the mirror map q_src = M q_dst (joint names
+swapped, roll/yaw joints negated), the mirrored measurements are
+m_dst(q_dst) = S m_src(M q_dst) with S each term's mirror rule (swapping the
+feet and the shoes' load shares, negating the y, roll and yaw components,
+the CoP's y and the torso's roll; :func:`proprio.tasks.terms.source_row`),
 so
 
     J_dst[a, i] = s_a * m_i * sqrt(w_dst[a]) / sqrt(w_src[b(a)]) * J_src[b(a), k(i)]
@@ -40,8 +40,10 @@ from scipy.optimize import lsq_linear
 
 from proprio.behaviours.cost import M_TO_MM, CostUndefinedError, evaluate
 from proprio.contracts import SIDES
-from proprio.tasks.mirroring import mirror_joint_name, mirror_side, mirror_sign
+from proprio.tasks.mirroring import mirror_joint_name, mirror_sign
 from proprio.tasks.plan import MirrorRule, Objective, TransitionSpec
+from proprio.tasks.terms import residual_layout as terms_residual_layout
+from proprio.tasks.terms import source_row
 
 if TYPE_CHECKING:
     from proprio.behaviours.blackboard import SearchState
@@ -57,13 +59,6 @@ __all__ = [
     "transfer_jacobian",
     "transfer_residual",
 ]
-
-#: Foot-pose components (x y z roll pitch yaw) a sagittal reflection negates.
-_MIRROR_NEGATED_POSE = (1, 3, 5)
-#: CoP components (x y) a sagittal reflection negates.
-_MIRROR_NEGATED_COP = (1,)
-#: Torso-tilt components (roll pitch) a sagittal reflection negates.
-_MIRROR_NEGATED_TORSO = (0,)
 
 
 @dataclass(frozen=True)
@@ -110,42 +105,15 @@ class StoredModel:
 def residual_layout(objective: Objective) -> list[tuple[str, int, float]]:
     """(term, component, sqrt weight) of each residual entry.
 
-    In :mod:`proprio.behaviours.cost` order.
+    In :mod:`proprio.behaviours.cost` order: the registry's
+    (:func:`proprio.tasks.terms.residual_layout`).
 
     ``term`` is "cop", a foot side (components index [x, y] or
     [x, y, z, roll, pitch, yaw]), "load:<side>" (the share of the GRF that
-    shoe carries, component 0) or "torso" ([roll, pitch]).
+    shoe carries, component 0), "torso" ([roll, pitch]), "posture:<joint>"
+    or "clearance".
     """
-    out: list[tuple[str, int, float]] = []
-    if objective.cop_target_m is not None:
-        out += [("cop", c, float(np.sqrt(objective.w_c[c]))) for c in range(2)]
-    for side in SIDES:
-        if side in objective.feet_targets:
-            out += [(side, c, float(np.sqrt(objective.w_p[c]))) for c in range(6)]
-    load_targets = getattr(objective, "load_targets", {}) or {}
-    w_load = float(np.sqrt(max(float(getattr(objective, "w_load", 0.0)), 0.0)))
-    for side in SIDES:
-        if side in load_targets:
-            out.append((f"load:{side}", 0, w_load))
-    if getattr(objective, "torso_target_rad", None) is not None:
-        out += [("torso", c, float(np.sqrt(objective.w_torso[c]))) for c in range(2)]
-    w_posture = float(np.sqrt(max(float(getattr(objective, "w_posture", 0.0)), 0.0)))
-    for joint in getattr(objective, "posture_targets", {}) or {}:
-        out.append((f"posture:{joint}", 0, w_posture))
-    if getattr(objective, "min_shoe_gap_m", None) is not None:
-        w_gap = float(np.sqrt(max(float(getattr(objective, "w_clearance", 0.0)), 0.0)))
-        out.append(("clearance", 0, w_gap))
-    return out
-
-
-def _mirror_term(term: str, rule: MirrorRule) -> str:
-    if term in ("cop", "torso", "clearance"):
-        return term
-    if term.startswith("posture:"):
-        return "posture:" + mirror_joint_name(term[len("posture:") :], rule)
-    if term.startswith("load:"):
-        return "load:" + mirror_side(term[len("load:") :])  # type: ignore[arg-type]
-    return mirror_side(term)  # type: ignore[arg-type]
+    return terms_residual_layout(objective)
 
 
 def _row_map(
@@ -154,14 +122,15 @@ def _row_map(
     """(source row, factor) of each destination residual row, or None.
 
     factor = s_a * sqrt(w_dst) / sqrt(w_src): the sign of a mirrored
-    component and the change of weight; 0 for a row the destination does not
-    weigh.  None when a destination term has no source row, or a weighed one
-    a source weight of zero.
+    component (each term's mirror rule, :func:`proprio.tasks.terms.source_row`)
+    and the change of weight; 0 for a row the destination does not weigh.
+    None when a destination term has no source row, or a weighed one a
+    source weight of zero.
     """
     src_rows = {(t, c): (i, w) for i, (t, c, w) in enumerate(residual_layout(src_objective))}
     out: list[tuple[int, float]] = []
     for term, c, w_dst in residual_layout(dst_objective):
-        src_term = _mirror_term(term, rule) if mirror else term
+        src_term, s_a = source_row(term, c, mirror=mirror, rule=rule)
         if (src_term, c) not in src_rows:
             return None
         b, w_src = src_rows[(src_term, c)]
@@ -170,18 +139,6 @@ def _row_map(
             continue
         if w_src == 0.0:
             return None
-        if term == "cop":
-            negated: tuple[int, ...] = _MIRROR_NEGATED_COP
-        elif term.startswith("load:") or term == "clearance":
-            negated = ()  # a share is a share on either side; a gap is a gap
-        elif term == "torso":
-            negated = _MIRROR_NEGATED_TORSO
-        elif term.startswith("posture:"):
-            # a mirrored roll/yaw joint reads the negated angle
-            negated = (0,) if mirror_sign(term[len("posture:") :], rule) < 0 else ()
-        else:
-            negated = _MIRROR_NEGATED_POSE
-        s_a = -1.0 if mirror and c in negated else 1.0
         out.append((b, s_a * w_dst / w_src))
     return out
 

@@ -12,10 +12,12 @@ writes these PNGs into the run directory:
   CoP measured at the base points and the CoP targets;
 - ``walk_feet.png`` (Fig. 3c): x and y of both shoes (world-tag frame) over
   every search of the run, with their targets;
-- ``walk_gap.png`` (not in the paper): the gap between the two shoe plates
-  over the searches, with the touching line (``proprio.sensing.clearance``).  A foot
-  pressed against the other shoe hangs on it and cannot slide; this is where
-  a stalled slide shows why.  Only for runs whose log has the gap.
+- one figure per cost term that names one (:attr:`proprio.tasks.terms.base.Term.plot`),
+  its logged quantity over the searches: ``walk_gap.png`` (not in the paper),
+  the gap between the two shoe plates with the touching line (the clearance
+  term, ``proprio.sensing.clearance``).  A foot pressed against the other
+  shoe hangs on it and cannot slide; this is where a stalled slide shows
+  why.  Only for runs whose log has the quantity.
 
 Everything is drawn from measurements, never from a model: a shoe outline is
 the rig's ``outline_m`` moved by the shoe pose vision measured, and a target
@@ -53,9 +55,10 @@ from proprio.plots.style import (
     styled,
     transition_colors,
 )
-from proprio.sensing.clearance import SHOES_TOUCH_M
 from proprio.sensing.rig import default_rig
 from proprio.sensing.transforms import pose_matrix, transform_points, yaw_only
+from proprio.tasks.terms import TERMS, TermPlot
+from proprio.tasks.terms.clearance import GAP_PLOT
 
 __all__ = [
     "COP_FILE",
@@ -70,13 +73,14 @@ __all__ = [
     "plot_cost",
     "plot_feet",
     "plot_gap",
+    "plot_term",
 ]
 
 #: File names written into the run directory.
 COST_FILE = "walk_cost.png"
 COP_FILE = "walk_cop.png"
 FEET_FILE = "walk_feet.png"
-GAP_FILE = "walk_gap.png"
+GAP_FILE = GAP_PLOT.file
 #: Input files (the runner's names; duplicated here so plotting needs no runner import).
 SEARCHES_FILE = "searches.jsonl"
 PLAN_FILE = "plan.json"
@@ -93,7 +97,7 @@ SAME_POSE_RAD = np.radians(1.0)
 COST_FIGSIZE = (8.0, 4.8)
 COP_FIGSIZE = (8.5, 6.5)
 FEET_FIGSIZE = (10.0, 6.2)
-GAP_FIGSIZE = (10.0, 4.2)
+TERM_FIGSIZE = (10.0, 4.2)
 #: Beyond this many transitions the transition names are not written on the feet plot.
 MAX_NAMED_SPANS = 24
 #: Smallest span of a feet-plot y axis (mm): vision noise of a standing shoe
@@ -331,13 +335,20 @@ def _base_frame(row: Mapping[str, Any], base_side: Side | None) -> np.ndarray | 
     return None if T is None else yaw_only(T)
 
 
+def _term(seg: Segment, name: str) -> Mapping[str, Any]:
+    """The spec of cost term ``name`` in the segment's planned objective ({} without it)."""
+    terms = (seg.objective or {}).get("terms")
+    spec = terms.get(name) if isinstance(terms, Mapping) else None
+    return spec if isinstance(spec, Mapping) else {}
+
+
 def _cop_target_world(seg: Segment) -> np.ndarray | None:
     """The segment's CoP target in the world, placed in the last measured floating base.
 
     The last base point is used because that is where the reported final CoP
     error is measured; the base foot bears the weight and barely moves.
     """
-    target = (seg.objective or {}).get("cop_target_m")
+    target = _term(seg, "cop").get("target_m")
     if target is None:
         return None
     for row in reversed(seg.base_rows or seg.rows):
@@ -349,7 +360,7 @@ def _cop_target_world(seg: Segment) -> np.ndarray | None:
 
 def _foot_target_world(row: Mapping[str, Any], seg: Segment, side: Side) -> np.ndarray | None:
     """A foot's target position in the world, in this row's measured floating base."""
-    target = ((seg.objective or {}).get("feet_targets") or {}).get(side)
+    target = (_term(seg, "feet").get("targets") or {}).get(side)
     T = _base_frame(row, seg.base_side)
     if target is None or T is None:
         return None
@@ -670,23 +681,20 @@ def plot_feet(run: RunData, path: Path) -> Path | None:
         return save_figure(fig, path)
 
 
-def _gap_mm(row: Mapping[str, Any]) -> float | None:
-    """The logged plate gap of one search (mm), or None (older logs, no measurement)."""
-    gap = ((row.get("measurement") or {}).get("extra") or {}).get("shoe_gap_m")
-    return None if not isinstance(gap, int | float) else MM_PER_M * float(gap)
+def plot_term(run: RunData, spec: TermPlot, path: Path) -> Path | None:
+    """A cost term's logged quantity over the searches (``spec``), with its reference line.
 
-
-def plot_gap(run: RunData, path: Path) -> Path | None:
-    """The gap between the shoe plates over the searches (mm), with the touching line."""
+    None when no search of the run logged it.
+    """
     points = [
-        (seg.first_index + j, _gap_mm(r)) for seg in run.segments for j, r in enumerate(seg.rows)
+        (seg.first_index + j, spec.value(r)) for seg in run.segments for j, r in enumerate(seg.rows)
     ]
-    points = [(i, g) for i, g in points if g is not None]
+    points = [(i, v) for i, v in points if v is not None]
     if not points:
         return None
     named = 1 < len(run.segments) <= MAX_NAMED_SPANS
     with styled():
-        fig = new_figure(GAP_FIGSIZE)
+        fig = new_figure(TERM_FIGSIZE)
         grid = fig.subplots(
             2 if named else 1,
             1,
@@ -697,23 +705,29 @@ def plot_gap(run: RunData, path: Path) -> Path | None:
         ax = grid[-1][0]
         _shade_spans(ax, run)
         xs, ys = zip(*points, strict=True)
-        ax.plot(xs, ys, color="0.25", linewidth=1.0, label="gap between the shoe plates")
-        ax.axhline(
-            MM_PER_M * SHOES_TOUCH_M,
-            color=TARGET_COLOR,
-            linestyle="--",
-            linewidth=1.0,
-            label="touching: a foot pressed here cannot slide",
-        )
+        ax.plot(xs, ys, color="0.25", linewidth=1.0, label=spec.label)
+        if spec.reference is not None:
+            ax.axhline(
+                spec.reference,
+                color=TARGET_COLOR,
+                linestyle="--",
+                linewidth=1.0,
+                label=spec.reference_label,
+            )
         ax.set_ylim(bottom=0.0)
-        ax.set_ylabel("gap [mm]")
+        ax.set_ylabel(spec.ylabel)
         ax.set_xlabel("search number in the run (base points, probes, trials)")
         ax.xaxis.set_major_locator(MaxNLocator(integer=True))
         if named:
             _name_strip(grid[0][0], run)
         fig.legend(loc="outside lower center", ncols=2)
-        fig.suptitle(_title(run, "gap between the shoe plates", targets=False))
+        fig.suptitle(_title(run, spec.title, targets=False))
         return save_figure(fig, path)
+
+
+def plot_gap(run: RunData, path: Path) -> Path | None:
+    """The gap between the shoe plates over the searches (mm), with the touching line."""
+    return plot_term(run, GAP_PLOT, path)
 
 
 def _name_strip(ax: Axes, run: RunData) -> None:
@@ -775,6 +789,6 @@ def plot(run_dir: Path, rig: RigLayout | None = None) -> list[Path]:
         plot_cost(run, run_dir / COST_FILE),
         plot_cop(run, run_dir / COP_FILE, rig),
         plot_feet(run, run_dir / FEET_FILE),
-        plot_gap(run, run_dir / GAP_FILE),
+        *(plot_term(run, t.plot, run_dir / t.plot.file) for t in TERMS if t.plot is not None),
     ]
     return [p for p in written if p is not None]

@@ -1,0 +1,17 @@
+# expected: a profile extends no profile of the file
+name: bad_profile_extends
+parameters:
+  w: {measure: half_foot_spacing, nominal: 0.056}
+  W: 2*w
+joint_groups:
+  roll: [LHipRoll, LAnkleRoll, RHipRoll, RAnkleRoll]
+profiles:
+  sway: {max_step_rad: 0.03}
+  slide: {extends: sawy}  # <-- error
+sequence:
+  - transition:
+      name: a_b
+      base: right
+      joints: roll
+      cop: [0, 0]
+      feet: {left: [0, W, 0], right: [0, 0, 0]}
