@@ -38,32 +38,19 @@
 # - payload_kg 0.3 on the head, mounted at start (payload_at: start);
 # - loadcell_drift 0.15 at the hardware change (hardware_change: on_request):
 #   every gain off by up to +/-15 % and every offset by up to +/-1 N
-#   (0.15 * 6.5 N), drawn from the seed.  It puts the shared initial guess
-#   (Eq. 13) at the paper's CoP error (4-6 mm MAE, the paper 4.5 mm).  Its
-#   GRF error stays at 0.1-1.5 N (the paper 3.5 N) at any drift: standing
-#   still, the GRF is the constant weight, which the shared gain and offset
-#   absorb almost entirely; a larger drift only grows the CoP error;
+#   (0.15 * 6.5 N), drawn from the seed;
 # - load-cell noise: the simulator's default, 0.05 N (std) per reading and
-#   cell (a few grams on a ~7 N cell load, a realistic strain-gauge cell with
-#   a 24-bit ADC), averaged over 20 readings per posture here (10 per search).
+#   cell, averaged over 20 readings per posture here (10 per search);
 #   benchmarks/calibration.py shows the fit against noise levels 0-0.2 N.
 #
-# Search settings: Levenberg-Marquardt with lm_damping 1.0, max_step_rad 0.03
-# and perturbation_rad 0.005 (not 0.01 / 0.05 / 0.01): near-Gauss-Newton steps
-# and larger single-joint probes build up internal forces between the feet
-# in double support until a shoe slips, and a slipped stance replays badly;
-# starting damped, lambda still falls 3x per successful update.  Along the
-# sway the lateral arm strains nothing: with the four rolls searched freely
-# the shoes slid up to 29 mm during the path (seed 0), and the held-out GRF
-# error was 2.1x the training one; along the sway they stay within 0.6 mm.  The
-# searches stop on max_updates: the path only has to sweep the CoP, not hit
-# the targets to the millimetre.  Settings are per transition, not
-# `defaults`, so including this file (walk_and_calibrate.yaml) leaves other
-# transitions' settings alone.  Targets are in the right foot's floating
-# base (x forward, y left, metres); the centre between the shoes is [0, cal_w].
-# The lateral excursion is modest (15 mm): standing on the inner edges of
-# its shoes, the simulated NAO puts ~60 % of its weight on one foot there
-# already, ~90 % at 20 mm.
+# The path's searches take the profiles below, not `defaults`, so including
+# this file (walk_and_calibrate.yaml) leaves other transitions' settings
+# alone.  They stop on max_updates: the path only has to sweep the CoP, not
+# hit the targets to the millimetre.  Targets are in the right foot's
+# floating base (x forward, y left, metres); the centre between the shoes is
+# [0, cal_w].  The lateral excursion is modest (15 mm): standing on the
+# inner edges of its shoes, the robot already puts most of its weight on one
+# foot there.
 name: calibrate_shoes
 description: >-
   MFSC: sweep the CoP across the double-support polygon, record the
@@ -71,11 +58,8 @@ description: >-
 
 parameters:
   # Half the shoe spacing, measured as cal_start begins: in a composed task
-  # (walk_and_calibrate.yaml) that is where the walk left the feet, not where
-  # the run began (after the single-support walk, seed 0: 124.6 mm, not
-  # 112.9 mm; centred on the old spacing, the CoP path left a load cell
-  # almost unloaded and the fit refused the data).  Run alone, cal_start is
-  # the first transition, so it is the spacing at start.
+  # (walk_and_calibrate.yaml) that is where the walk left the feet.  Run
+  # alone, cal_start is the first transition: the spacing at start.
   cal_w: {measure: half_foot_spacing, at: cal_start, nominal: 0.056}
   cal_W: 2*cal_w                                    # shoe spacing
   cal_dy: 0.015     # lateral CoP excursion from the centre (m)
@@ -106,6 +90,22 @@ driver_options:
     loadcell_drift: 0.15
     hardware_change: on_request
 
+profiles:
+  # Levenberg-Marquardt started damped, small probes, small steps: in double
+  # support a near-Gauss-Newton step or a large single-joint probe strains
+  # the closed chain of the legs until a shoe slips.
+  cal_path:
+    perturbation_rad: 0.005
+    max_step_rad: 0.03
+    optimizer: {kind: levenberg_marquardt, lm_damping: 1.0}
+    convergence: {cost_threshold: 0.005, min_improvement: 1.0e-4, max_updates: 8}
+  # an excursion from the centre: a few updates more
+  cal_excursion: {extends: cal_path, convergence: {max_updates: 10}}
+  # into the middle from wherever the robot stands: looser, 10 updates
+  cal_centring:
+    extends: cal_path
+    convergence: {cost_threshold: 0.01, min_improvement: 1.0e-3, max_updates: 10}
+
 sequence:
   # --- 1. the CoP path: a cross (lateral arm, roll joints) --------------
   # Every transition has the right foot as its base (the safety checks want
@@ -126,10 +126,7 @@ sequence:
         RAnkleRoll: {joint: LHipRoll, ratio: -1}
       cop: [0, cal_w]
       feet: {left: [0, cal_W, 0], right: [0, 0, 0]}
-      perturbation_rad: 0.005
-      max_step_rad: 0.03
-      optimizer: {kind: levenberg_marquardt, lm_damping: 1.0}
-      convergence: {cost_threshold: 0.01, min_improvement: 1.0e-3, max_updates: 10}
+      profile: cal_centring
   - transition:
       name: cal_right
       base: right
@@ -137,10 +134,7 @@ sequence:
       coupled: *sway
       cop: [0, cal_w - cal_dy]
       feet: {left: [0, cal_W, 0], right: [0, 0, 0]}
-      perturbation_rad: 0.005
-      max_step_rad: 0.03
-      optimizer: {kind: levenberg_marquardt, lm_damping: 1.0}
-      convergence: {cost_threshold: 0.005, min_improvement: 1.0e-4, max_updates: 10}
+      profile: cal_excursion
   - transition:
       name: cal_back_from_right
       base: right
@@ -148,10 +142,7 @@ sequence:
       coupled: *sway
       cop: [0, cal_w]
       feet: {left: [0, cal_W, 0], right: [0, 0, 0]}
-      perturbation_rad: 0.005
-      max_step_rad: 0.03
-      optimizer: {kind: levenberg_marquardt, lm_damping: 1.0}
-      convergence: {cost_threshold: 0.005, min_improvement: 1.0e-4, max_updates: 8}
+      profile: cal_path
   - transition:
       name: cal_left
       base: right
@@ -159,10 +150,7 @@ sequence:
       coupled: *sway
       cop: [0, cal_w + cal_dy]
       feet: {left: [0, cal_W, 0], right: [0, 0, 0]}
-      perturbation_rad: 0.005
-      max_step_rad: 0.03
-      optimizer: {kind: levenberg_marquardt, lm_damping: 1.0}
-      convergence: {cost_threshold: 0.005, min_improvement: 1.0e-4, max_updates: 10}
+      profile: cal_excursion
   - transition:
       name: cal_middle
       base: right
@@ -170,10 +158,7 @@ sequence:
       coupled: *sway
       cop: [0, cal_w]
       feet: {left: [0, cal_W, 0], right: [0, 0, 0]}
-      perturbation_rad: 0.005
-      max_step_rad: 0.03
-      optimizer: {kind: levenberg_marquardt, lm_damping: 1.0}
-      convergence: {cost_threshold: 0.005, min_improvement: 1.0e-4, max_updates: 8}
+      profile: cal_path
   # --- the sagittal arm: both ankles pitch, the body leans over the feet ---
   - transition:
       name: cal_front
@@ -181,41 +166,25 @@ sequence:
       joints: ankle_pitch
       cop: [cal_dx, cal_w]
       feet: {left: [0, cal_W, 0], right: [0, 0, 0]}
-      perturbation_rad: 0.005
-      max_step_rad: 0.03
-      optimizer: {kind: levenberg_marquardt, lm_damping: 1.0}
-      convergence: {cost_threshold: 0.005, min_improvement: 1.0e-4, max_updates: 8}
+      profile: cal_path
   - transition:
       name: cal_back
       base: right
       joints: ankle_pitch
       cop: [-cal_dx, cal_w]
       feet: {left: [0, cal_W, 0], right: [0, 0, 0]}
-      perturbation_rad: 0.005
-      max_step_rad: 0.03
-      optimizer: {kind: levenberg_marquardt, lm_damping: 1.0}
-      convergence: {cost_threshold: 0.005, min_improvement: 1.0e-4, max_updates: 8}
+      profile: cal_path
   - transition:
       name: cal_centre
       base: right
       joints: ankle_pitch
       cop: [0, cal_w]
       feet: {left: [0, cal_W, 0], right: [0, 0, 0]}
-      perturbation_rad: 0.005
-      max_step_rad: 0.03
-      optimizer: {kind: levenberg_marquardt, lm_damping: 1.0}
-      convergence: {cost_threshold: 0.005, min_improvement: 1.0e-4, max_updates: 8}
+      profile: cal_path
 
   # --- the same cross once more ---------------------------------------------
-  # The fit is judged on 30 % of the postures held out as one contiguous
-  # block (where it starts is drawn from the fit's seed).  With one sweep
-  # that block was the whole sagittal arm (samples 39-58 of 66): no training
-  # posture leaned forward or back, the test error was an extrapolation, and
-  # its ratio to the training error went from 1.00 to 1.74 when the start
-  # spacing moved by 0.6 um (seed 0).  With two sweeps the held-out block
-  # (samples 70-104 of 117: the second sweep's left and front excursions)
-  # lies in the range the training postures cover, as in use: the shoes
-  # measure the stances they were calibrated over.
+  # The fit holds out 30 % of the postures as one contiguous block: with two
+  # sweeps that block lies in the range the training postures cover.
   - transition:
       name: cal_right_2
       base: right
@@ -223,10 +192,7 @@ sequence:
       coupled: *sway
       cop: [0, cal_w - cal_dy]
       feet: {left: [0, cal_W, 0], right: [0, 0, 0]}
-      perturbation_rad: 0.005
-      max_step_rad: 0.03
-      optimizer: {kind: levenberg_marquardt, lm_damping: 1.0}
-      convergence: {cost_threshold: 0.005, min_improvement: 1.0e-4, max_updates: 10}
+      profile: cal_excursion
   - transition:
       name: cal_back_from_right_2
       base: right
@@ -234,10 +200,7 @@ sequence:
       coupled: *sway
       cop: [0, cal_w]
       feet: {left: [0, cal_W, 0], right: [0, 0, 0]}
-      perturbation_rad: 0.005
-      max_step_rad: 0.03
-      optimizer: {kind: levenberg_marquardt, lm_damping: 1.0}
-      convergence: {cost_threshold: 0.005, min_improvement: 1.0e-4, max_updates: 8}
+      profile: cal_path
   - transition:
       name: cal_left_2
       base: right
@@ -245,10 +208,7 @@ sequence:
       coupled: *sway
       cop: [0, cal_w + cal_dy]
       feet: {left: [0, cal_W, 0], right: [0, 0, 0]}
-      perturbation_rad: 0.005
-      max_step_rad: 0.03
-      optimizer: {kind: levenberg_marquardt, lm_damping: 1.0}
-      convergence: {cost_threshold: 0.005, min_improvement: 1.0e-4, max_updates: 10}
+      profile: cal_excursion
   - transition:
       name: cal_middle_2
       base: right
@@ -256,10 +216,7 @@ sequence:
       coupled: *sway
       cop: [0, cal_w]
       feet: {left: [0, cal_W, 0], right: [0, 0, 0]}
-      perturbation_rad: 0.005
-      max_step_rad: 0.03
-      optimizer: {kind: levenberg_marquardt, lm_damping: 1.0}
-      convergence: {cost_threshold: 0.005, min_improvement: 1.0e-4, max_updates: 8}
+      profile: cal_path
   # the sagittal arm again
   - transition:
       name: cal_front_2
@@ -267,30 +224,21 @@ sequence:
       joints: ankle_pitch
       cop: [cal_dx, cal_w]
       feet: {left: [0, cal_W, 0], right: [0, 0, 0]}
-      perturbation_rad: 0.005
-      max_step_rad: 0.03
-      optimizer: {kind: levenberg_marquardt, lm_damping: 1.0}
-      convergence: {cost_threshold: 0.005, min_improvement: 1.0e-4, max_updates: 8}
+      profile: cal_path
   - transition:
       name: cal_back_2
       base: right
       joints: ankle_pitch
       cop: [-cal_dx, cal_w]
       feet: {left: [0, cal_W, 0], right: [0, 0, 0]}
-      perturbation_rad: 0.005
-      max_step_rad: 0.03
-      optimizer: {kind: levenberg_marquardt, lm_damping: 1.0}
-      convergence: {cost_threshold: 0.005, min_improvement: 1.0e-4, max_updates: 8}
+      profile: cal_path
   - transition:
       name: cal_centre_2
       base: right
       joints: ankle_pitch
       cop: [0, cal_w]
       feet: {left: [0, cal_W, 0], right: [0, 0, 0]}
-      perturbation_rad: 0.005
-      max_step_rad: 0.03
-      optimizer: {kind: levenberg_marquardt, lm_damping: 1.0}
-      convergence: {cost_threshold: 0.005, min_improvement: 1.0e-4, max_updates: 8}
+      profile: cal_path
 
   # --- 2. the reference: accurate shoes, every base point of the path ------
   - calibration:

@@ -9,7 +9,6 @@
 # right shoe), roll and pitch removed; x forward, y left, z up, metres.
 # Editor completion: `proprio schema > proprio-task.schema.json` and point
 # your YAML language server at it.
-# DRAFT numbers: the lead tunes weights and steps on the simulator.
 name: shift_cop
 description: >-
   Shift the CoP from between the feet onto the centre of the right shoe
@@ -17,8 +16,8 @@ description: >-
 
 parameters:
   # The CoP goes this far inside the right shoe's centre, towards the left
-  # foot (m): at the centre itself the left foot unloads at the edge of NAO's
-  # roll range (HipRoll ~0.38 rad) and the search sits on the lift-off kink.
+  # foot (m): at the centre the left foot unloads at the edge of the roll
+  # joints' range.
   d: 0.015
   # w: half the lateral distance between the shoe centres, measured at
   # start (the feet start parallel, side by side).
@@ -43,20 +42,16 @@ start_posture:
   RAnkleRoll: 0.0
 
 defaults:
-  perturbation_rad: 0.01      # +/- probe per joint for the central differences
-  max_step_rad: 0.03          # no joint moves more than this per update: bigger asymmetric
-                              # roll steps push the loaded shoes apart (they slide)
+  perturbation_rad: 0.01      # +/- probe per joint (rad)
+  max_step_rad: 0.03          # largest joint change per update (rad): larger asymmetric
+                              # roll steps push the loaded shoes apart
   weights:
     cop: [1.0e4, 1.0e4]                                # 1/m^2: 1 cm error costs 0.5
     foot: [1.0e4, 1.0e4, 1.0e4, 1.0e3, 1.0e3, 1.0e3]   # x y z (1/m^2), roll pitch yaw (1/rad^2)
-  # Model-based trust region on the measured residuals: n probes fit a linear
-  # model, then one search per trial step (14 searches here, against 172 for
-  # Levenberg-Marquardt's 2n probes per update, which converged on 3 of 5
-  # seeds while the left shoe ratcheted; the paper's fixed-step gradient
-  # descent needs ~3x more updates than LM).  Set `kind: gradient_descent`
-  # for the paper's method.
+  # Trust region on the measured residuals: n probes fit a linear model, then
+  # one search per trial step.  `kind: gradient_descent` is the paper's method.
   optimizer: {kind: trust_region}
-  # cost 0.1 = a combined CoP + foot error of about 4.5 mm.
+  # cost 0.1: a combined CoP and foot error of about 4.5 mm.
   convergence: {cost_threshold: 0.1, min_improvement: 0.005, max_updates: 30}
 
 # Per-driver option defaults; `--driver-opt KEY=VALUE` overrides them.

@@ -3,41 +3,23 @@
 # Four footsteps: a first half step of the left foot, one full cycle (the
 # right foot from s behind to s ahead of the left one, then the left foot
 # mirrored), and a closing half step of the right foot that ends with the
-# feet together.  Each step is Table I's a -> b -> c -> d -> e, built from
-# the transitions that work in walk.yaml (double support) with a lift in
-# front of its slide:
-#   a -> b  the lateral sway (the four roll joints coupled) moves the CoP
-#           onto the support shoe until the free shoe carries 30 %;
-#   b       all ten leg joints take the rest off where the foot stands;
-#   b -> c  they lift it by h;
-#   c -> d  they put it down s ahead (s/2 for a half step), unloaded;
+# feet together.  Each step is Table I's a -> b -> c -> d -> e:
+#   a -> b  the lateral sway (the four roll joints coupled, one searched)
+#           moves the CoP onto the support shoe until the free shoe carries 30 %;
+#   b       all ten leg joints take the rest off where the foot stands (unload);
+#   b -> c  they lift it by h (free_foot);
+#   c -> d  they put it down s ahead (s/2 for a half step), unloaded (free_foot);
 #   d -> e  the sway and the free leg's knee move the CoP to the middle of
 #           the feet and load that foot again.
-# The lift and the placement keep the free shoe flat, the shoe plates apart
-# and the support knee bent, as walk.yaml's slides do (see there for why).
 #
 # Beware: on a real NAO long single-support holds overheat the legs and
-# HipRoll saturates; the simulator (±5 N·m per motor, NAO's limit) should
-# show the same tendency.  Use `walk` (double support) on hardware first.
+# HipRoll saturates.  Use `walk` (double support) on hardware first;
+# `python benchmarks/single_support.py --json` reports the joint torques.
 #
 # Targets are in the floating base of the support foot (roll and pitch
 # removed); x forward, y left, z up, metres.  A foot whose target z is not
 # ~0 is in the air: the CoP must then lie on the other shoe.
 # `advance_m`: planned advance of the midpoint between the shoes.
-#
-# STATUS (simulator, default world, tenth session in
-# docs/notes/walk-tuning.md; `proprio run tasks/walk_single_support.yaml
-# --driver-opt seed=N`, seeds 0-9): no fall; 4 footsteps and 0.092-0.097 m
-# of the 0.090 m planned on nine seeds, each meeting both 5 mm goals in 19
-# or 20 of 20 transitions (seed 0: 349 searches, 20 of 20, no warm step over
-# 2 searches).  On seed 3 the first unload drags the foot 15 mm onto the
-# other shoe's plate, as in walk.yaml, and the walk covers 0.032 m.  Torques
-# (`python benchmarks/single_support.py --json`, seed 0): the support leg's
-# HipRoll carries the most, at most 0.64 of NAO's 5 N·m at a measurement and
-# 0.76 in a move; no motor saturates.  The lifted shoe is 8.0-9.6 mm up and
-# carries 0 N.  Until the tenth session this file lifted the foot straight
-# from a 10 % share with the roll joints free; on the tenth session's
-# machine that walk covered 0.014 m (0 of 16 transitions within the goals).
 name: walk_single_support
 description: >-
   Single-support walk (a -> b -> c -> d -> e with the foot lifted by h),
@@ -48,20 +30,18 @@ parameters:
   W: 2*w                                            # shoe spacing
   s: 0.03                                           # step length (m)
   h: 0.01                                           # foot lift (m)
-  # "CoP onto the support shoe" aims this far inside the shoe's centre (m),
-  # towards the other foot, as in walk.yaml: at the centre the roll joints
-  # are at NAO's range limit (HipRoll ~0.38 rad).
+  # "CoP onto the support shoe" aims this far inside the shoe's centre,
+  # towards the other foot (m): at the centre the roll joints are at the
+  # edge of their range.
   d: 0.015
-  # The lift and the placement keep the shoe plates at least this far apart
-  # (m; 12 mm at the start), as walk.yaml's slides do.
-  gap: 0.006
-  # The torso's standing tilt from the inertial unit (see `torso` below).
+  gap: 0.006      # the lift and the placement keep the shoe plates this far apart (m)
+  # The torso's standing tilt from the inertial unit: the searches keep it.
   tilt_roll: {measure: torso_roll, nominal: 0.0}
   tilt_pitch: {measure: torso_pitch, nominal: 0.1}
 
 joint_groups:
-  # A lift or a placement moves the free foot with the pitch joints while
-  # the roll joints keep the CoP on the support shoe: both groups together.
+  # An unload, a lift or a placement: the pitch joints move the free foot,
+  # the roll joints keep the CoP on the support shoe.
   legs: [LHipRoll, LAnkleRoll, RHipRoll, RAnkleRoll,
          LHipPitch, LKneePitch, LAnklePitch, RHipPitch, RKneePitch, RAnklePitch]
 
@@ -79,38 +59,56 @@ start_posture:
   RAnklePitch: -0.35
   RAnkleRoll: 0.0
 
+# Mirroring swaps L* and R* joints and negates roll/yaw angles (the default rule).
 mirror:
   left_prefix: L
   right_prefix: R
   negate: [HipRoll, AnkleRoll, ShoulderRoll, ElbowYaw, ElbowRoll, WristYaw, HeadYaw]
 
 defaults:
-  # Torso roll everywhere; pitch only where pitch joints are searched (as in
-  # walk.yaml).
+  # Keep the torso at its standing tilt (inertial unit): the roll everywhere,
+  # the pitch where pitch joints are searched (the profiles weigh it).
   torso: [tilt_roll, tilt_pitch]
   perturbation_rad: 0.01      # +/- probe per joint (rad)
-  max_step_rad: 0.03          # per-update step bound (rad)
+  max_step_rad: 0.03          # largest joint change per update (rad)
   weights:
     cop: [1.0e4, 1.0e4]
     foot: [1.0e4, 1.0e4, 1.0e4, 1.0e3, 1.0e3, 1.0e3]
-    load: 300.0               # share of the GRF on a shoe: 0.1 off costs 1.5
+    load: 300.0               # a shoe's share of the GRF 0.1 off costs 1.5
     torso: [1.0e3, 0.0]       # [roll, pitch], 1/rad^2
   optimizer: {kind: trust_region, tr_norm: box}
   convergence: {cost_threshold: 0.05, min_improvement: 0.005, max_updates: 35}
-  # A mirrored or repeated step replays the stored solution and is done once
-  # within 3 mm of its goals (walk.yaml says why).
+  # A warm step (a mirror, a repetition, `warm:`) replays the stored solution
+  # and is done once within 3 mm of its goals.
   warm_convergence: {tolerance: {cop_mm: 3.0, foot_mm: 3.0, load: 0.02}}
 
-driver_options: {}
+profiles:
+  # Unload a foot where it stands (ten leg joints): the torso's pitch kept too.
+  unload:
+    weights: {torso: [1.0e3, 100.0]}
+  # Lift or place the free foot: its roll and pitch weighed as its position
+  # (it stays flat), the shoe plates at least `gap` apart, the support knee
+  # near its standing bend.
+  free_foot:
+    extends: unload
+    weights:
+      posture: 10.0
+      foot: [1.0e4, 1.0e4, 1.0e4, 1.0e4, 1.0e4, 1.0e3]
+      clearance: 1.0e6        # 1 mm inside the gap costs 0.5
+    min_shoe_gap: gap
+  free_foot_on_right: {extends: free_foot, posture: {RKneePitch: 0.7}}
+  free_foot_on_left: {extends: free_foot, posture: {LKneePitch: 0.7}}
+  # A weight shift with a lean: the CoP weighed above the torso's roll.
+  shift:
+    weights: {torso: [100.0, 0.0], cop: [3.0e4, 3.0e4]}
 
 sequence:
   # --- first half step: the left foot, base on the right foot (Table I) ----
   - transition:               # a -> b: CoP onto the right shoe
       name: a_b
       base: right
-      # The lateral sway: LHipRoll is searched, the other three roll joints
-      # follow it, so the legs stay parallel and the closed chain moves
-      # without strain (walk.yaml).
+      # The lateral sway: LHipRoll searched, the other rolls follow it, so the
+      # legs stay parallel and the closed chain of both legs moves freely.
       joints: [LHipRoll]
       coupled: &sway
         LAnkleRoll: {joint: LHipRoll, ratio: -1}
@@ -126,7 +124,7 @@ sequence:
       cop: [0, d]
       feet: {left: [0, W, 0], right: [0, 0, 0]}
       load: {left: 0.0}
-      weights: {torso: [1.0e3, 100.0]}   # pitch joints searched: keep the pitch too
+      profile: unload
   - transition:               # b -> c: lift the left foot by h
       name: b_c
       base: right
@@ -134,16 +132,7 @@ sequence:
       cop: [0, d]             # still on the right shoe: it carries all the weight
       feet: {left: [0, W, h], right: [0, 0, 0]}
       load: {left: 0.0}       # in the air
-      # As walk.yaml's slides: the free shoe's roll and pitch weigh as much
-      # as its position, the plates keep `gap` (the one-sided clearance
-      # term), and the support knee stays near its StandInit bend.
-      weights: &free_foot_weights
-        torso: [1.0e3, 100.0]
-        posture: 10.0
-        foot: [1.0e4, 1.0e4, 1.0e4, 1.0e4, 1.0e4, 1.0e3]
-        clearance: 1.0e6      # 1 mm inside the gap costs 0.5
-      min_shoe_gap: gap
-      posture: {RKneePitch: 0.7}
+      profile: free_foot_on_right
   - transition:               # c -> d: put it down s/2 ahead
       name: c_d
       base: right
@@ -152,15 +141,12 @@ sequence:
       feet: {left: [s, W, 0], right: [0, 0, 0]}
       load: {left: 0.0}       # touching, not yet loaded
       advance_m: s/2
-      weights: *free_foot_weights
-      min_shoe_gap: gap
-      posture: {RKneePitch: 0.7}
+      profile: free_foot_on_right
   - transition:               # d -> e: CoP to the middle of the feet
       name: d_e
       base: right
       # The sway, and the left knee with its hip and ankle pitch following at
-      # -1/2 each: the left leg, shortened by the lift, lengthens again to
-      # take its share.
+      # -1/2 each: the leg, shortened by the lift, lengthens again.
       joints: [LHipRoll, LKneePitch]
       coupled:
         <<: *sway
@@ -175,53 +161,48 @@ sequence:
       times: 1                # more cycles: raise this (mind the joint heat)
       sequence:
         # Right foot, in the left foot's base (it starts at [-s, -W]).
-        - transition:
-            name: onto_left          # e -> f: CoP onto the left shoe
+        - transition:         # e -> f: CoP onto the left shoe
+            name: onto_left
             base: left
             # The sway plus a sagittal lean (both ankle pitches, both hip
-            # pitches taking it back out of the torso): Table I puts this
-            # CoP s/2 behind the left shoe's centre (walk.yaml).
+            # pitches taking it back out of the torso).
             joints: [LHipRoll, LAnklePitch]
             coupled: &sway_lean
               <<: *sway
               RAnklePitch: {joint: LAnklePitch, ratio: 1}
               LHipPitch: {joint: LAnklePitch, ratio: -1}
               RHipPitch: {joint: LAnklePitch, ratio: -1}
-            cop: [-s/2, -d]
+            cop: [-s/2, -d]   # s/2 behind the left shoe's centre
             feet: {right: [-s, -W, 0], left: [0, 0, 0]}
             load: {right: 0.3}
-            weights: &shift_weights {torso: [100.0, 0.0], cop: [3.0e4, 3.0e4]}
-        - transition:
-            name: unload_right       # unload the right foot where it stands
+            profile: shift
+        - transition:         # unload the right foot where it stands
+            name: unload_right
             base: left
             joints: legs
-            cop: [0, -d]             # forward to the shoe's centre as it unloads
+            cop: [0, -d]      # the CoP moves to the shoe's centre as it unloads
             feet: {right: [-s, -W, 0], left: [0, 0, 0]}
             load: {right: 0.0}
-            weights: {torso: [1.0e3, 100.0]}
-        - transition:
-            name: lift_right         # lift the right foot by h
+            profile: unload
+        - transition:         # lift the right foot by h
+            name: lift_right
             base: left
             joints: legs
             cop: [0, -d]
             feet: {right: [-s, -W, h], left: [0, 0, 0]}
             load: {right: 0.0}
-            weights: *free_foot_weights
-            min_shoe_gap: gap
-            posture: {LKneePitch: 0.7}
-        - transition:
-            name: right_forward      # put it down s ahead of the left foot
+            profile: free_foot_on_left
+        - transition:         # put it down s ahead of the left foot
+            name: right_forward
             base: left
             joints: legs
             cop: [s/2, -d]
             feet: {right: [s, -W, 0], left: [0, 0, 0]}
             load: {right: 0.0}
             advance_m: s
-            weights: *free_foot_weights
-            min_shoe_gap: gap
-            posture: {LKneePitch: 0.7}
-        - transition:
-            name: centre_after_right # CoP to the middle of the feet
+            profile: free_foot_on_left
+        - transition:         # CoP to the middle of the feet
+            name: centre_after_right
             base: left
             joints: [LHipRoll, RKneePitch]
             coupled: &sway_right_knee
@@ -239,6 +220,7 @@ sequence:
         - mirror: {of: centre_after_right, name: centre_after_left}
 
   # --- closing half step: the right foot joins the left one -----------------
+  # The first three replay the cycle's solution of the same motion.
   - transition:
       name: close_onto_left
       base: left
@@ -247,7 +229,7 @@ sequence:
       cop: [-s/2, -d]
       feet: {right: [-s, -W, 0], left: [0, 0, 0]}
       load: {right: 0.3}
-      weights: *shift_weights
+      profile: shift
       warm: {from: onto_left}
   - transition:
       name: close_unload_right
@@ -256,7 +238,7 @@ sequence:
       cop: [0, -d]
       feet: {right: [-s, -W, 0], left: [0, 0, 0]}
       load: {right: 0.0}
-      weights: {torso: [1.0e3, 100.0]}
+      profile: unload
       warm: {from: unload_right}
   - transition:
       name: close_lift_right
@@ -265,23 +247,19 @@ sequence:
       cop: [0, -d]
       feet: {right: [-s, -W, h], left: [0, 0, 0]}
       load: {right: 0.0}
-      weights: *free_foot_weights
-      min_shoe_gap: gap
-      posture: {LKneePitch: 0.7}
+      profile: free_foot_on_left
       warm: {from: lift_right}
-  - transition:
-      name: close_right          # put the right foot down beside the left
+  - transition:               # put the right foot down beside the left
+      name: close_right
       base: left
       joints: legs
       cop: [0, -d]
       feet: {right: [0, -W, 0], left: [0, 0, 0]}
       load: {right: 0.0}
       advance_m: s/2
-      weights: *free_foot_weights
-      min_shoe_gap: gap
-      posture: {LKneePitch: 0.7}
-  - transition:
-      name: close_centre         # CoP back between the feet: standing again
+      profile: free_foot_on_left
+  - transition:               # CoP back between the feet: standing again
+      name: close_centre
       base: left
       joints: [LHipRoll, RKneePitch]
       coupled: *sway_right_knee
