@@ -675,7 +675,9 @@ class RepeatItem(_Strict):
         default=None,
         description="where iteration k > 1 warm-starts each transition: {pick: first | latest}",
     )
-    sequence: Annotated[list[SequenceItem], Field(min_length=1)]
+    sequence: Annotated[
+        list[SequenceItem], Field(min_length=1, description="the steps repeated, in order")
+    ]
 
 
 class IncludeItem(_Strict):
@@ -699,7 +701,9 @@ class CalibrationItem(_Strict):
         "replay: replay it and record raw voltages; fit: fit the cell calibration"
     )
     source: str = Field(default="", description="what to replay or fit (see the behaviour)")
-    samples_per_posture: Count = 20
+    samples_per_posture: Count = Field(
+        default=20, description="load-cell readings averaged at each recorded posture"
+    )
     test_fraction: Fraction = Field(
         default=0.3, description="fraction of samples held out for the test MAE"
     )
@@ -782,7 +786,9 @@ class TaskFile(_Strict):
     """A proprio task file: a motion as a sequence of posture transitions."""
 
     name: StepName = Field(description="task name (shown in logs and summaries)")
-    description: str = ""
+    description: str = Field(
+        default="", description="what the task does, in a sentence or two (kept in the plan)"
+    )
     parameters: dict[ParamName, ParameterDef] = Field(
         default_factory=dict,
         description="name -> number, expression over earlier parameters, or "

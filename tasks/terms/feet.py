@@ -66,8 +66,8 @@ FootTarget = Annotated[
 class FeetTargets(StrictModel):
     """Foot-pose targets; a side left out has no foot term in the cost."""
 
-    left: FootTarget | None = None
-    right: FootTarget | None = None
+    left: FootTarget | None = Field(default=None, description="the left foot's target pose")
+    right: FootTarget | None = Field(default=None, description="the right foot's target pose")
 
 
 @dataclass(frozen=True)

@@ -41,8 +41,8 @@ _KEY = "load:"
 class LoadTargets(StrictModel):
     """Share of the total GRF a shoe should carry (fractions, 0..1)."""
 
-    left: ExprValue | None = None
-    right: ExprValue | None = None
+    left: ExprValue | None = Field(default=None, description="the left shoe's share, 0..1")
+    right: ExprValue | None = Field(default=None, description="the right shoe's share, 0..1")
 
 
 @dataclass(frozen=True)
