@@ -25,6 +25,7 @@ from proprio.plots import walk
 from proprio.plotting import PlotError, plot_run
 from proprio.sensing.measurement import Measurement
 from proprio.sensing.transforms import pose_matrix, pose_vector, yaw_only
+from proprio.tasks.terms.clearance import CLEARANCE
 
 #: The PNG file signature.
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -377,8 +378,10 @@ def test_a_log_with_the_plate_gap_also_draws_the_gap(tmp_path: Path) -> None:
         row["measurement"]["shoe_gap_m"] = max(0.0, 0.012 - 0.0005 * i)
     path.write_text("".join(json.dumps(r) + "\n" for r in rows))
     written = {p.name: p for p in walk.plot(run_dir)}
-    assert set(written) == {walk.COST_FILE, walk.COP_FILE, walk.FEET_FILE, walk.GAP_FILE}
-    img = imread(written[walk.GAP_FILE])
+    gap = CLEARANCE.plot
+    assert gap is not None and gap.file == "walk_gap.png"
+    assert set(written) == {walk.COST_FILE, walk.COP_FILE, walk.FEET_FILE, gap.file}
+    img = imread(written[gap.file])
     assert img.shape[0] > 300 and float(np.ptp(img)) > 0.5
     # without the gap in the log there is no gap figure
-    assert walk.plot_gap(walk.load_run(write_run(tmp_path / "old")), tmp_path / "g.png") is None
+    assert walk.plot_term(walk.load_run(write_run(tmp_path / "old")), gap, tmp_path / "g") is None

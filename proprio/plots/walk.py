@@ -12,12 +12,10 @@ writes these PNGs into the run directory:
   CoP measured at the base points and the CoP targets;
 - ``walk_feet.png`` (Fig. 3c): x and y of both shoes (world-tag frame) over
   every search of the run, with their targets;
-- one figure per cost term that names one (:attr:`proprio.tasks.terms.base.Term.plot`),
-  its logged quantity over the searches: ``walk_gap.png`` (not in the paper),
-  the gap between the two shoe plates with the touching line (the clearance
-  term, ``proprio.sensing.clearance``).  A foot pressed against the other
-  shoe hangs on it and cannot slide; this is where a stalled slide shows
-  why.  Only for runs whose log has the quantity.
+- one figure per cost term that names one (:attr:`proprio.tasks.terms.base.Term.plot`):
+  its logged quantity over the searches, e.g. the clearance term's
+  ``walk_gap.png`` (not in the paper), the gap between the two shoe plates
+  with the touching line.  Only for runs whose log has the quantity.
 
 Everything is drawn from measurements, never from a model: a shoe outline is
 the rig's ``outline_m`` moved by the shoe pose vision measured, and a target
@@ -58,13 +56,11 @@ from proprio.plots.style import (
 from proprio.sensing.rig import default_rig
 from proprio.sensing.transforms import pose_matrix, transform_points, yaw_only
 from proprio.tasks.terms import TERMS, TermPlot
-from proprio.tasks.terms.clearance import GAP_PLOT
 
 __all__ = [
     "COP_FILE",
     "COST_FILE",
     "FEET_FILE",
-    "GAP_FILE",
     "RunData",
     "Segment",
     "load_run",
@@ -72,7 +68,6 @@ __all__ = [
     "plot_cop",
     "plot_cost",
     "plot_feet",
-    "plot_gap",
     "plot_term",
 ]
 
@@ -80,7 +75,6 @@ __all__ = [
 COST_FILE = "walk_cost.png"
 COP_FILE = "walk_cop.png"
 FEET_FILE = "walk_feet.png"
-GAP_FILE = GAP_PLOT.file
 #: Input files (the runner's names; duplicated here so plotting needs no runner import).
 SEARCHES_FILE = "searches.jsonl"
 PLAN_FILE = "plan.json"
@@ -723,11 +717,6 @@ def plot_term(run: RunData, spec: TermPlot, path: Path) -> Path | None:
         fig.legend(loc="outside lower center", ncols=2)
         fig.suptitle(_title(run, spec.title, targets=False))
         return save_figure(fig, path)
-
-
-def plot_gap(run: RunData, path: Path) -> Path | None:
-    """The gap between the shoe plates over the searches (mm), with the touching line."""
-    return plot_term(run, GAP_PLOT, path)
 
 
 def _name_strip(ax: Axes, run: RunData) -> None:
