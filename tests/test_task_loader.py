@@ -368,7 +368,7 @@ def _subtree(text: str, name: str) -> str:
     return text[text.index(f"SetObjective {name}\n") : text.index(f"StoreSolution {name}\n")]
 
 
-def test_repeat_warm_from_latest_starts_from_the_latest_of_a_motion_or_its_mirror(
+def test_repeat_warm_pick_latest_starts_from_the_latest_of_a_motion_or_its_mirror(
     tmp_path: Path, rig: RigLayout
 ) -> None:
     path = write(

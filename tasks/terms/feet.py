@@ -129,7 +129,8 @@ class FeetTerm(Term):
         return key in SIDES
 
     def source_row(self, key: str, component: int, rule: MirrorRule) -> tuple[str, float]:
-        return mirror_side(key), -1.0 if component in _MIRROR_NEGATED else 1.0  # type: ignore[arg-type]
+        sign = -1.0 if component in _MIRROR_NEGATED else 1.0
+        return mirror_side(key), sign  # type: ignore[arg-type]
 
     def residual(
         self, spec: FeetSpec, measurement: Measurement
