@@ -210,7 +210,7 @@ class PerturbAll(py_trees.behaviour.Behaviour):
     The offset of joint j is ``sign * c_k * Delta_j`` with c_k the SPSA
     perturbation gain of update k (from ``perturbation_rad``, or the larger
     noise-chosen one) and Delta in {-1, +1}^n drawn by the ``sign=+1`` probe
-    of the update (reproducible from ``spsa_seed`` and k) and kept in
+    of the update (reproducible from the SPSA ``seed`` and k) and kept in
     the SPSA memory (:class:`~proprio.behaviours.optimizers.spsa.SpsaMemory`)
     for the ``sign=-1`` one.  Offsets are
     bounded by the step bound and clipped to the limits (the gradient uses

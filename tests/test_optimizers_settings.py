@@ -54,15 +54,17 @@ def test_optimizers_are_chosen_per_task_and_per_transition(tmp_path):
     assert resolve_text(tmp_path, text).transitions[0].optimizer.replay_correct_mm == 12.0
 
 
-def test_warm_start_is_a_setting_with_a_default(tmp_path):
+def test_warm_replay_is_a_setting_with_a_default(tmp_path):
     text = TASK.replace(
-        "- mirror: {of: a_b, name: e_f,", "- mirror: {of: a_b, name: e_f, warm_start: model,"
+        "- mirror: {of: a_b, name: e_f,", "- mirror: {of: a_b, name: e_f, warm: {replay: model},"
     )
     plan = resolve_text(tmp_path, text)
     assert [t.warm_start for t in plan.transitions] == ["trajectory"] * 3 + ["model"]
     path = tmp_path / "bad.yaml"
-    path.write_text(TASK.replace("radius: 0.02,", "radius: 0.02}\n  warm_start: jump\n  dummy: {"))
-    with pytest.raises(TaskError, match="warm_start"):
+    path.write_text(
+        TASK.replace("radius: 0.02,", "radius: 0.02}\n  warm: {replay: jump}\n  dummy: {")
+    )
+    with pytest.raises(TaskError, match=r"defaults\.warm\.replay"):
         load_task(path)
 
 

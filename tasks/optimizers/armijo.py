@@ -6,9 +6,9 @@ from typing import ClassVar, Literal
 
 from pydantic import Field
 
-from proprio.tasks.fields import Count, Positive, UnitOpen
 from proprio.tasks.optimizers.common import OptimizerSettingsBase
 from proprio.tasks.optimizers.gradient_descent import DEFAULT_STEP
+from proprio.tasks.values import Count, Positive, UnitOpen
 
 __all__ = ["ArmijoSettings"]
 

@@ -6,7 +6,7 @@ from typing import Annotated, ClassVar
 
 from pydantic import ConfigDict, Field, Strict, ValidationInfo, model_validator
 
-from proprio.tasks.fields import NoNull, Positive, StrictModel, UnitOpen
+from proprio.tasks.values import NoNullModel, Positive, StrictModel, UnitOpen
 
 __all__ = ["TASK_FILE_CONTEXT", "NoiseSettings", "OptimizerSettingsBase"]
 
@@ -14,7 +14,7 @@ __all__ = ["TASK_FILE_CONTEXT", "NoiseSettings", "OptimizerSettingsBase"]
 TASK_FILE_CONTEXT = "task_file"
 
 
-class NoiseSettings(NoNull):
+class NoiseSettings(NoNullModel):
     """Noise handling: repeated measurements and perturbation size from the measured noise.
 
     Left out (the default): no noise handling, one measurement per search and

@@ -6,8 +6,8 @@ from typing import Literal
 
 from pydantic import Field
 
-from proprio.tasks.fields import Positive
 from proprio.tasks.optimizers.common import OptimizerSettingsBase
+from proprio.tasks.values import Positive
 
 __all__ = ["GradientDescentSettings"]
 

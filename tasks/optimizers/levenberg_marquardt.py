@@ -6,8 +6,8 @@ from typing import Literal
 
 from pydantic import Field
 
-from proprio.tasks.fields import Count, Positive
 from proprio.tasks.optimizers.common import OptimizerSettingsBase
+from proprio.tasks.values import Count, Positive
 
 __all__ = ["LevenbergMarquardtSettings"]
 

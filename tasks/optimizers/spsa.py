@@ -6,9 +6,9 @@ from typing import Annotated, Literal
 
 from pydantic import Field, Strict
 
-from proprio.tasks.fields import NonNegative, Positive
 from proprio.tasks.optimizers.common import OptimizerSettingsBase
 from proprio.tasks.optimizers.gradient_descent import DEFAULT_STEP
+from proprio.tasks.values import NonNegative, Positive
 
 __all__ = ["SpsaSettings"]
 

@@ -6,8 +6,8 @@ from typing import Annotated, ClassVar, Literal
 
 from pydantic import Field, Strict
 
-from proprio.tasks.fields import Count, Fraction, Positive, UnitOpen
 from proprio.tasks.optimizers.common import OptimizerSettingsBase
+from proprio.tasks.values import Count, Fraction, Positive, UnitOpen
 
 __all__ = ["TrustRegionSettings"]
 
