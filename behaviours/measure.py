@@ -10,6 +10,7 @@ probe the preceding Perturb commanded.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import replace
 from typing import Any, Literal
 
@@ -42,6 +43,7 @@ from proprio.sensing.measurement import Measurement, SensingError, UndefinedCopE
 from proprio.tasks.plan import Objective
 
 __all__ = [
+    "HeldRow",
     "Measure",
     "MeasureError",
     "SearchSample",
@@ -85,6 +87,17 @@ def read_for_cost(
     return m, imu
 
 
+class HeldRow:
+    """A :class:`SearchLogger` that keeps the one row written to it, for a leaf
+    that adds to the row before it goes to the real log (a trial's ``accepted``)."""
+
+    def __init__(self) -> None:
+        self.row: dict[str, Any] | None = None
+
+    def write(self, row: Mapping[str, Any]) -> None:
+        self.row = dict(row)
+
+
 class SearchSample:
     """A measurement taken by :func:`take_measurement` and its cost."""
 
@@ -122,6 +135,9 @@ def take_measurement(
     ``q_measured`` (all joints), rad; ``imu`` (roll/pitch, rad); ``cost``,
     ``residual`` (Eq. 1), ``cop_error_mm``, ``foot_error_mm``; and
     ``measurement`` (:func:`proprio.behaviours.store.measurement_to_dict`).
+    A trial row also has ``accepted``: whether the update took the trial as
+    its new base point (written by the Update leaf once it decided, through
+    a :class:`HeldRow`).
 
     Raises :class:`MeasureError` (kind "fallen", "cop_undefined",
     "support_unloaded", "sensing" or "cost") when the search must stop.

@@ -80,7 +80,7 @@ from proprio.behaviours.blackboard import (
 )
 from proprio.behaviours.collaborators import SearchLogger, Sensor, require
 from proprio.behaviours.cost import evaluate
-from proprio.behaviours.measure import MeasureError, SearchSample, take_measurement
+from proprio.behaviours.measure import HeldRow, MeasureError, SearchSample, take_measurement
 from proprio.behaviours.motion import (
     FALLEN_REASON,
     MoveWatchdogError,
@@ -274,6 +274,7 @@ class Update(py_trees.behaviour.Behaviour):
         self._predicted = 0.0
         self._fresh = False
         self._store: object | None = None
+        self._held = HeldRow()  # the trial's log row, until the update judged the trial
 
     def setup(self, **kwargs: Any) -> None:
         self.driver = require(kwargs, "driver", self.name)
@@ -371,9 +372,12 @@ class Update(py_trees.behaviour.Behaviour):
             state.record_base(state.history[-1], None)
             self.blackboard.set(KEY_SEARCH, state, overwrite=True)
             return Status.SUCCESS
-        if state.spec.optimizer.kind == "trust_region":
-            return self._after_tr_trial(state)
-        return self._after_trial(state)
+        try:
+            if state.spec.optimizer.kind == "trust_region":
+                return self._after_tr_trial(state)
+            return self._after_trial(state)
+        finally:
+            self._log_trial()
 
     def terminate(self, new_status: Status) -> None:
         if self._command is not None and new_status == Status.INVALID:
@@ -548,19 +552,30 @@ class Update(py_trees.behaviour.Behaviour):
         self.blackboard.set(KEY_SEARCH, state, overwrite=True)
 
     def _measure_trial(self, state: SearchState) -> SearchSample:
-        """Measure the trial posture just reached (one search; MeasureError stops it)."""
+        """Measure the trial posture just reached (one search; MeasureError stops it).
+
+        Its log row is held until the update has judged the trial (:meth:`_log_trial`).
+        """
         assert self.driver is not None and self.sensor is not None
+        self._held = HeldRow()
         return take_measurement(
             state,
             sensor=self.sensor,
             driver=self.driver,
-            logger=self.search_log,
+            logger=self._held,
             kind="trial",
             q_commanded=self._target,
             sign=0,
             max_tilt_rad=self.max_tilt_rad,
             min_support_load_n=self.min_support_load_n,
         )
+
+    def _log_trial(self) -> None:
+        """Log the trial just measured, ``accepted`` when the update took it as
+        its new base point (the update count moved past the trial's)."""
+        row, self._held = self._held.row, HeldRow()
+        if row is not None and self.search_log is not None:
+            self.search_log.write({**row, "accepted": self._state().updates > row["update"]})
 
     def _after_tr_trial(self, state: SearchState) -> Status:
         assert self.driver is not None and self.sensor is not None

@@ -228,6 +228,38 @@ def test_armijo_without_decrease_returns_to_the_base_point():
     assert convergence_reason(state.history, state.updates, spec.convergence) == "min_improvement"
 
 
+class RowLog:
+    def __init__(self):
+        self.rows = []
+
+    def write(self, row):
+        self.rows.append(dict(row))
+
+
+@pytest.mark.parametrize("climbs", [False, True])
+def test_armijo_trial_rows_say_whether_the_update_took_them(climbs):
+    d = FakeDriver(polls_per_move=0)
+    s = FakeSensor(d, roll_model())
+    spec = roll_spec(kind="armijo", step=0.05, max_step_rad=1.0, cop_target=(0.0, -0.004))
+    state = prepared(spec, d)
+    if climbs:  # probes of an upside-down cost: every trial climbs the real cost
+        state.probes = probes_for(
+            lambda q: -model_cost(spec, dict(zip(ROLL_JOINTS, q, strict=True))),
+            state.base_vector(),
+            [0.02] * 4,
+            [0.02] * 4,
+        )
+    log = RowLog()
+    leaf = Update()
+    leaf.setup(driver=d, sensor=s, logger=log)
+    assert tick_statuses(leaf, 50)[-1] == S
+    accepted = [r["accepted"] for r in log.rows]
+    assert [r["kind"] for r in log.rows] == ["trial"] * len(accepted)
+    assert len(accepted) >= 2  # at least one rejected trial either way
+    assert accepted == [False] * len(accepted) if climbs else [False] * (len(accepted) - 1) + [True]
+    assert all(r["update"] == 0 for r in log.rows)
+
+
 def test_armijo_needs_a_sensor():
     d = FakeDriver(polls_per_move=0)
     prepared(roll_spec(kind="armijo"), d)

@@ -193,7 +193,7 @@ def test_tree_probes_forward_once_then_one_search_per_trial():
     status, result, rows, _ = solve(tr_spec(cost_threshold=1e-8))
     assert status == Status.SUCCESS and result.reason == "cost_threshold"
     assert [r["kind"] for r in rows[:5]] == ["base"] + ["probe"] * 4
-    assert all(r["kind"] == "trial" for r in rows[5:])
+    assert all(r["kind"] == "trial" and r["accepted"] for r in rows[5:])
     assert result.searches == 1 + len(ROLL_JOINTS) + result.updates  # every trial accepted
 
 
@@ -264,12 +264,13 @@ def test_a_fresh_model_that_finds_no_decrease_stops_at_the_base_point():
     spec = tr_spec(tr_max_trials=3, tr_forced_steps=0)
     state, s = prepared(spec, d, kinked=True)
     f0 = state.history[-1]
-    leaf = Update()
-    leaf.setup(driver=d, sensor=s)
+    leaf, log = Update(), RowLog()
+    leaf.setup(driver=d, sensor=s, logger=log)
     assert tick_statuses(leaf, 20)[-1] == Status.SUCCESS
     state = bb("search")
     # rejected trials, each refitting the model and trying a shorter step
     assert state.searches == 3 and len(d.commands) == 4
+    assert [r["accepted"] for r in log.rows] == [False] * 3
     assert d.commands[-1] == pytest.approx(dict.fromkeys(ROLL_JOINTS, 0.0))  # back at q
     assert state.history == [f0, f0] and state.updates == 1  # stops on min_improvement
 
@@ -279,9 +280,10 @@ def test_a_fresh_model_that_finds_no_decrease_forces_one_step():
     spec = tr_spec(tr_max_trials=2, tr_forced_steps=1)
     state, s = prepared(spec, d, kinked=True)
     f0 = state.history[-1]
-    leaf = Update()
-    leaf.setup(driver=d, sensor=s)
+    leaf, log = Update(), RowLog()
+    leaf.setup(driver=d, sensor=s, logger=log)
     assert tick_statuses(leaf, 20)[-1] == Status.SUCCESS
+    assert [r["accepted"] for r in log.rows] == [False, True]  # the forced step is taken
     state = bb("search")
     memory = bb("optimizer")
     assert state.updates == 1 and state.history[-1] > f0  # the last trial, taken anyway
