@@ -454,9 +454,10 @@ def initial_guess(dataset: CalibrationDataset) -> tuple[float, float]:
     restate the GRF row times the distance to the world tag, so ``b0`` and the
     weighting hang on where the tag happens to lie.  Taking moments about
     each sample's cell centroid ``pbar_k`` makes the guess frame-invariant (the
-    ``b0`` column then vanishes and ``b0`` comes from the GRF rows, which
-    method.md says to include); dividing by the RMS cell lever ``L`` makes a
-    1 N error at a typical cell weigh the same in every row.
+    ``b0`` column then vanishes and ``b0`` comes from the GRF rows, the first
+    row of the paper's guess before Eq. 13 rearranges it); dividing by the
+    RMS cell lever ``L`` makes a 1 N error at a typical cell weigh the same in
+    every row.
     """
     s = dataset.raw_v
     p = dataset.positions_m

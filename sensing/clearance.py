@@ -5,9 +5,9 @@ feet down the plates are only about a centimetre apart (the simulated rig: 12
 mm at the start). A foot that is dragged sideways while it unloads ends up
 pressed against the other shoe. There the unloaded foot hangs on the other
 plate by friction. Every small probe of its leg then only changes how hard it
-presses, so a slide's search sees no joint that moves the foot, and it stalls
-(``docs/notes/walk-tuning.md``, fifth session). The gap makes that state
-visible in the per-search log and in the run summary.
+presses, so a slide's search sees no joint that moves the foot, and it
+stalls. The gap makes that state visible in the per-search log and in the
+run summary.
 
 The gap is the shortest distance between the two outline polygons (the rig's
 ``outline_m``, moved by the shoe poses vision measured) on the floor plane

@@ -1,7 +1,7 @@
 """Left/right mirroring of joint names, postures and objectives.
 
 The paper drives the second leg with "the stored configuration trajectories,
-mirrored" (method.md, section 3).  Mirroring is pure bookkeeping on names and
+mirrored" (the seed paper, Sec. II-A).  Mirroring is pure bookkeeping on names and
 signs, given a :class:`proprio.tasks.plan.MirrorRule`:
 
 - a joint ``L<X>`` becomes ``R<X>`` and back; joints with neither prefix

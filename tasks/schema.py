@@ -2,11 +2,12 @@
 
 A task file is *data*: a motion (a CoP shift, a walking cycle, a shoe
 calibration) written as a sequence of posture transitions with targets in
-the floating base (method.md, sections 2 and 3).  These models check the
-*structure* of one file when it is loaded (unknown keys, wrong types,
-malformed expressions, non-positive step bounds); :mod:`proprio.tasks.loader`
-checks the *values* (joint names, parameters, the support polygon) when the
-file is resolved into a :class:`proprio.tasks.plan.Plan`.
+the floating base (the seed paper, Sec. II-A and II-B: Fig. 1, Eq. 1,
+Table I).  These models check the *structure* of one file when it is
+loaded (unknown keys, wrong types, malformed expressions, non-positive step
+bounds); :mod:`proprio.tasks.loader` checks the *values* (joint names,
+parameters, the support polygon) when the file is resolved into a
+:class:`proprio.tasks.plan.Plan`.
 
 The field descriptions are the format's reference documentation: they are
 what ``proprio schema`` prints as JSON Schema for editor completion.
@@ -706,7 +707,7 @@ class Coupling(_Strict):
 
 
 class MirrorItem(Settings):
-    """An earlier transition with left and right swapped (method.md, section 3).
+    """An earlier transition with left and right swapped (the seed paper, Sec. II-A).
 
     Base side swapped, joints renamed by the mirror rule, CoP y negated, foot
     targets swapped between sides with y, roll and yaw negated.  The search
@@ -754,7 +755,7 @@ class IncludeItem(_Strict):
 
 
 class CalibrationItem(_Strict):
-    """A shoe-calibration phase (MFSC, method.md section 5)."""
+    """A shoe-calibration phase (MFSC, the seed paper's Sec. IV)."""
 
     kind: Literal["record_reference", "replay", "fit"] = Field(
         description="record_reference: store reference forces/CoP and the joint trajectory; "

@@ -6,7 +6,7 @@ the record on the blackboard and its files), :mod:`~proprio.behaviours.calibrati
 :mod:`~proprio.behaviours.calibration.factory` (a plan's calibration steps as
 subtrees, checked before anything moves).
 
-Model-free self-calibration (seed paper Sec. V, method.md section 5) in the
+Model-free self-calibration (the seed paper, Sec. IV) in the
 style of the rest of the tree.  A calibration task is a plan such as::
 
     <transitions that sweep the CoP across the double-support polygon>

@@ -4,7 +4,7 @@ A warm-started transition (``start_from``) begins at the stored -- possibly
 mirrored -- solution of an earlier one and only refines it.  Its residual
 Jacobian was measured there too, so the Broyden and trust-region updates
 start from it instead of probing again: the same symmetry that mirrors the
-joint trajectory (method.md, section 3) maps the measured J.
+joint trajectory (the seed paper, Sec. II-A) maps the measured J.
 
 With the source's residual m_src (CoP, then the feet in ``SIDES`` order,
 then the load shares, then the torso tilt, as in :mod:`proprio.behaviours.cost`) and
