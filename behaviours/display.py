@@ -14,9 +14,33 @@ import py_trees
 from proprio.behaviours.builder import build_root
 from proprio.tasks.plan import CalibrationSpec, Plan
 
-__all__ = ["ascii_tree", "dot_source", "dot_tree", "tree_for_display", "unicode_tree", "write_dot"]
+__all__ = [
+    "SYMBOL_KEY",
+    "ascii_tree",
+    "dot_source",
+    "dot_tree",
+    "symbol_key",
+    "tree_for_display",
+    "unicode_tree",
+    "write_dot",
+]
 
 Renderable = py_trees.trees.BehaviourTree | py_trees.behaviour.Behaviour | Plan
+
+#: What each symbol of :func:`ascii_tree` means, in the order a reader meets them.
+SYMBOL_KEY: tuple[tuple[str, str], ...] = (
+    ("{-}", "sequence: runs its children in order until one fails; resumes where it was"),
+    ("[-]", "sequence: runs its children in order until one fails; starts over every tick"),
+    ("{o}", "selector: tries its children in order until one succeeds; resumes where it was"),
+    ("[o]", "selector: tries its children in order until one succeeds; starts over every tick"),
+    ("/_/", "parallel: ticks all its children together"),
+    (
+        "-^-",
+        "decorator: changes what its one child reports (an inverter swaps success and "
+        "failure; iterate turns a finished update into: go on)",
+    ),
+    ("-->", "leaf: one action (a move, a measurement, an update) or one check"),
+)
 
 
 def _placeholder(spec: CalibrationSpec) -> py_trees.behaviour.Behaviour:
@@ -39,14 +63,27 @@ def ascii_tree(tree: Renderable, *, show_status: bool = False) -> str:
     return py_trees.display.ascii_tree(_root(tree), show_status=show_status)
 
 
+def symbol_key(text: str) -> str:
+    """The lines of :data:`SYMBOL_KEY` for the symbols that occur in ``text`` (an ASCII tree)."""
+    used = [(sym, meaning) for sym, meaning in SYMBOL_KEY if f"{sym} " in text]
+    return "\n".join(["key:"] + [f"  {sym}  {meaning}" for sym, meaning in used])
+
+
 def unicode_tree(tree: Renderable, *, show_status: bool = False) -> str:
     """The tree with unicode box symbols."""
     return py_trees.display.unicode_tree(_root(tree), show_status=show_status)
 
 
-def dot_tree(tree: Renderable, *, collapse_decorators: bool = False) -> str:
-    """The tree as graphviz DOT text (py_trees' rendering; needs pydot)."""
-    graph = py_trees.display.dot_tree(_root(tree), collapse_decorators=collapse_decorators)
+def dot_tree(
+    tree: Renderable, *, collapse_decorators: bool = False, name: str | None = None
+) -> str:
+    """The tree as graphviz DOT text (py_trees' rendering; needs pydot).
+
+    ``name``: the graph's name (default: a plan's name, else the root's).
+    """
+    root = _root(tree)
+    graph = py_trees.display.dot_tree(root, collapse_decorators=collapse_decorators)
+    graph.set_name(name or (tree.name if isinstance(tree, Plan) else root.name))
     return str(graph.to_string())
 
 

@@ -48,6 +48,7 @@ import yaml
 from _common import bench_main, run_quietly
 
 from proprio.drivers.sim.options import SimOptions
+from proprio.wording import counted
 
 ROOT = Path(__file__).resolve().parents[1]
 A_B_TASK = ROOT / "tasks" / "shift_cop.yaml"
@@ -363,8 +364,9 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
                 runs.append(run_once(task, opt, s))
                 r = runs[-1]
                 _log(
-                    f"{name} {scope} seed {s}: {r['searches']} searches, final cost "
-                    f"{r['final_cost']:.4g}, completed {r['completed']}, {r['wall_s']:.0f} s"
+                    f"{name} {scope} seed {s}: {counted(r['searches'], 'search', 'searches')}, "
+                    f"final cost {r['final_cost']:.4g}, completed {r['completed']}, "
+                    f"{r['wall_s']:.0f} s"
                 )
             entry[scope] = aggregate(runs, walk=scope == "walk")
         results[name] = entry

@@ -10,6 +10,7 @@ from typing import Any
 
 from proprio.connection import calibration_for, open_driver, parse_driver_options
 from proprio.errors import EXIT_GOALS_MISSED, EXIT_STOPPED
+from proprio.wording import counted
 
 __all__ = [
     "cmd_drivers",
@@ -94,7 +95,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
             print(f"FAIL {exc}")
             continue
         print(
-            f"ok   {f}: {len(plan.transitions)} transitions, "
+            f"ok   {f}: {counted(len(plan.transitions), 'transition')}, "
             f"planned distance {plan.planned_distance_m:.3f} m"
         )
     return 2 if failed else 0
@@ -109,10 +110,20 @@ def cmd_schema(args: argparse.Namespace) -> int:
 
 
 def cmd_tasks(args: argparse.Namespace) -> int:
+    """Each shipped task: its name and file, then its description (wrapped, indented)."""
+    import textwrap
+
+    from proprio.tasks.loader import TaskError, load_task
     from proprio.tasks.registry import shipped_tasks
 
     for name, path in sorted(shipped_tasks().items()):
         print(f"{name:24s} {path}")
+        try:
+            description = load_task(path).model.description
+        except TaskError as exc:
+            description = f"(cannot be loaded: {exc})"
+        for line in textwrap.wrap(" ".join(description.split()), width=76):
+            print(f"    {line}")
     return 0
 
 
@@ -142,11 +153,16 @@ def cmd_render(args: argparse.Namespace) -> int:
 
 
 def cmd_show(args: argparse.Namespace) -> int:
-    from proprio.behaviours.display import ascii_tree, dot_tree
+    from proprio.behaviours.display import ascii_tree, dot_tree, symbol_key
     from proprio.runner import plan_for_display
 
     plan = plan_for_display(args.task)
-    print(dot_tree(plan) if args.dot else ascii_tree(plan))
+    if args.dot:
+        print(dot_tree(plan))
+        return 0
+    text = ascii_tree(plan)
+    print(text)
+    print(symbol_key(text))
     return 0
 
 

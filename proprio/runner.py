@@ -54,6 +54,7 @@ from proprio.sensing.clearance import plates_touch
 from proprio.tasks.loader import load_task, required_measurements, resolve
 from proprio.tasks.plan import Plan
 from proprio.tasks.registry import find_task
+from proprio.wording import counted
 
 __all__ = [
     "TOUCH_WARNING",
@@ -73,7 +74,8 @@ TRAJECTORY_FILE = "trajectory.json"
 #: What a touching pair of shoes means for the next slide (see sensing.clearance).
 TOUCH_WARNING = (
     "the shoe plates touch (gap 0 mm): a foot pressed against the other shoe hangs on it, "
-    "and a slide's probes cannot move it (docs/notes/walk-tuning.md, fifth session)"
+    "and a slide's probes cannot move it; a `min_shoe_gap` on the transitions that move "
+    "the foot keeps the plates apart"
 )
 
 
@@ -154,6 +156,8 @@ class _Progress:
         self.stream = stream
         self.done_searches = searches_before
         self._last: tuple[str, int] | None = None
+        #: the transition whose base points last showed the plates touching (warned once)
+        self._touching: str | None = None
         self.t0 = time.perf_counter()
 
     def transition_done(self, result: Any) -> None:
@@ -161,8 +165,9 @@ class _Progress:
         if self.stream:
             print(
                 f"  {result.name}: {misses_text(result.misses)}; stopped by {result.reason} "
-                f"after {result.updates} updates, "
-                f"{result.searches} searches, cost {result.initial_cost:.4g} -> "
+                f"after {counted(result.updates, 'update')}, "
+                f"{counted(result.searches, 'search', 'searches')}, "
+                f"cost {result.initial_cost:.4g} -> "
                 f"{result.final_cost:.4g}, CoP error {result.cop_error_mm:.1f} mm, "
                 f"foot error {result.foot_error_mm:.1f} mm",
                 file=self.stream,
@@ -176,8 +181,9 @@ class _Progress:
                     file=self.stream,
                     flush=True,
                 )
-            if shoes_touch(result):
+            if shoes_touch(result) and self._touching != result.name:
                 print(f"  warning: {TOUCH_WARNING}", file=self.stream, flush=True)
+        self._touching = result.name if shoes_touch(result) else None
 
     def tick(self, tree: py_trees.trees.BehaviourTree) -> None:
         if not self.stream:
@@ -196,6 +202,24 @@ class _Progress:
             file=self.stream,
             flush=True,
         )
+        self._warn_touch(state)
+
+    def _warn_touch(self, state: SearchState) -> None:
+        """Warn as soon as a base point measures the plates touching (once until they part)."""
+        m = state.base_measurement
+        gap_m = None if m is None else m.extra.get("shoe_gap_m")
+        touching = isinstance(gap_m, int | float) and plates_touch(1000.0 * float(gap_m))
+        if not touching:
+            if self._touching == state.name:
+                self._touching = None
+            return
+        if self._touching != state.name:
+            self._touching = state.name
+            print(
+                f"  warning: {state.name} update {state.updates}: {TOUCH_WARNING}",
+                file=self.stream,
+                flush=True,
+            )
 
 
 def _prepare_out_dir(out_dir: Path, resume_dir: Path | None) -> TrajectoryStore:
@@ -212,7 +236,44 @@ def _prepare_out_dir(out_dir: Path, resume_dir: Path | None) -> TrajectoryStore:
         raise RunError(f"--resume {resume_dir}: no {TRAJECTORY_FILE} there to continue from")
     if resume_dir.resolve() != out_dir.resolve():
         shutil.copy2(src, out_dir / TRAJECTORY_FILE)
+        _carry_search_log(resume_dir, out_dir)
     return TrajectoryStore.load(out_dir)
+
+
+def _carry_search_log(resume_dir: Path, out_dir: Path) -> None:
+    """Start a resumed run's log with the earlier run's rows, so that the new
+    directory's ``searches.jsonl`` (and ``proprio plot``) holds the whole run.
+    A log already in ``out_dir`` is kept as it is."""
+    src, dst = resume_dir / SEARCH_LOG_FILE, out_dir / SEARCH_LOG_FILE
+    if src.is_file() and not dst.exists():
+        shutil.copy2(src, dst)
+
+
+def _resume_note(plan: Plan, store: TrajectoryStore, resume_dir: Path) -> str:
+    """What ``--resume`` keeps of the earlier run and where it picks up."""
+    from proprio.behaviours.builder import resume_skip
+
+    skip = resume_skip(plan, store) if len(store) else 0
+    kept = [s.transition.name for s in plan.steps[:skip] if s.transition is not None]
+    what = counted(len(kept), "solved transition")
+    if kept:
+        what += f" kept ({kept[0]}{' ... ' + kept[-1] if len(kept) > 1 else ''})"
+    else:
+        what = "no solved transition to keep"
+    if skip >= len(plan.steps):
+        return f"resuming {resume_dir}: {what}; nothing is left to run"
+    step = plan.steps[skip]
+    if step.transition is not None:
+        at = step.transition.name
+    elif step.calibration is not None:
+        at = f"the calibration step {step.calibration.kind}"
+    else:
+        at = "the hardware change"
+    note = f"resuming {resume_dir}: {what}; resuming at {at} (step {skip + 1} of {len(plan.steps)})"
+    again = [t.name for t in plan.transitions[len(kept) :] if t.name in store]
+    if again:
+        note += f"; searched again: {', '.join(again)}"
+    return note
 
 
 def run_task(
@@ -281,10 +342,13 @@ def run_task(
         start_mid = _feet_midpoint(sensor)
         if out:
             print(
-                f"proprio run {plan.name} on {driver_name}: {len(plan.transitions)} transitions,"
+                f"proprio run {plan.name} on {driver_name}: "
+                f"{counted(len(plan.transitions), 'transition')},"
                 f" planned distance {plan.planned_distance_m:.3f} m -> {out_dir}",
                 file=out,
             )
+        if out and resume_dir is not None:
+            print(_resume_note(plan, store, resume_dir), file=out)
         progress = _Progress(out, sum(r.searches for r in store.results()))
         tree = build_tree(
             plan,
@@ -403,15 +467,17 @@ def _noise_level(sensor: Any) -> float | None:
 def _print_summary(summary: Mapping[str, Any], out: TextIO) -> None:
     missed = [t for t in summary.get("transitions", []) if not t.get("met")]
     if summary.get("goals_total"):
-        line = f"goals met: {summary.get('goals_met')} of {summary.get('goals_total')} transitions"
+        total = int(summary.get("goals_total") or 0)
+        line = f"goals met: {summary.get('goals_met')} of {counted(total, 'transition')}"
         if missed:
             line += "; missed: " + ", ".join(t["name"] for t in missed)
         print(line, file=out)
     if summary.get("completed"):
         d = summary.get("distance_m")
         print(
-            f"done: {len(summary.get('transitions', []))} transitions, "
-            f"{summary.get('total_searches')} searches, {summary.get('steps_completed')} steps, "
+            f"done: {counted(len(summary.get('transitions', [])), 'transition')}, "
+            f"{counted(int(summary.get('total_searches') or 0), 'search', 'searches')}, "
+            f"{counted(int(summary.get('steps_completed') or 0), 'step')}, "
             f"distance {d if d is None else round(d, 4)} m "
             f"(planned {summary.get('planned_distance_m', 0):.3f}), "
             f"{summary.get('wall_s', 0):.0f} s",

@@ -60,7 +60,7 @@ def test_a_run_that_misses_a_goal_says_so_and_exits_3(
     assert (summary["goals_met"], summary["goals_total"]) == (0, 1)
     (t,) = summary["transitions"]
     assert not t["met"] and t["misses"][0].startswith("CoP ")
-    assert "a_b: MISSED (CoP " in out and "goals met: 0 of 1 transitions; missed: a_b" in out
+    assert "a_b: MISSED (CoP " in out and "goals met: 0 of 1 transition; missed: a_b" in out
     assert code == 3
 
 
@@ -93,14 +93,18 @@ def test_an_existing_run_is_never_overwritten(shift_cop_run: tuple[Path, dict]) 
 
 
 def test_resume_of_a_finished_run_searches_nothing(
-    shift_cop_run: tuple[Path, dict], tmp_path: Path
+    shift_cop_run: tuple[Path, dict], tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     out, first = shift_cop_run
-    summary = run_task(SHIFT_COP, out_dir=tmp_path, resume_dir=out, quiet=True)
+    summary = run_task(SHIFT_COP, out_dir=tmp_path, resume_dir=out, stream=sys.stdout)
     assert summary["completed"]
     assert [t["name"] for t in summary["transitions"]] == ["a_b"]
     assert summary["total_searches"] == first["total_searches"]  # carried over, none new
-    assert not (tmp_path / "searches.jsonl").read_text().strip()
+    # the new directory's log starts with the earlier run's rows, and none were added
+    assert (tmp_path / "searches.jsonl").read_text() == (out / "searches.jsonl").read_text()
+    said = capsys.readouterr().out
+    assert f"resuming {out}: 1 solved transition kept (a_b); nothing is left to run" in said
+    assert "done: 1 transition, " in said
 
 
 def test_resume_keeps_the_start_measurements_of_the_first_start(
