@@ -55,7 +55,9 @@ class TaskError(UserError, ValueError):
     :func:`proprio.tasks.loader.resolve` (values), always before the robot moves.
     The message reads ``FILE:LINE: PATH: PROBLEM (value: VALUE)``; the parts
     are also attributes for programs (``file``, ``line``, ``column``,
-    ``path``, ``value``, ``problem``).
+    ``path``, ``value``, ``problem``).  Where one check found several
+    problems, the others are ``further`` TaskErrors, each on a line of its
+    own after the first.
     """
 
     def __init__(
@@ -67,6 +69,7 @@ class TaskError(UserError, ValueError):
         value: object = MISSING,
         line: int | None = None,
         column: int | None = None,
+        further: Sequence[TaskError] = (),
     ) -> None:
         self.problem = problem
         self.file = str(file)
@@ -82,4 +85,7 @@ class TaskError(UserError, ValueError):
         message = f"{where}: {self.path}: {problem}"
         if value is not MISSING:
             message += f" (value: {_short_repr(value)})"
+        self.further = tuple(further)
+        for other in self.further:
+            message += "\n" + str(other)
         super().__init__(message)

@@ -213,16 +213,29 @@ def _allowed_keys(loc: Sequence[str | int]) -> list[str]:
 
 
 def _validation_error(exc: ValidationError, data: object, source: SourceMap) -> TaskError:
-    """The most specific of pydantic's errors, as a TaskError with a line number."""
-    errors = exc.errors(include_url=False)
-    scored = []
-    for order, err in enumerate(errors):
+    """Every one of pydantic's errors as a TaskError with a line number, in file order.
+
+    The first problem in the file is the error raised (on one line, the most
+    specific one); every other location pydantic found a problem at follows
+    it in ``further``, so one run of ``proprio validate`` shows them all.
+    """
+    seen: set[PathKey] = set()
+    scored: list[tuple[int, int, int, PathKey, TaskError]] = []
+    for order, err in enumerate(exc.errors(include_url=False)):
         path = _clean_loc(err["loc"], data, err["type"] == "missing")
+        if path in seen:
+            continue  # one problem per place (a union reports each of its branches)
+        seen.add(path)
         mark = source.locate(path)
         line = mark[0] if mark else 0
-        scored.append((line, -len(path), order, path, err))
-    # The first problem in the file; on one line, the most specific one.
-    *_, path, err = min(scored, key=lambda s: s[:3])
+        scored.append((line, -len(path), order, path, _schema_error(err, path, source)))
+    scored.sort(key=lambda s: s[:3])
+    (*_, path, first), rest = scored[0], [e for *_, e in scored[1:]]
+    return source.error(first.problem, path, first.value, further=rest)
+
+
+def _schema_error(err: Mapping[str, Any], path: PathKey, source: SourceMap) -> TaskError:
+    """One pydantic error as a TaskError: the message a roboticist can act on."""
     message = str(err["msg"]).removeprefix("Value error, ")
     value: object = err.get("input", MISSING)
     if err["type"] == "missing":
@@ -240,9 +253,6 @@ def _validation_error(exc: ValidationError, data: object, source: SourceMap) -> 
         value = key
     elif "[key]" in err["loc"]:
         value = path[-1] if path else value
-    others = len({_clean_loc(e["loc"], data, e["type"] == "missing") for e in errors}) - 1
-    if others > 0:
-        message += f" (and {others} more problem{'s' if others > 1 else ''})"
     return source.error(message, path, value)
 
 

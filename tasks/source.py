@@ -62,8 +62,15 @@ class SourceMap:
             parts = parts[:-1]
         return self.marks.get((), None)
 
-    def error(self, problem: str, path: Sequence[str | int], value: object = MISSING) -> TaskError:
-        """A TaskError at ``path`` of this file, with its line number."""
+    def error(
+        self,
+        problem: str,
+        path: Sequence[str | int],
+        value: object = MISSING,
+        further: Sequence[TaskError] = (),
+    ) -> TaskError:
+        """A TaskError at ``path`` of this file, with its line number (and the
+        ``further`` problems found with it)."""
         mark = self.locate(path)
         return TaskError(
             problem,
@@ -71,6 +78,7 @@ class SourceMap:
             path=path,
             value=value,
             line=None if mark is None else mark[0],
+            further=further,
         )
 
 

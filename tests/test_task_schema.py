@@ -202,6 +202,36 @@ def test_structure_errors_name_file_line_path_and_value(
     assert message.startswith(f"{err.file}:{err.line}")
 
 
+def test_every_structure_problem_is_listed_in_file_order() -> None:
+    """One run shows every problem pydantic found, not the first and a count."""
+    path = DATA / "bad_several.yaml"
+    marks = {
+        int(line.split("# <-- error ")[1]): number
+        for number, line in enumerate(path.read_text().splitlines(), start=1)
+        if "# <-- error " in line
+    }
+    with pytest.raises(TaskError) as info:
+        load_task(path)
+    err = info.value
+    expected = [
+        ("defaults.perturbation_rad", "greater than 0", "-0.01"),
+        ("defaults.max_step_rad", "valid number", "'fast'"),
+        ("sequence[0].transition.feet.rigth", "did you mean 'right'", "'rigth'"),
+        ("sequence[1].transition.base", "'left' or 'right'", "'middle'"),
+    ]
+    problems = (err, *err.further)
+    assert len(problems) == len(expected) and not err.further[0].further
+    lines = str(err).splitlines()
+    assert len(lines) == len(expected)
+    for i, (problem, text, (where, what, value)) in enumerate(
+        zip(problems, lines, expected, strict=True), start=1
+    ):
+        assert problem.line == marks[i] and problem.path == where
+        assert text == str(problem).splitlines()[0]
+        assert text.startswith(f"{path}:{marks[i]}: {where}: ")
+        assert what in text and f"(value: {value})" in text
+
+
 def test_missing_file_names_the_file(tmp_path: Path) -> None:
     missing = tmp_path / "nowhere.yaml"
     with pytest.raises(TaskError) as info:
