@@ -75,10 +75,15 @@ def cmd_probe(args: argparse.Namespace) -> int:
 
 
 def cmd_validate(args: argparse.Namespace) -> int:
-    """Validate task files against the joint names and the rig, without a robot."""
+    """Validate task files against the joint names and the rig, without a robot.
+
+    A file that resolves is also linted (:mod:`proprio.tasks.lint`): its
+    warnings follow its ``ok`` line and do not fail it.
+    """
     from proprio.drivers.nao_joints import NAO_JOINT_LIMITS
     from proprio.sensing.rig import default_rig, load_rig
-    from proprio.tasks.loader import TaskError, validate_file
+    from proprio.tasks.lint import lint
+    from proprio.tasks.loader import TaskError, load_task, validate_file
 
     rig = load_rig(args.rig) if args.rig else default_rig()
     failed = 0
@@ -98,6 +103,8 @@ def cmd_validate(args: argparse.Namespace) -> int:
             f"ok   {f}: {counted(len(plan.transitions), 'transition')}, "
             f"planned distance {plan.planned_distance_m:.3f} m"
         )
+        for warning in lint(load_task(Path(f)), plan):
+            print(f"warn {warning}")
     return 2 if failed else 0
 
 

@@ -1,0 +1,313 @@
+"""Warnings for task authors: settings that validate but are known to go wrong.
+
+``proprio validate`` runs :func:`lint` on every file it resolves; each
+:class:`LintWarning` names the file, the line and the transition, says what
+goes wrong and what to write instead.  Nothing here refuses a task: the
+checks are about how a search behaves on a robot, which the format cannot
+decide.
+
+The checks read the resolved :class:`~proprio.tasks.plan.Plan` (which joints
+a transition searches, what its objective targets), and the loaded task file
+only to find where each transition is written.  Joints are told apart by the
+names task files use: the mirror rule's side prefixes (``L``/``R``) and the
+suffixes in :data:`ROLL_SUFFIXES` and :data:`PITCH_SUFFIXES`.
+
+- **Free rolls in double support** (``closed-chain``): a transition with
+  both feet targeted on the floor and both loaded that searches roll joints
+  of both legs, each on its own.  The legs and the floor form a closed
+  chain; a probe of one roll joint alone strains it until the lighter shoe
+  slips, and every later step starts from the slipped stance (mirrored
+  returns of such a sway ended 22 mm off).  Searching one roll joint with the
+  others ``coupled`` to it moves the chain without strain.  A transition
+  that is the plan's last step is not warned: nothing starts from its
+  stance (the paper's a -> b alone, ``tasks/shift_cop.yaml``, converges with
+  the shoes in place).
+- **Drift under a mirror** (``drift``): a mirrored transition whose searched
+  pitch joints leave a sagittal direction that no goal holds (typically
+  the body's height: with both feet held, six pitch joints have three
+  directions, and a CoP x target and a torso pitch pin two of them).  Each
+  copy ends somewhere else along it, and the copies compound: the legs
+  straighten or crouch step by step.  A ``posture`` term on the support
+  knee holds it.
+- **A searched direction with no goal** (``no-goal``): pitch joints
+  searched and nothing in x, z or pitch targeted, or roll joints searched
+  and nothing in y, z or roll: the search moves those joints for no
+  measured reason, and only the step bound limits where they go.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from proprio.contracts import SIDES, Side
+from proprio.tasks.loader import CONTACT_Z_TOLERANCE_M, LoadedTask
+from proprio.tasks.mirroring import other_side
+from proprio.tasks.plan import MirrorRule, Plan, TransitionSpec
+from proprio.tasks.source import PathKey
+from proprio.wording import counted
+
+__all__ = [
+    "PITCH_SUFFIXES",
+    "ROLL_SUFFIXES",
+    "UNLOADED_SHARE",
+    "LintWarning",
+    "lint",
+]
+
+#: Joint-name suffixes (after the side prefix) of the leg joints that roll the
+#: legs sideways, and of those that pitch them forward and back.
+ROLL_SUFFIXES: tuple[str, ...] = ("HipRoll", "AnkleRoll")
+PITCH_SUFFIXES: tuple[str, ...] = ("HipPitch", "KneePitch", "AnklePitch")
+#: A foot whose load target is at most this share of the weight is being freed,
+#: not held: it is no part of the closed chain.
+UNLOADED_SHARE = 0.1
+#: The directions a foot pins in the sagittal plane (x, z, pitch).
+_SAGITTAL_FOOT = 3
+#: Knee joint suffix, for the suggested posture term.
+_KNEE = "KneePitch"
+
+
+@dataclass(frozen=True)
+class LintWarning:
+    """One warning: where (file, line, transition), which check, and what to do."""
+
+    file: Path
+    line: int | None
+    transition: str
+    check: str
+    message: str
+
+    def __str__(self) -> str:
+        where = f"{self.file}:{self.line}" if self.line is not None else str(self.file)
+        return f"{where}: {self.transition}: {self.message} [{self.check}]"
+
+
+@dataclass(frozen=True)
+class _Place:
+    file: Path
+    line: int | None
+    kind: str  # "transition" | "mirror"
+    of: str | None = None  # a mirror's source
+
+
+def lint(task: LoadedTask, plan: Plan) -> list[LintWarning]:
+    """The warnings for ``task`` resolved as ``plan``, in plan order, one per
+    written transition and check (a repeated transition is warned once)."""
+    places = dict(_places(task))
+    transitions = plan.transitions
+    last = plan.steps[-1].transition if plan.steps else None
+    out: list[LintWarning] = []
+    seen: set[tuple[str, str]] = set()  # (written transition, message)
+    for spec in transitions:
+        motion = spec.name.split("@")[0]
+        place = places.get(motion)
+        found = _closed_chain(spec, plan.mirror_rule, last_step=spec is last)
+        found += _no_goal(spec, plan.mirror_rule)
+        if place is not None and place.kind == "mirror":
+            found += _drift(spec, place, plan)
+        for check, message in found:
+            if (motion, message) in seen:
+                continue
+            seen.add((motion, message))
+            file = place.file if place else task.path
+            line = place.line if place else None
+            out.append(LintWarning(file, line, motion, check, message))
+    return out
+
+
+# ------------------------------------------------------------------ where things are
+
+
+def _places(task: LoadedTask) -> Iterator[tuple[str, _Place]]:
+    """Each transition and mirror item written in ``task`` (and its includes)."""
+    yield from _items(task, task.model.sequence, ("sequence",))
+
+
+def _items(
+    task: LoadedTask, items: Sequence[object], base: PathKey
+) -> Iterator[tuple[str, _Place]]:
+    for i, item in enumerate(items):
+        path = base + (i,)
+        transition = getattr(item, "transition", None)
+        mirror = getattr(item, "mirror", None)
+        repeat = getattr(item, "repeat", None)
+        if transition is not None:
+            yield (
+                transition.name,
+                _Place(task.path, _line(task, path + ("transition",)), "transition"),
+            )
+        elif mirror is not None:
+            yield (
+                mirror.name,
+                _Place(task.path, _line(task, path + ("mirror",)), "mirror", mirror.of),
+            )
+        elif repeat is not None:
+            yield from _items(task, repeat.sequence, path + ("repeat", "sequence"))
+        elif path in task.includes:
+            yield from _places(task.includes[path])
+
+
+def _line(task: LoadedTask, path: PathKey) -> int | None:
+    mark = task.source.locate(path)
+    return None if mark is None else mark[0]
+
+
+# ------------------------------------------------------------------ joints and goals
+
+
+def _split(joint: str, rule: MirrorRule) -> tuple[Side | None, str]:
+    """The side of a joint by the mirror rule's prefixes, and the rest of its name."""
+    if joint.startswith(rule.left_prefix):
+        return "left", joint[len(rule.left_prefix) :]
+    if joint.startswith(rule.right_prefix):
+        return "right", joint[len(rule.right_prefix) :]
+    return None, joint
+
+
+def _is(joint: str, rule: MirrorRule, suffixes: tuple[str, ...]) -> bool:
+    return _split(joint, rule)[1] in suffixes
+
+
+def _inputs(spec: TransitionSpec, rule: MirrorRule, suffixes: tuple[str, ...]) -> list[str]:
+    """The searched joints that move a joint of this kind: it, or a follower of it."""
+    return [
+        j
+        for j in spec.joints
+        if _is(j, rule, suffixes)
+        or any(
+            leader == j and ratio and _is(f, rule, suffixes) for f, leader, ratio in spec.coupled
+        )
+    ]
+
+
+def _free_foot(spec: TransitionSpec) -> tuple[tuple[float, ...], Side] | None:
+    """The targeted pose of the foot that is not the base, and its side."""
+    side = other_side(spec.objective.base_side)
+    target = spec.objective.feet_targets.get(side)
+    return None if target is None else (tuple(target), side)
+
+
+def _sagittal_goals(spec: TransitionSpec, rule: MirrorRule, *, floor_holds: bool = False) -> int:
+    """How many goals pin a direction of the sagittal chain (x, z, pitch).
+
+    ``floor_holds``: an untargeted free foot counts as held where it stands.
+    """
+    o = spec.objective
+    goals = int(o.cop_target_m is not None and o.w_c[0] > 0)
+    if _free_foot(spec) is not None:
+        goals += sum(1 for k in (0, 2, 4) if o.w_p[k] > 0)  # the free foot's x, z, pitch
+    elif floor_holds:
+        goals += _SAGITTAL_FOOT
+    goals += int(o.torso_target_rad is not None and o.w_torso[1] > 0)
+    if o.w_posture > 0:
+        goals += sum(1 for j in o.posture_targets if _is(j, rule, PITCH_SUFFIXES))
+    return goals
+
+
+def _lateral_goals(spec: TransitionSpec, rule: MirrorRule) -> int:
+    """How many goals pin a direction of the frontal chain (y, z, roll, the load split)."""
+    o = spec.objective
+    goals = int(o.cop_target_m is not None and o.w_c[1] > 0)
+    if _free_foot(spec) is not None:
+        goals += sum(1 for k in (1, 2, 3) if o.w_p[k] > 0)  # the free foot's y, z, roll
+    goals += int(o.torso_target_rad is not None and o.w_torso[0] > 0)
+    goals += int(bool(o.load_targets) and o.w_load > 0)
+    if o.w_posture > 0:
+        goals += sum(1 for j in o.posture_targets if _is(j, rule, ROLL_SUFFIXES))
+    return goals
+
+
+def _loaded_on_floor(spec: TransitionSpec) -> bool:
+    """Both feet targeted on the floor, and neither being unloaded."""
+    o = spec.objective
+    on_floor = all(
+        side in o.feet_targets and abs(o.feet_targets[side][2]) <= CONTACT_Z_TOLERANCE_M
+        for side in SIDES
+    )
+    freed = any(share <= UNLOADED_SHARE for share in o.load_targets.values())
+    return on_floor and not freed
+
+
+# ------------------------------------------------------------------------ the checks
+
+
+def _closed_chain(
+    spec: TransitionSpec, rule: MirrorRule, *, last_step: bool
+) -> list[tuple[str, str]]:
+    if last_step or not _loaded_on_floor(spec):
+        return []
+    free = [j for j in spec.joints if _is(j, rule, ROLL_SUFFIXES)]
+    if {_split(j, rule)[0] for j in free} != set(SIDES):
+        return []
+    leader = free[0]
+    kind = _split(leader, rule)[1]
+    followers = ", ".join(
+        f"{j}: {{joint: {leader}, ratio: {1 if _split(j, rule)[1] == kind else -1}}}"
+        for j in free[1:]
+    )
+    return [
+        (
+            "closed-chain",
+            f"searches the roll joints of both legs on their own ({', '.join(free)}) with both "
+            "feet loaded on the floor: the legs form a closed chain, a probe of one roll joint "
+            "strains it until the lighter shoe slips, and the steps after this one start from "
+            f"the slipped stance; search {leader} alone and couple the others to it, as the "
+            f"sway of tasks/walk.yaml does: joints: [{leader}], coupled: {{{followers}}}",
+        )
+    ]
+
+
+def _drift(spec: TransitionSpec, place: _Place, plan: Plan) -> list[tuple[str, str]]:
+    rule = plan.mirror_rule
+    pitch = _inputs(spec, rule, PITCH_SUFFIXES)
+    free = len(pitch) - _sagittal_goals(spec, rule, floor_holds=True)
+    if free <= 0:
+        return []
+    source = place.of or "its source"
+    source_spec = next((t for t in plan.transitions if t.name == source), None)
+    base = source_spec.objective.base_side if source_spec else other_side(spec.objective.base_side)
+    prefix = rule.left_prefix if base == "left" else rule.right_prefix
+    knee = f"{prefix}{_KNEE}"
+    angle = plan.start_posture.get(knee)
+    example = (
+        f"posture: {{{knee}: {angle:g}}}" if angle is not None else f"posture: {{{knee}: ...}}"
+    )
+    return [
+        (
+            "drift",
+            f"mirrors {source}, whose {len(pitch)} searched pitch joints leave "
+            f"{counted(free, 'direction')} that no goal holds (with both feet held, "
+            "typically the body's height): each copy ends elsewhere along it and the copies "
+            f"add up, the legs straightening or crouching step by step; give {source} a "
+            f"`posture` term on its support knee (e.g. {example}, weights: {{posture: 10.0}}), "
+            "which the mirror takes over",
+        )
+    ]
+
+
+def _no_goal(spec: TransitionSpec, rule: MirrorRule) -> list[tuple[str, str]]:
+    out = []
+    pitch = _inputs(spec, rule, PITCH_SUFFIXES)
+    if pitch and _sagittal_goals(spec, rule) == 0:
+        out.append(
+            (
+                "no-goal",
+                f"searches pitch joints ({', '.join(pitch)}) but targets nothing they move: no "
+                "CoP x, no x, z or pitch of the free foot, no torso pitch, no posture of a pitch "
+                "joint; the search moves them for no measured reason: give a goal in x or z, or "
+                "leave them out of joints",
+            )
+        )
+    roll = _inputs(spec, rule, ROLL_SUFFIXES)
+    if roll and _lateral_goals(spec, rule) == 0:
+        out.append(
+            (
+                "no-goal",
+                f"searches roll joints ({', '.join(roll)}) but targets nothing they move: no "
+                "CoP y, no y, z or roll of the free foot, no load share, no torso roll, no "
+                "posture of a roll joint; give a goal in y, or leave them out of joints",
+            )
+        )
+    return out
