@@ -234,9 +234,13 @@ def write_run(
     return run_dir
 
 
+#: The figures of a run without the plate gap in its log, named after its task.
+SYNTHETIC_PNGS = {"synthetic_cost.png", "synthetic_cop.png", "synthetic_feet.png"}
+
+
 def assert_pngs(paths: Sequence[Path], run_dir: Path) -> None:
     names = {p.name for p in paths}
-    assert names == {walk.COST_FILE, walk.COP_FILE, walk.FEET_FILE}
+    assert names == SYNTHETIC_PNGS
     for p in paths:
         assert p.parent == run_dir
         data = p.read_bytes()
@@ -257,7 +261,7 @@ def test_complete_run_writes_three_pngs(tmp_path: Path) -> None:
 
 def test_the_dispatcher_finds_the_walk_family(tmp_path: Path) -> None:
     run_dir = write_run(tmp_path / "run", THREE[:1])
-    assert {p.name for p in plot_run(run_dir)} == {walk.COST_FILE, walk.COP_FILE, walk.FEET_FILE}
+    assert {p.name for p in plot_run(run_dir)} == SYNTHETIC_PNGS
 
 
 def test_aborted_run_without_plan_and_with_a_torn_line(tmp_path: Path) -> None:
@@ -359,12 +363,12 @@ def test_cli_prints_the_files_it_wrote(tmp_path: Path, capsys: pytest.CaptureFix
     run_dir = write_run(tmp_path / "run", THREE[:1])
     assert main(["plot", str(run_dir)]) == 0
     out = capsys.readouterr().out
-    for name in (walk.COST_FILE, walk.COP_FILE, walk.FEET_FILE):
+    for name in sorted(SYNTHETIC_PNGS):
         assert f"wrote {run_dir / name}" in out
 
 
 def test_a_log_with_the_plate_gap_also_draws_the_gap(tmp_path: Path) -> None:
-    """Logs that carry ``shoe_gap_m`` get walk_gap.png; the touching line is drawn."""
+    """Logs that carry ``shoe_gap_m`` get TASK_gap.png; the touching line is drawn."""
     run_dir = write_run(tmp_path / "run")
     path = run_dir / "searches.jsonl"
     rows = [json.loads(line) for line in path.read_text().splitlines()]
@@ -372,8 +376,102 @@ def test_a_log_with_the_plate_gap_also_draws_the_gap(tmp_path: Path) -> None:
         row["measurement"]["extra"]["shoe_gap_m"] = max(0.0, 0.012 - 0.0005 * i)
     path.write_text("".join(json.dumps(r) + "\n" for r in rows))
     written = {p.name: p for p in walk.plot(run_dir)}
-    assert set(written) == {walk.COST_FILE, walk.COP_FILE, walk.FEET_FILE, walk.GAP_FILE}
-    img = imread(written[walk.GAP_FILE])
+    assert set(written) == SYNTHETIC_PNGS | {"synthetic_gap.png"}
+    img = imread(written["synthetic_gap.png"])
     assert img.shape[0] > 300 and float(np.ptp(img)) > 0.5
     # without the gap in the log (older runs) there is no gap figure
     assert walk.plot_gap(walk.load_run(write_run(tmp_path / "old")), tmp_path / "g.png") is None
+
+
+# --- a recorded trust-region run ------------------------------------------------
+
+#: ``proprio run tasks/shift_cop.yaml --out DIR`` (simulator, seed 0): plan.json,
+#: summary.json and searches.jsonl.  The trust region takes one base measurement
+#: (f(q0)), four forward probes, then one trial per update; all nine trials of this
+#: run were accepted.
+RECORDED = Path(__file__).resolve().parent / "data" / "recorded" / "shift_cop"
+
+
+def recorded_run(tmp_path: Path, edit=None) -> Path:
+    """A copy of the recorded run, its log rows passed through ``edit`` first."""
+    run_dir = tmp_path / "shift_cop_run"
+    run_dir.mkdir()
+    for name in ("plan.json", "summary.json"):
+        (run_dir / name).write_bytes((RECORDED / name).read_bytes())
+    rows = [json.loads(line) for line in (RECORDED / "searches.jsonl").read_text().splitlines()]
+    rows = edit(rows) if edit else rows
+    (run_dir / "searches.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+    return run_dir
+
+
+def line_labelled(fig, label: str):
+    (line,) = [ln for ax in fig.axes for ln in ax.get_lines() if ln.get_label() == label]
+    return line
+
+
+def test_a_trust_region_run_draws_every_accepted_step(tmp_path: Path) -> None:
+    run = walk.load_run(recorded_run(tmp_path))
+    (seg,) = run.segments
+    kinds = [r["kind"] for r in seg.rows]
+    assert kinds == ["base"] + ["probe"] * 4 + ["trial"] * 9
+    # one point per base point: f(q0), then each accepted trial at the update it began
+    cost = line_labelled(walk.cost_figure(run), "a_b")
+    assert list(cost.get_xdata()) == list(range(10))
+    assert list(cost.get_ydata()) == pytest.approx(
+        [seg.rows[0]["cost"]] + [r["cost"] for r in seg.rows[5:]]
+    )
+    # the CoP path has the same ten points, and ends where the last accepted trial measured
+    cop = line_labelled(walk.cop_figure(run), "a_b")
+    last = np.asarray(seg.rows[-1]["measurement"]["cop_world"][:2]) * walk.MM_PER_M
+    first = np.asarray(seg.rows[0]["measurement"]["cop_world"][:2]) * walk.MM_PER_M
+    assert len(cop.get_xdata()) == 10
+    assert (cop.get_xdata()[-1], cop.get_ydata()[-1]) == pytest.approx(tuple(last))
+    assert np.linalg.norm(last - first) > 30.0  # the CoP moved onto the right shoe
+
+
+def test_rejected_trials_are_not_base_points(tmp_path: Path) -> None:
+    """A rejected trial (the update tried again) is measured but not drawn as a step."""
+
+    def reject_one(rows):
+        # a failed try before the third accepted trial, searches counted on from there
+        rejected = {**rows[7], "accepted": False, "cost": 50.0}
+        later = [{**r, "search": r["search"] + 1} for r in rows[7:]]
+        return rows[:7] + [rejected] + later
+
+    run = walk.load_run(recorded_run(tmp_path, reject_one))
+    cost = line_labelled(walk.cost_figure(run), "a_b")
+    assert len(cost.get_xdata()) == 10 and 50.0 not in list(cost.get_ydata())
+
+
+def test_the_figures_are_named_after_the_task(tmp_path: Path) -> None:
+    run_dir = recorded_run(tmp_path)
+    names = {p.name for p in walk.plot(run_dir)}
+    assert names == {
+        "shift_cop_cost.png",
+        "shift_cop_cop.png",
+        "shift_cop_feet.png",
+        "shift_cop_gap.png",
+    }
+    # without plan.json, the summary's task (a file path when a run failed early)
+    (run_dir / "plan.json").unlink()
+    summary = json.loads((run_dir / "summary.json").read_text())
+    summary["task"] = "tasks/my walk.yaml"
+    (run_dir / "summary.json").write_text(json.dumps(summary))
+    assert walk.figure_path(walk.load_run(run_dir), "cost").name == "my_walk_cost.png"
+
+
+def test_transition_names_never_share_the_strip() -> None:
+    """Long transitions are named first; a short one next to a named one stays unnamed."""
+    spans = [("long_a", 200), ("w1", 2), ("w2", 3), ("w3", 1), ("long_b", 150), ("w4", 2)]
+    segments, first = [], 0
+    for name, n in spans:
+        seg = walk.Segment(name=name, attempt=1, first_index=first)
+        seg.rows = [{"transition": name}] * n
+        segments.append(seg)
+        first += n
+    run = walk.RunData(Path("."), segments, first, 0, False, None, "t")
+    named = walk._named_spans(run)
+    xs = sorted(x for _, x in named)
+    assert all(b - a >= walk.NAME_MIN_GAP * first for a, b in zip(xs, xs[1:], strict=False))
+    assert {"long_a", "long_b"} <= {seg.name for seg, _ in named}
+    assert len(named) < len(spans)

@@ -2,20 +2,28 @@
 
 ``plot(run_dir)`` reads ``searches.jsonl`` (and, when present, ``plan.json``
 for the targets and ``summary.json`` for how each transition ended) and
-writes these PNGs into the run directory:
+writes these PNGs into the run directory, named after the task (``TASK`` is
+the plan's name: a ``shift_cop`` run writes ``shift_cop_cost.png``, ...):
 
-- ``walk_cost.png`` (Fig. 3a): Eq. 1 cost at each base point, per update, one
+- ``TASK_cost.png`` (Fig. 3a): Eq. 1 cost at each base point, per update, one
   line per transition, on a log axis, the last point marked converged /
   stopped / unfinished;
-- ``walk_cop.png`` (Fig. 3b): top view in the world-tag frame of the shoe
+- ``TASK_cop.png`` (Fig. 3b): top view in the world-tag frame of the shoe
   outlines at their measured poses (start and end of each transition), the
   CoP measured at the base points and the CoP targets;
-- ``walk_feet.png`` (Fig. 3c): x and y of both shoes (world-tag frame) over
+- ``TASK_feet.png`` (Fig. 3c): x and y of both shoes (world-tag frame) over
   every search of the run, with their targets;
-- ``walk_gap.png`` (not in the paper): the gap between the two shoe plates
+- ``TASK_gap.png`` (not in the paper): the gap between the two shoe plates
   over the searches, with the touching line (``proprio.sensing.clearance``).  A foot
   pressed against the other shoe hangs on it and cannot slide; this is where
   a stalled slide shows why.  Only for runs whose log has the gap.
+
+The base points are the accepted steps of the search, whatever the
+optimizer: the rows of kind ``base`` (the measurement after an update, and
+the first one), and the ``trial`` rows the update accepted (Armijo and the
+trust region take an accepted trial as the new base point without measuring
+it again).  A trial row says ``accepted``; one accepted at update k is the
+base point of update k + 1.
 
 Everything is drawn from measurements, never from a model: a shoe outline is
 the rig's ``outline_m`` moved by the shoe pose vision measured, and a target
@@ -32,6 +40,7 @@ a foot pose simply leaves a gap.
 from __future__ import annotations
 
 import json
+import re
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -39,6 +48,7 @@ from typing import Any, Literal
 
 import numpy as np
 from matplotlib.axes import Axes
+from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.ticker import MaxNLocator
 
@@ -58,13 +68,13 @@ from proprio.sensing.rig import default_rig
 from proprio.sensing.transforms import pose_matrix, transform_points, yaw_only
 
 __all__ = [
-    "COP_FILE",
-    "COST_FILE",
-    "FEET_FILE",
-    "GAP_FILE",
+    "FIGURES",
     "RunData",
     "Segment",
+    "figure_path",
     "load_run",
+    "cop_figure",
+    "cost_figure",
     "plot",
     "plot_cop",
     "plot_cost",
@@ -72,11 +82,10 @@ __all__ = [
     "plot_gap",
 ]
 
-#: File names written into the run directory.
-COST_FILE = "walk_cost.png"
-COP_FILE = "walk_cop.png"
-FEET_FILE = "walk_feet.png"
-GAP_FILE = "walk_gap.png"
+#: The figures, each written as ``<task>_<figure>.png`` (:func:`figure_path`).
+FIGURES = ("cost", "cop", "feet", "gap")
+#: Characters a task name keeps in a file name (others become "_").
+_FILE_NAME_UNSAFE = re.compile(r"[^A-Za-z0-9_.-]+")
 #: Input files (the runner's names; duplicated here so plotting needs no runner import).
 SEARCHES_FILE = "searches.jsonl"
 PLAN_FILE = "plan.json"
@@ -94,8 +103,12 @@ COST_FIGSIZE = (8.0, 4.8)
 COP_FIGSIZE = (8.5, 6.5)
 FEET_FIGSIZE = (10.0, 6.2)
 GAP_FIGSIZE = (10.0, 4.2)
-#: Beyond this many transitions the transition names are not written on the feet plot.
-MAX_NAMED_SPANS = 24
+#: A transition's name is written on the feet plot's name strip only where it
+#: keeps this fraction of the x axis from every name already written there
+#: (the longest transitions are named first); shorter ones stay unnamed.
+NAME_MIN_GAP = 0.028
+#: Transition legends switch to two columns beyond this many entries.
+LEGEND_ONE_COLUMN_MAX = 14
 #: Smallest span of a feet-plot y axis (mm): vision noise of a standing shoe
 #: (~0.1 mm) must look flat, not fill the panel as if the shoe were sliding.
 MIN_FEET_SPAN_MM = 10.0
@@ -135,13 +148,28 @@ class Segment:
         return self.name if self.attempt == 1 else f"{self.name} (attempt {self.attempt})"
 
     @property
-    def base_rows(self) -> list[dict[str, Any]]:
-        """The base-point rows, the last one kept when an update has several."""
+    def steps(self) -> list[tuple[int, dict[str, Any]]]:
+        """The base points in update order, as (k, row): the accepted steps.
+
+        A ``base`` row is the base point of its update; an accepted ``trial``
+        row (Armijo, trust region) is the base point of the update after its
+        own.  The last row is kept where an update has several.
+        """
         by_update: dict[int, dict[str, Any]] = {}
         for row in self.rows:
-            if row.get("kind") == "base" and isinstance(row.get("update"), int):
-                by_update[row["update"]] = row
-        return [by_update[k] for k in sorted(by_update)]
+            update = row.get("update")
+            if not isinstance(update, int):
+                continue
+            if row.get("kind") == "base":
+                by_update[update] = row
+            elif row.get("kind") == "trial" and row.get("accepted") is True:
+                by_update[update + 1] = row
+        return [(k, by_update[k]) for k in sorted(by_update)]
+
+    @property
+    def base_rows(self) -> list[dict[str, Any]]:
+        """The rows of :attr:`steps`."""
+        return [row for _, row in self.steps]
 
     @property
     def base_side(self) -> Side | None:
@@ -165,6 +193,8 @@ class RunData:
     skipped_lines: int
     has_plan: bool
     summary: Mapping[str, Any] | None
+    #: the plan's name (else the summary's task, else the directory's name)
+    task: str = ""
 
     @property
     def title(self) -> str:
@@ -286,7 +316,28 @@ def load_run(run_dir: Path) -> RunData:
         skipped_lines=skipped,
         has_plan=isinstance(plan, dict),
         summary=summary if isinstance(summary, dict) else None,
+        task=_task_name(run_dir, plan, summary),
     )
+
+
+def _task_name(run_dir: Path, plan: Any, summary: Any) -> str:
+    """The plan's name; else the summary's task (a file path when a run failed early)."""
+    names = (
+        plan.get("name") if isinstance(plan, dict) else None,
+        summary.get("task") if isinstance(summary, dict) else None,
+    )
+    for name in names:
+        if isinstance(name, str) and name.strip():
+            return Path(name).stem if name.endswith((".yaml", ".yml")) else name
+    return run_dir.name or "run"
+
+
+def figure_path(run: RunData, figure: str) -> Path:
+    """``<run_dir>/<task>_<figure>.png`` (``figure`` one of :data:`FIGURES`)."""
+    if figure not in FIGURES:
+        raise ValueError(f"unknown figure {figure!r}; one of {', '.join(FIGURES)}")
+    stem = _FILE_NAME_UNSAFE.sub("_", run.task).strip("_") or "run"
+    return run.run_dir / f"{stem}_{figure}.png"
 
 
 # --------------------------------------------------------------------- geometry
@@ -389,6 +440,14 @@ def _title(run: RunData, what: str, *, targets: bool) -> str:
 
 def plot_cost(run: RunData, path: Path) -> Path | None:
     """Fig. 3a: cost at the base point of each update, per transition (log axis)."""
+    with styled():
+        fig = cost_figure(run)
+        return None if fig is None else save_figure(fig, path)
+
+
+def cost_figure(run: RunData) -> Figure | None:
+    """The figure of :func:`plot_cost` (None: no base point to draw); one line
+    per transition, labelled with its name, one point per accepted step."""
     segments = [s for s in run.segments if s.base_rows]
     if not segments:
         return None
@@ -397,11 +456,11 @@ def plot_cost(run: RunData, path: Path) -> Path | None:
         fig = new_figure(COST_FIGSIZE)
         ax = fig.add_subplot()
         for i, seg in enumerate(run.segments):
-            base = seg.base_rows
-            if not base:
+            steps = seg.steps
+            if not steps:
                 continue
-            k = [r["update"] for r in base]
-            cost = np.maximum([float(r.get("cost") or 0.0) for r in base], MIN_LOG_COST)
+            k = [update for update, _ in steps]
+            cost = np.maximum([float(r.get("cost") or 0.0) for _, r in steps], MIN_LOG_COST)
             ax.plot(k, cost, color=colors[i], marker=".", markersize=4, label=seg.label)
             end = STATUS_MARKERS.get(seg.status)
             if end is not None:
@@ -433,7 +492,7 @@ def plot_cost(run: RunData, path: Path) -> Path | None:
             )
         ax.set_yscale("log")
         ax.xaxis.set_major_locator(MaxNLocator(integer=True))
-        ax.set_xlabel("update k")
+        ax.set_xlabel("update k (an accepted step)")
         ax.set_ylabel("cost f(q_k) at the base point (Eq. 1)")
         ax.set_title(_title(run, "cost per update", targets=False))
         handles, labels = ax.get_legend_handles_labels()
@@ -452,12 +511,21 @@ def plot_cost(run: RunData, path: Path) -> Path | None:
                     )
                 )
                 labels.append(spec["label"])
-        fig.legend(handles, labels, loc="outside right upper", title="transition")
-        return save_figure(fig, path)
+        _legend(fig, handles, labels, len(segments))
+        return fig
 
 
 def plot_cop(run: RunData, path: Path, rig: RigLayout | None = None) -> Path | None:
     """Fig. 3b: shoes, measured CoP at the base points and CoP targets, top view (mm)."""
+    with styled():
+        fig = cop_figure(run, rig)
+        return None if fig is None else save_figure(fig, path)
+
+
+def cop_figure(run: RunData, rig: RigLayout | None = None) -> Figure | None:
+    """The figure of :func:`plot_cop` (None: nothing measured to draw); the CoP
+    path of a transition is the line labelled with its name, one point per
+    accepted step, the last one also marked."""
     rig = rig or default_rig()
     if not any(
         _cop_world(r) is not None or _foot_world(r, "left") is not None
@@ -469,24 +537,22 @@ def plot_cop(run: RunData, path: Path, rig: RigLayout | None = None) -> Path | N
     with styled():
         fig = new_figure(COP_FIGSIZE)
         ax = fig.add_subplot()
-        drawn: dict[Side, np.ndarray] = {}  # the last outline drawn per shoe
+        ended: dict[Side, np.ndarray] = {}  # the last end-of-transition outline per shoe
         any_target = False
         for i, seg in enumerate(run.segments):
-            base = seg.base_rows or seg.rows
+            base = seg.base_rows or seg.rows  # the accepted steps (any row, without one)
             for side in SIDES:
-                for row, linestyle in ((base[0], ":"), (base[-1], "-")):
-                    T = _foot_world(row, side)
-                    if T is None or (side in drawn and _same_pose(drawn[side], T)):
-                        continue  # a shoe that did not move is drawn once
+                for T, linestyle in _outlines(base, side, ended.get(side)):
                     xy = _outline_world(rig, side, T)
+                    solid = linestyle == "-"
                     ax.plot(
                         xy[:, 0],
                         xy[:, 1],
                         color=colors[i],
                         linestyle=linestyle,
-                        linewidth=1.2 if linestyle == "-" else 1.0,
+                        linewidth=1.2 if solid else 1.0,
                     )
-                    if linestyle == "-":
+                    if solid:
                         ax.fill(
                             xy[:, 0],
                             xy[:, 1],
@@ -494,7 +560,7 @@ def plot_cop(run: RunData, path: Path, rig: RigLayout | None = None) -> Path | N
                             alpha=SHOE_FILL_ALPHA,
                             linewidth=0,
                         )
-                    drawn[side] = T
+                        ended[side] = T
             cops = [c for c in (_cop_world(r) for r in seg.base_rows) if c is not None]
             if cops:
                 xy = MM_PER_M * np.array(cops)
@@ -572,8 +638,37 @@ def plot_cop(run: RunData, path: Path, rig: RigLayout | None = None) -> Path | N
         ]
         handles += [h for h, label in keys if label]
         labels += [label for _, label in keys if label]
-        fig.legend(handles, labels, loc="outside right upper", title="transition")
-        return save_figure(fig, path)
+        _legend(fig, handles, labels, len(run.segments))
+        return fig
+
+
+def _legend(fig: Any, handles: list[Any], labels: list[str], n_transitions: int) -> None:
+    """The transition legend beside the axes, in two columns when it is long."""
+    ncols = 1 if n_transitions <= LEGEND_ONE_COLUMN_MAX else 2
+    fig.legend(handles, labels, loc="outside right upper", title="transition", ncols=ncols)
+
+
+def _outlines(
+    steps: Sequence[Mapping[str, Any]], side: Side, ended: np.ndarray | None
+) -> list[tuple[np.ndarray, str]]:
+    """The outlines of one shoe for one transition: (pose, linestyle).
+
+    Solid: where the shoe stood at the transition's last step, unless that
+    is where the last solid outline already stands (a shoe that stays put is
+    drawn once).  Dotted: where it stood at the first step, only when it
+    moved from there during the transition and was not there already.
+    """
+    first, last = _foot_world(steps[0], side), _foot_world(steps[-1], side)
+    out: list[tuple[np.ndarray, str]] = []
+    if (
+        first is not None
+        and not (last is not None and _same_pose(first, last))
+        and not (ended is not None and _same_pose(first, ended))
+    ):
+        out.append((first, ":"))
+    if last is not None and not (ended is not None and _same_pose(last, ended)):
+        out.append((last, "-"))
+    return out
 
 
 def _label_shoes(ax: Axes, run: RunData, rig: RigLayout) -> None:
@@ -605,12 +700,13 @@ def _feet_panel(ax: Axes, run: RunData, side: Side, axis: int) -> None:
         every: list[tuple[int, float]] = []
         base: list[tuple[int, float]] = []
         target: list[tuple[int, float]] = []
+        steps = {id(r) for r in seg.base_rows}
         for j, r in enumerate(seg.rows):
             i = seg.first_index + j
             T = _foot_world(r, side)
             if T is not None:
                 every.append((i, MM_PER_M * T[axis, 3]))
-                if r.get("kind") == "base":
+                if id(r) in steps:
                     base.append((i, MM_PER_M * T[axis, 3]))
             # the base foot's target is its own pose: met by definition, not drawn
             p = None if side == seg.base_side else _foot_target_world(r, seg, side)
@@ -635,7 +731,7 @@ def plot_feet(run: RunData, path: Path) -> Path | None:
         _foot_world(r, s) is not None for seg in run.segments for r in seg.rows for s in SIDES
     ):
         return None
-    named = 1 < len(run.segments) <= MAX_NAMED_SPANS
+    named = len(run.segments) > 1
     with styled():
         fig = new_figure(FEET_FIGSIZE)
         # a strip above the panels carries the transition names, so they never cover a curve
@@ -661,10 +757,13 @@ def plot_feet(run: RunData, path: Path) -> Path | None:
             Line2D([], [], color="0.3", linewidth=1.4, marker=".", markersize=3),
             Line2D([], [], color="0.3", linewidth=0.6, alpha=PROBE_ALPHA),
         ]
-        labels = ["measured at the base points", "measured at every search (probes too)"]
+        labels = [
+            "measured at the base points (accepted steps)",
+            "measured at every search (probes and trials too)",
+        ]
         if run.has_plan:
             handles.append(Line2D([], [], color=TARGET_COLOR, linestyle="--", linewidth=1.0))
-            labels.append("target, in the base foot's floating base (base foot: none)")
+            labels.append("target, in the base foot's floating base (the base foot has none)")
         fig.legend(handles, labels, loc="outside lower center", ncols=len(labels))
         fig.suptitle(_title(run, "shoe positions in the world-tag frame", targets=True))
         return save_figure(fig, path)
@@ -684,7 +783,7 @@ def plot_gap(run: RunData, path: Path) -> Path | None:
     points = [(i, g) for i, g in points if g is not None]
     if not points:
         return None
-    named = 1 < len(run.segments) <= MAX_NAMED_SPANS
+    named = len(run.segments) > 1
     with styled():
         fig = new_figure(GAP_FIGSIZE)
         grid = fig.subplots(
@@ -725,18 +824,26 @@ def _name_strip(ax: Axes, run: RunData) -> None:
     for spine in ax.spines.values():
         spine.set_visible(False)
     _shade_spans(ax, run)
-    for seg in run.segments:
-        end = seg.first_index + len(seg.rows) - 0.5
+    for seg, x in _named_spans(run):
         ax.text(
-            0.5 * (seg.first_index - 0.5 + end),
-            0.02,
-            seg.label,
-            rotation=90,
-            ha="center",
-            va="bottom",
-            fontsize=6.5,
-            color="0.3",
+            x, 0.02, seg.label, rotation=90, ha="center", va="bottom", fontsize=6.5, color="0.3"
         )
+
+
+def _named_spans(run: RunData) -> list[tuple[Segment, float]]:
+    """The transitions whose names fit on the strip, and where (the middle of each span).
+
+    Longest transitions first; a name closer than :data:`NAME_MIN_GAP` of the
+    axis to one already placed is left out, so names never overlap.
+    """
+    total = max(1, sum(len(s.rows) for s in run.segments))
+    gap = NAME_MIN_GAP * total
+    placed: list[tuple[Segment, float]] = []
+    for seg in sorted(run.segments, key=lambda s: -len(s.rows)):
+        x = seg.first_index - 0.5 + 0.5 * len(seg.rows)
+        if all(abs(x - other) >= gap for _, other in placed):
+            placed.append((seg, x))
+    return sorted(placed, key=lambda p: p[1])
 
 
 def _shade_spans(ax: Axes, run: RunData) -> None:
@@ -772,9 +879,9 @@ def plot(run_dir: Path, rig: RigLayout | None = None) -> list[Path]:
     if not run.segments:
         return []
     written = [
-        plot_cost(run, run_dir / COST_FILE),
-        plot_cop(run, run_dir / COP_FILE, rig),
-        plot_feet(run, run_dir / FEET_FILE),
-        plot_gap(run, run_dir / GAP_FILE),
+        plot_cost(run, figure_path(run, "cost")),
+        plot_cop(run, figure_path(run, "cop"), rig),
+        plot_feet(run, figure_path(run, "feet")),
+        plot_gap(run, figure_path(run, "gap")),
     ]
     return [p for p in written if p is not None]
