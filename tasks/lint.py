@@ -16,12 +16,12 @@ suffixes in :data:`ROLL_SUFFIXES` and :data:`PITCH_SUFFIXES`.
   both feet targeted on the floor and both loaded that searches roll joints
   of both legs, each on its own.  The legs and the floor form a closed
   chain; a probe of one roll joint alone strains it until the lighter shoe
-  slips, and every later step starts from the slipped stance (mirrored
-  returns of such a sway ended 22 mm off).  Searching one roll joint with the
-  others ``coupled`` to it moves the chain without strain.  A transition
-  that is the plan's last step is not warned: nothing starts from its
-  stance (the paper's a -> b alone, ``tasks/shift_cop.yaml``, converges with
-  the shoes in place).
+  slips (in simulation, the mirrored return of a sway written so slid a
+  shoe by two centimetres).  Searching one roll joint with the others
+  ``coupled`` to it moves the chain without strain.  A plan of that one
+  transition alone is not warned: searched from the standing start, as the
+  paper's a -> b (``tasks/shift_cop.yaml``), it meets its goals with the
+  shoes in place; in a sequence the searches start from shifted stances.
 - **Drift under a mirror** (``drift``): a mirrored transition whose searched
   pitch joints leave a sagittal direction that no goal holds (typically
   the body's height: with both feet held, six pitch joints have three
@@ -97,16 +97,22 @@ def lint(task: LoadedTask, plan: Plan) -> list[LintWarning]:
     written transition and check (a repeated transition is warned once)."""
     places = dict(_places(task))
     transitions = plan.transitions
-    last = plan.steps[-1].transition if plan.steps else None
+    alone = len(transitions) == 1
     out: list[LintWarning] = []
     seen: set[tuple[str, str]] = set()  # (written transition, message)
+    raised: dict[str, set[str]] = {}  # written transition -> the checks it raised
     for spec in transitions:
         motion = spec.name.split("@")[0]
         place = places.get(motion)
-        found = _closed_chain(spec, plan.mirror_rule, last_step=spec is last)
+        found = _closed_chain(spec, plan.mirror_rule, alone=alone)
         found += _no_goal(spec, plan.mirror_rule)
         if place is not None and place.kind == "mirror":
+            # the mirror copies its source's joints and goals: what the source is
+            # warned about is fixed there, and not said twice
+            inherited = raised.get((place.of or "").split("@")[0], set())
+            found = [(c, m) for c, m in found if c not in inherited]
             found += _drift(spec, place, plan)
+        raised.setdefault(motion, set()).update(check for check, _ in found)
         for check, message in found:
             if (motion, message) in seen:
                 continue
@@ -233,10 +239,8 @@ def _loaded_on_floor(spec: TransitionSpec) -> bool:
 # ------------------------------------------------------------------------ the checks
 
 
-def _closed_chain(
-    spec: TransitionSpec, rule: MirrorRule, *, last_step: bool
-) -> list[tuple[str, str]]:
-    if last_step or not _loaded_on_floor(spec):
+def _closed_chain(spec: TransitionSpec, rule: MirrorRule, *, alone: bool) -> list[tuple[str, str]]:
+    if alone or not _loaded_on_floor(spec):
         return []
     free = [j for j in spec.joints if _is(j, rule, ROLL_SUFFIXES)]
     if {_split(j, rule)[0] for j in free} != set(SIDES):
@@ -251,9 +255,9 @@ def _closed_chain(
         (
             "closed-chain",
             f"searches the roll joints of both legs on their own ({', '.join(free)}) with both "
-            "feet loaded on the floor: the legs form a closed chain, a probe of one roll joint "
-            "strains it until the lighter shoe slips, and the steps after this one start from "
-            f"the slipped stance; search {leader} alone and couple the others to it, as the "
+            "feet loaded on the floor: the legs form a closed chain, and a probe of one roll "
+            "joint alone strains it until the lighter shoe slips off its place; "
+            f"search {leader} alone and couple the others to it, as the "
             f"sway of tasks/walk.yaml does: joints: [{leader}], coupled: {{{followers}}}",
         )
     ]

@@ -90,9 +90,14 @@ def test_free_rolls_of_one_leg_or_with_a_foot_unloading_are_not_a_closed_chain(t
     assert lint_file(write(tmp_path, SWAY.replace("JOINTS", unloading))) == []
 
 
-def test_a_lone_free_roll_shift_is_not_warned() -> None:
-    """shift_cop.yaml is the paper's a -> b: four free rolls, one transition, nothing after it."""
+def test_a_lone_free_roll_shift_is_not_warned(tmp_path: Path) -> None:
+    """shift_cop.yaml is the paper's a -> b: four free rolls, one transition from the start."""
     assert lint_file(shipped_tasks()["shift_cop"]) == []
+    # the same transition followed by any other is warned
+    free = SWAY.replace("JOINTS", "joints: [LHipRoll, LAnkleRoll, RHipRoll, RAnkleRoll]")
+    alone = free.replace("      - mirror: {of: a_b, name: a_c}\n", "")
+    assert lint_file(write(tmp_path, alone)) == []
+    assert [w.transition for w in lint_file(write(tmp_path, free))] == ["a_b"]
 
 
 def test_a_posture_term_on_the_support_knee_ends_the_drift_warning(tmp_path: Path) -> None:
@@ -130,3 +135,18 @@ def test_validate_prints_warnings_and_still_succeeds(capsys) -> None:
     line, _ = marked(path)
     assert out[1].startswith(f"warn {path}:{line}: a_b: searches the roll joints of both legs")
     assert len(out) == 2
+
+
+def test_a_mirror_is_not_warned_again_for_what_its_source_is_warned_for(tmp_path) -> None:
+    """A sway and its return, four free rolls: a_b and c_a are warned, their mirrors not."""
+    text = SWAY.replace("JOINTS", "joints: [LHipRoll, LAnkleRoll, RHipRoll, RAnkleRoll]") + (
+        "      - transition:\n"
+        "          name: c_a\n"
+        "          base: left\n"
+        "          joints: [LHipRoll, LAnkleRoll, RHipRoll, RAnkleRoll]\n"
+        "          cop: [0, -w]\n"
+        "          feet: {right: [0, -W, 0], left: [0, 0, 0]}\n"
+        "      - mirror: {of: c_a, name: b_a}\n"
+    )
+    found = [(w.transition, w.check) for w in lint_file(write(tmp_path, text))]
+    assert found == [("a_b", "closed-chain"), ("c_a", "closed-chain")]

@@ -1,6 +1,6 @@
 # A sway written like shift_cop.yaml: four free rolls onto the right shoe, then
 # the same mirrored onto the left shoe.  Expected: closed-chain on a_b only (the
-# mirror is the last step).
+# mirror copies a_b's joints: the fix is a_b's).
 name: lint_free_rolls
 parameters:
   w: {measure: half_foot_spacing, nominal: 0.056}
