@@ -538,13 +538,14 @@ def cop_figure(run: RunData, rig: RigLayout | None = None) -> Figure | None:
         fig = new_figure(COP_FIGSIZE)
         ax = fig.add_subplot()
         ended: dict[Side, np.ndarray] = {}  # the last end-of-transition outline per shoe
-        any_target = False
+        any_target = any_start = False
         for i, seg in enumerate(run.segments):
             base = seg.base_rows or seg.rows  # the accepted steps (any row, without one)
             for side in SIDES:
                 for T, linestyle in _outlines(base, side, ended.get(side)):
                     xy = _outline_world(rig, side, T)
                     solid = linestyle == "-"
+                    any_start = any_start or not solid
                     ax.plot(
                         xy[:, 0],
                         xy[:, 1],
@@ -633,7 +634,10 @@ def cop_figure(run: RunData, rig: RigLayout | None = None) -> Figure | None:
                 ),
                 "CoP target" if any_target else None,
             ),
-            (Line2D([], [], color="0.3", linestyle=":", linewidth=1.0), "shoe at transition start"),
+            (
+                Line2D([], [], color="0.3", linestyle=":", linewidth=1.0),
+                "shoe at transition start" if any_start else None,
+            ),
             (Line2D([], [], color="0.3", linestyle="-", linewidth=1.2), "shoe at transition end"),
         ]
         handles += [h for h, label in keys if label]
