@@ -269,7 +269,8 @@ def _resume_note(plan: Plan, store: TrajectoryStore, resume_dir: Path) -> str:
         at = f"the calibration step {step.calibration.kind}"
     else:
         at = "the hardware change"
-    note = f"resuming {resume_dir}: {what}; resuming at {at} (step {skip + 1} of {len(plan.steps)})"
+    where = f"step {skip + 1} of {len(plan.steps)}"
+    note = f"resuming {resume_dir}: {what}; continuing at {at} ({where})"
     again = [t.name for t in plan.transitions[len(kept) :] if t.name in store]
     if again:
         note += f"; searched again: {', '.join(again)}"

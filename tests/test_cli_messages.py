@@ -65,11 +65,11 @@ class _Solved:
 @pytest.mark.parametrize(
     ("solved", "said"),
     [
-        ((), "no solved transition to keep; resuming at a_b (step 1 of 24)"),
-        (("a_b",), "1 solved transition kept (a_b); resuming at b_unload (step 2 of 24)"),
+        ((), "no solved transition to keep; continuing at a_b (step 1 of 24)"),
+        (("a_b",), "1 solved transition kept (a_b); continuing at b_unload (step 2 of 24)"),
         (
             ("a_b", "b_unload", "b_d", "d_e", "right_forward"),
-            "4 solved transitions kept (a_b ... d_e); resuming at onto_left (step 5 of 24); "
+            "4 solved transitions kept (a_b ... d_e); continuing at onto_left (step 5 of 24); "
             "searched again: right_forward",
         ),
     ],
