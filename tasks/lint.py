@@ -37,14 +37,14 @@ suffixes in :data:`ROLL_SUFFIXES` and :data:`PITCH_SUFFIXES`.
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 from proprio.contracts import SIDES, Side
 from proprio.tasks.loader import CONTACT_Z_TOLERANCE_M, LoadedTask
 from proprio.tasks.mirroring import other_side
-from proprio.tasks.plan import MirrorRule, Plan, TransitionSpec
+from proprio.tasks.plan import MirrorRule, Objective, Plan, TransitionSpec
 from proprio.tasks.source import PathKey
 from proprio.wording import counted
 
@@ -63,8 +63,6 @@ PITCH_SUFFIXES: tuple[str, ...] = ("HipPitch", "KneePitch", "AnklePitch")
 #: A foot whose load target is at most this share of the weight is being freed,
 #: not held: it is no part of the closed chain.
 UNLOADED_SHARE = 0.1
-#: The directions a foot pins in the sagittal plane (x, z, pitch).
-_SAGITTAL_FOOT = 3
 #: Knee joint suffix, for the suggested posture term.
 _KNEE = "KneePitch"
 
@@ -188,51 +186,89 @@ def _inputs(spec: TransitionSpec, rule: MirrorRule, suffixes: tuple[str, ...]) -
     ]
 
 
-def _free_foot(spec: TransitionSpec) -> tuple[tuple[float, ...], Side] | None:
-    """The targeted pose of the foot that is not the base, and its side."""
-    side = other_side(spec.objective.base_side)
-    target = spec.objective.feet_targets.get(side)
-    return None if target is None else (tuple(target), side)
+# The objective's goals are read by the five functions below and nowhere else:
+# each returns a term's targets and weights, or None where the objective lacks it.
 
 
-def _sagittal_goals(spec: TransitionSpec, rule: MirrorRule, *, floor_holds: bool = False) -> int:
-    """How many goals pin a direction of the sagittal chain (x, z, pitch).
+def _cop_goal(o: Objective) -> tuple[tuple[float, float], tuple[float, float]] | None:
+    """The CoP target [x, y] and its weights."""
+    return None if o.cop_target_m is None else (o.cop_target_m, o.w_c)
+
+
+def _feet_goal(o: Objective) -> tuple[Mapping[Side, Sequence[float]], Sequence[float]]:
+    """Each targeted foot's [x, y, z, roll, pitch, yaw] and the six weights."""
+    return o.feet_targets, o.w_p
+
+
+def _torso_weights(o: Objective) -> tuple[float, float] | None:
+    """The torso term's [roll, pitch] weights."""
+    return None if o.torso_target_rad is None else o.w_torso
+
+
+def _load_goal(o: Objective) -> tuple[Mapping[Side, float], float] | None:
+    """Each targeted shoe's share of the weight, and the term's weight."""
+    return (o.load_targets, o.w_load) if o.load_targets else None
+
+
+def _posture_goal(o: Objective) -> tuple[Mapping[str, float], float] | None:
+    """The joint angles to stay near, and the term's weight."""
+    return (o.posture_targets, o.w_posture) if o.posture_targets else None
+
+
+def _free_foot(spec: TransitionSpec) -> tuple[Sequence[float], Sequence[float]] | None:
+    """The targeted pose of the foot that is not the base, and the foot weights."""
+    targets, weights = _feet_goal(spec.objective)
+    target = targets.get(other_side(spec.objective.base_side))
+    return None if target is None else (target, weights)
+
+
+@dataclass(frozen=True)
+class _Plane:
+    """What moves in one plane: the joints, and the goals' components in it."""
+
+    joints: tuple[str, ...]
+    cop: int  # CoP component
+    foot: tuple[int, ...]  # foot pose components
+    torso: int  # torso tilt component
+    load: bool  # whether the load split is a goal in this plane
+
+
+#: The sagittal chain (pitch joints: x, z, pitch) and the frontal one (roll
+#: joints: y, z, roll, and the split of the weight between the shoes).
+_SAGITTAL = _Plane(PITCH_SUFFIXES, cop=0, foot=(0, 2, 4), torso=1, load=False)
+_FRONTAL = _Plane(ROLL_SUFFIXES, cop=1, foot=(1, 2, 3), torso=0, load=True)
+
+
+def _goals(spec: TransitionSpec, rule: MirrorRule, plane: _Plane, *, floor_holds: bool) -> int:
+    """How many goals pin a direction of one plane's chain.
 
     ``floor_holds``: an untargeted free foot counts as held where it stands.
     """
     o = spec.objective
-    goals = int(o.cop_target_m is not None and o.w_c[0] > 0)
-    if _free_foot(spec) is not None:
-        goals += sum(1 for k in (0, 2, 4) if o.w_p[k] > 0)  # the free foot's x, z, pitch
+    cop, foot = _cop_goal(o), _free_foot(spec)
+    goals = int(cop is not None and cop[1][plane.cop] > 0)
+    if foot is not None:
+        goals += sum(1 for k in plane.foot if foot[1][k] > 0)
     elif floor_holds:
-        goals += _SAGITTAL_FOOT
-    goals += int(o.torso_target_rad is not None and o.w_torso[1] > 0)
-    if o.w_posture > 0:
-        goals += sum(1 for j in o.posture_targets if _is(j, rule, PITCH_SUFFIXES))
-    return goals
-
-
-def _lateral_goals(spec: TransitionSpec, rule: MirrorRule) -> int:
-    """How many goals pin a direction of the frontal chain (y, z, roll, the load split)."""
-    o = spec.objective
-    goals = int(o.cop_target_m is not None and o.w_c[1] > 0)
-    if _free_foot(spec) is not None:
-        goals += sum(1 for k in (1, 2, 3) if o.w_p[k] > 0)  # the free foot's y, z, roll
-    goals += int(o.torso_target_rad is not None and o.w_torso[0] > 0)
-    goals += int(bool(o.load_targets) and o.w_load > 0)
-    if o.w_posture > 0:
-        goals += sum(1 for j in o.posture_targets if _is(j, rule, ROLL_SUFFIXES))
+        goals += len(plane.foot)
+    torso = _torso_weights(o)
+    goals += int(torso is not None and torso[plane.torso] > 0)
+    load = _load_goal(o)
+    goals += int(plane.load and load is not None and load[1] > 0)
+    posture = _posture_goal(o)
+    if posture is not None and posture[1] > 0:
+        goals += sum(1 for j in posture[0] if _is(j, rule, plane.joints))
     return goals
 
 
 def _loaded_on_floor(spec: TransitionSpec) -> bool:
     """Both feet targeted on the floor, and neither being unloaded."""
-    o = spec.objective
+    targets, _ = _feet_goal(spec.objective)
     on_floor = all(
-        side in o.feet_targets and abs(o.feet_targets[side][2]) <= CONTACT_Z_TOLERANCE_M
-        for side in SIDES
+        side in targets and abs(targets[side][2]) <= CONTACT_Z_TOLERANCE_M for side in SIDES
     )
-    freed = any(share <= UNLOADED_SHARE for share in o.load_targets.values())
+    load = _load_goal(spec.objective)
+    freed = load is not None and any(share <= UNLOADED_SHARE for share in load[0].values())
     return on_floor and not freed
 
 
@@ -266,7 +302,7 @@ def _closed_chain(spec: TransitionSpec, rule: MirrorRule, *, alone: bool) -> lis
 def _drift(spec: TransitionSpec, place: _Place, plan: Plan) -> list[tuple[str, str]]:
     rule = plan.mirror_rule
     pitch = _inputs(spec, rule, PITCH_SUFFIXES)
-    free = len(pitch) - _sagittal_goals(spec, rule, floor_holds=True)
+    free = len(pitch) - _goals(spec, rule, _SAGITTAL, floor_holds=True)
     if free <= 0:
         return []
     source = place.of or "its source"
@@ -294,7 +330,7 @@ def _drift(spec: TransitionSpec, place: _Place, plan: Plan) -> list[tuple[str, s
 def _no_goal(spec: TransitionSpec, rule: MirrorRule) -> list[tuple[str, str]]:
     out = []
     pitch = _inputs(spec, rule, PITCH_SUFFIXES)
-    if pitch and _sagittal_goals(spec, rule) == 0:
+    if pitch and _goals(spec, rule, _SAGITTAL, floor_holds=False) == 0:
         out.append(
             (
                 "no-goal",
@@ -305,7 +341,7 @@ def _no_goal(spec: TransitionSpec, rule: MirrorRule) -> list[tuple[str, str]]:
             )
         )
     roll = _inputs(spec, rule, ROLL_SUFFIXES)
-    if roll and _lateral_goals(spec, rule) == 0:
+    if roll and _goals(spec, rule, _FRONTAL, floor_holds=False) == 0:
         out.append(
             (
                 "no-goal",
