@@ -42,7 +42,7 @@ from proprio.behaviours.blackboard import (
     read_optional,
 )
 from proprio.behaviours.collaborators import SearchLogger, Sensor, require
-from proprio.behaviours.measure import MeasureError, take_measurement
+from proprio.behaviours.measure import HeldRow, MeasureError, take_measurement
 from proprio.behaviours.motion import (
     FALLEN_REASON,
     MoveWatchdogError,
@@ -252,6 +252,10 @@ class UpdateOver(py_trees.behaviour.Behaviour):
 class MeasureTrial(py_trees.behaviour.Behaviour):
     """Measure the trial posture just reached: one search (averaged with noise handling).
 
+    Its row of the search log waits in the trial until Judge trial has decided
+    (the row then says ``accepted``: whether the update took it as its new
+    base point).
+
     Lifecycle:
 
     - ``setup(driver=..., sensor=..., logger=None)``: keeps the collaborators.
@@ -293,12 +297,13 @@ class MeasureTrial(py_trees.behaviour.Behaviour):
         assert self.driver is not None and self.sensor is not None, "setup() was not called"
         state: SearchState = self.blackboard.get(KEY_SEARCH)
         trial = _trial(self.blackboard, state)
+        trial.held = HeldRow() if self.search_log is not None else None
         try:
             trial.sample = take_measurement(
                 state,
                 sensor=self.sensor,
                 driver=self.driver,
-                logger=self.search_log,
+                logger=trial.held,
                 kind="trial",
                 q_commanded=trial.target,
                 sign=0,
@@ -307,6 +312,7 @@ class MeasureTrial(py_trees.behaviour.Behaviour):
             )
         except MeasureError as e:
             return fail_leaf(self, self.blackboard, e.kind, e.reason, self.driver.now())
+        trial.log = self.search_log
         trial.trials += 1
         self.blackboard.set(KEY_TRIAL, trial, overwrite=True)
         self.blackboard.set(KEY_SEARCH, state, overwrite=True)
@@ -353,7 +359,9 @@ class JudgeTrial(py_trees.behaviour.Behaviour):
             trial.phase = "done"
             trial.message = f"update {state.updates}: q = {trial.target}"
         elif trial.phase == "trial":
+            updates = state.updates
             optimizer.judge(ctx, trial)
+            trial.log_judged(accepted=state.updates > updates)
         elif trial.phase == "return":
             optimizer.returned(ctx)
             advance(state, dict(state.base_q))

@@ -135,12 +135,14 @@ def prepared(spec, driver: FakeDriver, f=None):
     return state
 
 
-def update_leaf(d, s=None, spec=None) -> py_trees.composites.Sequence:
+def update_leaf(d, s=None, spec=None, logger=None) -> py_trees.composites.Sequence:
     """The step of the search on the blackboard (without its base measurement)."""
     spec = spec if spec is not None else bb("search").spec
     leaves = [x for x in step_leaves(spec) if x.name != "Measure f(q_k)"]
     step = py_trees.composites.Sequence(name="step", memory=True, children=leaves)
     kwargs = {"driver": d} if s is None else {"driver": d, "sensor": s}
+    if logger is not None:
+        kwargs["logger"] = logger
     for node in step.iterate():
         node.setup(**kwargs)
     return step
@@ -238,6 +240,37 @@ def test_armijo_without_decrease_returns_to_the_base_point():
         {j: 0.0 for j in ROLL_JOINTS}
     )
     assert convergence_reason(state.history, state.updates, spec.convergence) == "min_improvement"
+
+
+class RowLog:
+    def __init__(self):
+        self.rows = []
+
+    def write(self, row):
+        self.rows.append(dict(row))
+
+
+@pytest.mark.parametrize("climbs", [False, True])
+def test_armijo_trial_rows_say_whether_the_update_took_them(climbs):
+    d = FakeDriver(polls_per_move=0)
+    s = FakeSensor(d, roll_model())
+    spec = roll_spec(kind="armijo", step=0.05, max_step_rad=1.0, cop_target=(0.0, -0.004))
+    state = prepared(spec, d)
+    if climbs:  # probes of an upside-down cost: every trial climbs the real cost
+        state.probes = probes_for(
+            lambda q: -model_cost(spec, dict(zip(ROLL_JOINTS, q, strict=True))),
+            state.base_vector(),
+            [0.02] * 4,
+            [0.02] * 4,
+        )
+    log = RowLog()
+    leaf = update_leaf(d, s, logger=log)
+    assert tick_statuses(leaf, 50)[-1] == S
+    accepted = [r["accepted"] for r in log.rows]
+    assert [r["kind"] for r in log.rows] == ["trial"] * len(accepted)
+    assert len(accepted) >= 2  # at least one rejected trial either way
+    assert accepted == [False] * len(accepted) if climbs else [False] * (len(accepted) - 1) + [True]
+    assert all(r["update"] == 0 for r in log.rows)
 
 
 def test_armijo_needs_a_sensor():

@@ -73,7 +73,7 @@ def test_warm_replay_is_a_setting_with_a_default(tmp_path):
     [
         ("jacobian_refresh: 4", "optimizer.jacobian_refresh", "unknown key 'jacobian_refresh'"),
         ("accept: 1.5", "optimizer.accept", "less than 1"),
-        ("kind: dfols", "optimizer.kind", "unknown optimizer kind 'dfols'"),
+        ("kind: dfols", "optimizer", "unknown optimizer kind 'dfols'"),
         ("noise: {k: -1}", "optimizer.noise.k", "greater than 0"),
         ("replay_correct_mm: -1", "optimizer.replay_correct_mm", "greater than 0"),
         ("tr_radius: 0.02", "optimizer.tr_radius", "write 'radius' (kind trust_region)"),

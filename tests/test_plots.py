@@ -240,9 +240,13 @@ def write_run(
     return run_dir
 
 
+#: The figures of a run without the plate gap in its log, named after its task.
+SYNTHETIC_PNGS = {"synthetic_cost.png", "synthetic_cop.png", "synthetic_feet.png"}
+
+
 def assert_pngs(paths: Sequence[Path], run_dir: Path) -> None:
     names = {p.name for p in paths}
-    assert names == {walk.COST_FILE, walk.COP_FILE, walk.FEET_FILE}
+    assert names == SYNTHETIC_PNGS
     for p in paths:
         assert p.parent == run_dir
         data = p.read_bytes()
@@ -263,7 +267,7 @@ def test_complete_run_writes_three_pngs(tmp_path: Path) -> None:
 
 def test_the_dispatcher_finds_the_walk_family(tmp_path: Path) -> None:
     run_dir = write_run(tmp_path / "run", THREE[:1])
-    assert {p.name for p in plot_run(run_dir)} == {walk.COST_FILE, walk.COP_FILE, walk.FEET_FILE}
+    assert {p.name for p in plot_run(run_dir)} == SYNTHETIC_PNGS
 
 
 def test_aborted_run_without_plan_and_with_a_torn_line(tmp_path: Path) -> None:
@@ -365,12 +369,12 @@ def test_cli_prints_the_files_it_wrote(tmp_path: Path, capsys: pytest.CaptureFix
     run_dir = write_run(tmp_path / "run", THREE[:1])
     assert main(["plot", str(run_dir)]) == 0
     out = capsys.readouterr().out
-    for name in (walk.COST_FILE, walk.COP_FILE, walk.FEET_FILE):
+    for name in sorted(SYNTHETIC_PNGS):
         assert f"wrote {run_dir / name}" in out
 
 
 def test_a_log_with_the_plate_gap_also_draws_the_gap(tmp_path: Path) -> None:
-    """Logs that carry ``shoe_gap_m`` get walk_gap.png; the touching line is drawn."""
+    """Logs that carry ``shoe_gap_m`` get TASK_gap.png; the touching line is drawn."""
     run_dir = write_run(tmp_path / "run")
     path = run_dir / "searches.jsonl"
     rows = [json.loads(line) for line in path.read_text().splitlines()]
@@ -379,9 +383,9 @@ def test_a_log_with_the_plate_gap_also_draws_the_gap(tmp_path: Path) -> None:
     path.write_text("".join(json.dumps(r) + "\n" for r in rows))
     written = {p.name: p for p in walk.plot(run_dir)}
     gap = CLEARANCE.plot
-    assert gap is not None and gap.file == "walk_gap.png"
-    assert set(written) == {walk.COST_FILE, walk.COP_FILE, walk.FEET_FILE, gap.file}
-    img = imread(written[gap.file])
+    assert gap is not None and gap.figure == "gap"
+    assert set(written) == SYNTHETIC_PNGS | {"synthetic_gap.png"}
+    img = imread(written["synthetic_gap.png"])
     assert img.shape[0] > 300 and float(np.ptp(img)) > 0.5
-    # without the gap in the log there is no gap figure
+    # without the gap in the log (older runs) there is no gap figure
     assert walk.plot_term(walk.load_run(write_run(tmp_path / "old")), gap, tmp_path / "g") is None

@@ -142,7 +142,10 @@ def test_measure_trial_is_one_search():
     assert trial.trials == 1 and bb("search").searches == 1
     moved = {**dict.fromkeys(ROLL_JOINTS, 0.0), "LHipRoll": 0.02}
     assert trial.sample.cost == pytest.approx(model_cost(spec, moved))
-    assert [r["kind"] for r in rows] == ["trial"]
+    # its log row waits for the verdict, which it then carries
+    assert rows == [] and trial.held.row["kind"] == "trial"
+    trial.log_judged(accepted=True)
+    assert [(r["kind"], r["accepted"]) for r in rows] == [("trial", True)]
 
 
 def test_taking_a_step_makes_it_the_base_point():

@@ -96,6 +96,8 @@ class TrialState:
     - ``target``: searched joints of the move (rad, bounded and clipped).
     - ``trials``: trials measured in this update; ``sample``: the last one.
     - ``scratch``: the optimizer's own data between the trials of this update.
+    - ``held``/``log``: the last trial's search-log row, held until it is
+      judged, and the log it goes to then (:meth:`log_judged`).
     """
 
     owner: SearchState
@@ -105,9 +107,18 @@ class TrialState:
     sample: SearchSample | None = None
     scratch: Any = None
     message: str = ""
+    held: Any = None
+    log: Any = None
 
     def owns(self, state: SearchState) -> bool:
         return self.owner is state
+
+    def log_judged(self, *, accepted: bool) -> None:
+        """Write the held trial row to the search log with its verdict ``accepted``."""
+        row = None if self.held is None else self.held.row
+        if row is not None and self.log is not None:
+            self.log.write({**row, "accepted": accepted})
+        self.held = None
 
 
 @dataclass

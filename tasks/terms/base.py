@@ -107,12 +107,13 @@ class ResolveContext(Protocol):
 class TermPlot:
     """A figure of one logged quantity over every search of a run (``proprio plot``).
 
-    ``value`` reads it from one row of ``searches.jsonl`` (None where the row
-    lacks it), already in the unit of ``ylabel``; ``reference`` draws a
-    horizontal line in the same unit (labelled ``reference_label``).
+    ``figure`` names it: the run's ``<task>_<figure>.png``.  ``value`` reads
+    the quantity from one row of ``searches.jsonl`` (None where the row lacks
+    it), already in the unit of ``ylabel``; ``reference`` draws a horizontal
+    line in the same unit (labelled ``reference_label``).
     """
 
-    file: str
+    figure: str
     title: str
     ylabel: str
     label: str

@@ -63,9 +63,9 @@ def logged_gap_mm(row: Mapping[str, Any]) -> float | None:
     return None if not isinstance(gap, int | float) else _MM_PER_M * float(gap)
 
 
-#: The gap over a run's searches, with the touching line (``walk_gap.png``).
+#: The gap over a run's searches, with the touching line (the run's ``<task>_gap.png``).
 GAP_PLOT = TermPlot(
-    file="walk_gap.png",
+    figure="gap",
     title="gap between the shoe plates",
     ylabel="gap [mm]",
     label="gap between the shoe plates",
