@@ -29,6 +29,7 @@ beyond the :class:`proprio.drivers.base.Driver` protocol.
 from __future__ import annotations
 
 # (drivers/sim/__init__.py has already chosen MUJOCO_GL=egl before this import)
+import importlib.resources
 import os
 from collections import deque
 from collections.abc import Mapping
@@ -54,14 +55,13 @@ from proprio.drivers.base import (
 )
 from proprio.drivers.sim.model import (
     CONTROL_PERIOD_S,
-    JOINTS,
     RIG_CAMERA_NAME,
-    STAND_INIT,
     SimModelSpec,
     build_mjcf,
     world_tag_pose_mj,
 )
 from proprio.drivers.sim.options import (
+    BODY_STREAM,
     CAMERA_NOISE_STREAM,
     DRIFT_REFERENCE_LOAD_N,
     DRIFT_STREAM,
@@ -70,7 +70,9 @@ from proprio.drivers.sim.options import (
     options_help,
     parse_options,
 )
-from proprio.sensing.rig import N_CELLS, RigLayout, Side, default_rig
+from proprio.drivers.sim.rigging import RiggedModelSpec, build_rigged_model, layout_for_rig
+from proprio.drivers.sim.robot import RobotDescription, RobotError, load_robot
+from proprio.sensing.rig import N_CELLS, RigLayout, Side, load_rig
 from proprio.sensing.transforms import invert
 
 __all__ = [
@@ -145,6 +147,11 @@ class SimGroundTruth:
       beyond the limit a posture would need it to push.
     - ``torque_limits_nm``: motor name -> the symmetric force limit the model
       enforces (MJCF ``forcerange``, NAO's ±5 N·m, :data:`SERVO_FORCE_LIMIT_NM`).
+    - ``joint_angles_rad``: joint -> its true angle (rad, the task's convention),
+      without the encoder bias ``read_joints`` may carry (``joint_offset_std_rad``).
+
+    Torques are about the joint axes of the task's convention (the model's
+    axis times the description's sign); motor names are the joints they drive.
     """
 
     t: float
@@ -163,6 +170,7 @@ class SimGroundTruth:
     joint_torques_nm: dict[str, float]
     joint_torque_demands_nm: dict[str, float]
     torque_limits_nm: dict[str, float]
+    joint_angles_rad: dict[str, float]
 
 
 class SimMove:
@@ -254,33 +262,72 @@ class SimDriver:
 
     def __init__(self, **options: Any) -> None:
         self._opts: SimOptions = parse_options(options)
-        self._rig: RigLayout = default_rig()
+        self._robot: RobotDescription = load_robot(self._opts.robot)
+        self._rig: RigLayout = _robot_rig(self._robot)
         _check_intrinsics_supported(self._rig)
-        self._spec = SimModelSpec(
-            mass_scale=self._opts.mass_scale,
-            timestep_s=self._opts.timestep,
-            payload_body=self._opts.payload_body,
-            shoe_friction=self._opts.shoe_friction,
-        )
-        xml, assets = build_mjcf(self._rig, self._spec)
-        self.model = mujoco.MjModel.from_xml_string(xml, assets)
+        if self._robot.model.builtin is not None:
+            self._spec = SimModelSpec(
+                mass_scale=self._opts.mass_scale,
+                timestep_s=self._opts.timestep,
+                payload_body=self._robot.bodies[self._opts.payload_body],
+                shoe_friction=self._opts.shoe_friction,
+            )
+            xml, assets = build_mjcf(self._rig, self._spec)
+            self.model = mujoco.MjModel.from_xml_string(xml, assets)
+            self._layout = self._spec.layout
+        else:
+            self._layout = layout_for_rig(self._rig)
+            self.model = build_rigged_model(
+                self._robot,
+                self._rig,
+                RiggedModelSpec(
+                    mass_scale=self._opts.mass_scale,
+                    timestep_s=self._opts.timestep,
+                    payload_body=self._opts.payload_body,
+                    shoe_friction=self._opts.shoe_friction,
+                ),
+                self._layout,
+            )
         self.data = mujoco.MjData(self.model)
         m = self.model
         self._steps_per_cycle = max(1, round(CONTROL_PERIOD_S / m.opt.timestep))
         self._step_count = 0
 
-        self._joint_names = tuple(j.name for j in JOINTS)
+        robot = self._robot
+        _check_mirror_rule(robot, m)
+        self._joint_names = tuple(robot.joints)
         self._limits = MappingProxyType(
-            {j.name: JointLimit(j.name, j.lower, j.upper, j.max_velocity) for j in JOINTS}
+            {
+                n: JointLimit(n, j.limits[0], j.limits[1], j.max_velocity)
+                for n, j in robot.joints.items()
+            }
         )
-        self._qadr = np.array([m.joint(n).qposadr[0] for n in self._joint_names])
-        self._dadr = np.array([m.joint(n).dofadr[0] for n in self._joint_names])
-        self._act_names = tuple(m.actuator(i).name for i in range(m.nu))
+        model_joints = [robot.joints[n].joint for n in self._joint_names]
+        self._qadr = np.array([m.joint(n).qposadr[0] for n in model_joints])
+        self._dadr = np.array([m.joint(n).dofadr[0] for n in model_joints])
+        self._free_qadr = _free_joint_qposadr(m)
+        # the joints' encoder biases (world option), folded into the offsets of
+        # q = sign * q_model + offset
+        bias = self._encoder_biases()
+        self._j_sign = np.array([float(robot.joints[n].sign) for n in self._joint_names])
+        self._j_offset = np.array(
+            [robot.joints[n].offset + bias.get(n, 0.0) for n in self._joint_names]
+        )
+        self._identity_map = bool(np.all(self._j_sign == 1.0) and np.all(self._j_offset == 0.0))
+        self._act_names = _actuator_names(robot, m)
         self._act_index = {n: i for i, n in enumerate(self._act_names)}
-        # RHipYawPitch has no motor of its own: it maps onto LHipYawPitch's.
-        self._act_index["RHipYawPitch"] = self._act_index["LHipYawPitch"]
-        self._act_qadr = np.array([m.joint(n).qposadr[0] for n in self._act_names])
+        #: joints without a motor of their own (the NAO's RHipYawPitch) -> their driver
+        self._driven = {n: j.driven_by for n, j in robot.joints.items() if j.driven_by is not None}
+        for joint, driver_joint in self._driven.items():
+            self._act_index[joint] = self._act_index[driver_joint]
+        jidx = {n: i for i, n in enumerate(self._joint_names)}
+        self._act_qadr = np.array([self._qadr[jidx[n]] for n in self._act_names])
+        self._act_sign = np.array([self._j_sign[jidx[n]] for n in self._act_names])
+        self._act_offset = np.array([self._j_offset[jidx[n]] for n in self._act_names])
         self._max_vel_act = np.array([self._limits[n].max_velocity_rad_s for n in self._act_names])
+        legs = set(robot.leg_joints)
+        self._leg_acts = np.array([i for i, n in enumerate(self._act_names) if n in legs], int)
+        self._backlash_half = 0.5 * self._opts.backlash_rad
         sides: tuple[Side, Side] = ("left", "right")
         self._cell_geoms = np.array(
             [m.geom(f"{s}_cell{k}").id for s in sides for k in range(4)], dtype=int
@@ -288,14 +335,15 @@ class SimDriver:
         self._cell_of_geom = {int(g): i for i, g in enumerate(self._cell_geoms)}
         self._floor_geom = m.geom("floor").id
         self._shoe_sites = {s: m.site(f"{s}_shoe_frame").id for s in sides}
-        self._torso_body = m.body("Torso").id
+        self._torso_body = m.body(robot.torso).id
         self._imu_site = m.site("imu").id
         self._payload_body = m.body("payload").id
         self._payload_geom = m.geom("payload_geom").id
         self._cam_id = m.camera(RIG_CAMERA_NAME).id
-        self._T_mj_wt = world_tag_pose_mj(self._rig, self._spec.layout)
+        self._T_mj_wt = world_tag_pose_mj(self._rig, self._layout)
         self._T_wt_mj = invert(self._T_mj_wt)
         self._tag_sites = {k: m.site(f"{k}_tag_frame").id for k in ("world", "left", "right")}
+        self._perturb_body()
 
         # calibration: nominal, and the drift draws (fixed by the seed)
         self._cal_nominal = self._rig.nominal_calibration()
@@ -308,12 +356,16 @@ class SimDriver:
         self._hardware_changed = False
         self.hardware_log: list[tuple[float, str]] = []
 
-        # command state (actuator order)
-        self._command = np.array([STAND_INIT[n] for n in self._act_names])
+        # command state (actuator order, the task's convention)
+        stand = robot.postures["stand"]
+        self._stand = dict(stand)
+        self._command = np.array([stand[n] for n in self._act_names])
         self._target = self._command.copy()
         self._speed = self._max_vel_act.copy()
         self._delay: deque[np.ndarray] = deque()
         self._active_move: SimMove | None = None
+        #: what the servos are commanded (model convention), after the delay line
+        self._ctrl_cmd = self._to_model_ctrl(self._command)
 
         self._renderer: mujoco.Renderer | None = None
         self._noise_bank: np.ndarray | None = None
@@ -344,20 +396,35 @@ class SimDriver:
     # ------------------------------------------------------------------ Driver
 
     def joint_names(self) -> tuple[str, ...]:
-        """The 24 joints in NAOqi's body order (no hand open/close joints)."""
+        """The robot's joints, in its description's order (the NAO: NAOqi's body order)."""
         return self._joint_names
 
     def joint_limits(self) -> Mapping[str, JointLimit]:
-        """Table limits and NAOqi getLimits() maximum velocities, read-only."""
+        """The description's limits and top speeds (the NAO: NAOqi's getLimits()), read-only."""
         return self._limits
 
+    def postures(self) -> Mapping[str, Mapping[str, float]]:
+        """The robot's named postures (joint -> rad), e.g. ``stand``, where it starts.
+
+        What a robot's posture library offers (NAOqi's ALRobotPosture on a
+        NAO): joint angles, nothing of the model.  ``start_posture: stand``
+        in a task file moves there.
+        """
+        return MappingProxyType(
+            {k: MappingProxyType(dict(v)) for k, v in self._robot.postures.items()}
+        )
+
     def rig(self) -> RigLayout:
-        """The rig layout the world was built from (``proprio.sensing.rig.default_rig()``)."""
+        """The rig layout the world was built from (the robot description's ``rig`` file)."""
         return self._rig
 
     def read_joints(self) -> dict[str, float]:
-        """Measured joint angles (rad): exact encoder readings of the simulation."""
-        q = self.data.qpos[self._qadr]
+        """Measured joint angles (rad): the simulation's encoder readings.
+
+        Exact, unless the world option ``joint_offset_std_rad`` gave the
+        encoders a bias.
+        """
+        q = self._to_task_q(self.data.qpos[self._qadr])
         return {n: float(v) for n, v in zip(self._joint_names, q, strict=True)}
 
     def begin_move(
@@ -543,11 +610,18 @@ class SimDriver:
             tag_poses=tags,
             hardware_changed=self._hardware_changed,
             fallen=self._is_fallen(),
-            joint_torques_nm=dict(zip(self._act_names, map(float, d.actuator_force), strict=True)),
+            joint_torques_nm=dict(
+                zip(self._act_names, map(float, self._act_sign * d.actuator_force), strict=True)
+            ),
             joint_torque_demands_nm=dict(
-                zip(self._act_names, map(float, self._servo_demands()), strict=True)
+                zip(
+                    self._act_names,
+                    map(float, self._act_sign * self._servo_demands()),
+                    strict=True,
+                )
             ),
             torque_limits_nm=self._torque_limits(),
+            joint_angles_rad=self._true_joint_angles(),
         )
 
     def simulator_shoe_offset(self, joints: Mapping[str, float], *, base: Side) -> np.ndarray:
@@ -564,8 +638,11 @@ class SimDriver:
         m = self.model
         scratch = mujoco.MjData(m)
         scratch.qpos[:] = self.data.qpos
+        index = {n: i for i, n in enumerate(self._joint_names)}
         for name, value in joints.items():
-            scratch.qpos[m.joint(name).qposadr[0]] = float(value)
+            i = index[name]
+            q = self._j_sign[i] * (float(value) - self._j_offset[i])
+            scratch.qpos[self._qadr[i]] = q
         mujoco.mj_kinematics(m, scratch)
         other: Side = "left" if base == "right" else "right"
         b, o = self._shoe_sites[base], self._shoe_sites[other]
@@ -664,10 +741,12 @@ class SimDriver:
                     f"[{lim.lower_rad}, {lim.upper_rad}] rad"
                 )
             resolved[name] = lim.clip(q)
-        # one motor for both HipYawPitch joints: LHipYawPitch wins if both are named
-        if "RHipYawPitch" in resolved:
-            r = resolved.pop("RHipYawPitch")
-            resolved.setdefault("LHipYawPitch", r)
+        # a joint without a motor of its own (the NAO's RHipYawPitch) commands the
+        # motor that drives it; that joint's own target wins if both are named
+        for joint, driver_joint in self._driven.items():
+            if joint in resolved:
+                r = resolved.pop(joint)
+                resolved.setdefault(driver_joint, r)
         return resolved
 
     def _steps_for(self, seconds: float) -> int:
@@ -685,7 +764,12 @@ class SimDriver:
             if self._step_count % self._steps_per_cycle == 0:
                 self._control_tick()
             k = min(n, self._steps_per_cycle - self._step_count % self._steps_per_cycle)
-            mujoco.mj_step(m, d, nstep=k)
+            if self._backlash_half > 0:
+                for _ in range(k):
+                    self._apply_backlash()
+                    mujoco.mj_step(m, d)
+            else:
+                mujoco.mj_step(m, d, nstep=k)
             self._step_count += k
             n -= k
             if self._video_writer is not None and d.time >= self._video_next_t - 1e-9:
@@ -703,7 +787,8 @@ class SimDriver:
         self._command = self._command + step
         self._delay.append(self._command.copy())
         if len(self._delay) > COMMAND_DELAY_CYCLES:
-            self.data.ctrl[:] = self._delay.popleft()
+            self._ctrl_cmd = self._to_model_ctrl(self._delay.popleft())
+            self.data.ctrl[:] = self._ctrl_cmd
 
     def _command_at_target(self) -> bool:
         return bool(np.all(self._command == self._target))
@@ -715,18 +800,91 @@ class SimDriver:
         return self.data.qvel[self._dadr]
 
     def _max_joint_error(self) -> tuple[float, str]:
-        """Largest |measured - target| over all motors (and the coupled RHipYawPitch)."""
+        """Largest |measured - target| over all motors (and the joints they drive)."""
         q = self.data.qpos[self._act_qadr]
+        if not self._identity_map:
+            q = self._act_sign * q + self._act_offset
         err = np.abs(q - self._target)
         i = int(np.argmax(err))
         worst, name = float(err[i]), self._act_names[i]
-        r = abs(
-            float(self.data.qpos[self.model.joint("RHipYawPitch").qposadr[0]])
-            - self._target[self._act_index["LHipYawPitch"]]
-        )
-        if r > worst:
-            worst, name = r, "RHipYawPitch"
+        if self._driven:
+            measured = self.read_joints()
+            for joint, driver_joint in self._driven.items():
+                r = abs(measured[joint] - self._target[self._act_index[driver_joint]])
+                if r > worst:
+                    worst, name = r, joint
         return worst, name
+
+    def _to_task_q(self, q_model: np.ndarray) -> np.ndarray:
+        """Joint angles in the task's convention: sign * q_model + offset (joint order)."""
+        if self._identity_map:
+            return q_model
+        return self._j_sign * q_model + self._j_offset
+
+    def _to_model_ctrl(self, command: np.ndarray) -> np.ndarray:
+        """Servo set-points in the model's convention from commands (actuator order)."""
+        return self._act_sign * (command - self._act_offset)
+
+    def _true_joint_angles(self) -> dict[str, float]:
+        """Joint -> true angle (task convention, no encoder bias)."""
+        robot = self._robot
+        q = self.data.qpos[self._qadr]
+        return {
+            n: float(robot.joints[n].sign * v + robot.joints[n].offset)
+            for n, v in zip(self._joint_names, q, strict=True)
+        }
+
+    def _apply_backlash(self) -> None:
+        """Servo play: each leg servo pushes only on the part of its error beyond the play.
+
+        With a position servo (force kp·(ctrl - q) - kv·q̇), setting ctrl to
+        q + sign(e)·max(|e| - h, 0) for the commanded error e = ctrl_cmd - q
+        gives kp·sign(e)·max(|e| - h, 0): no push within ±h (half the play)
+        of the command, where the joint rests wherever its load leaves it.
+        """
+        d = self.data
+        i = self._leg_acts
+        q = d.qpos[self._act_qadr[i]]
+        e = self._ctrl_cmd[i] - q
+        d.ctrl[i] = q + np.sign(e) * np.maximum(np.abs(e) - self._backlash_half, 0.0)
+
+    def _encoder_biases(self) -> dict[str, float]:
+        """Leg joint -> its encoder bias (rad), drawn once from the seed (none by default)."""
+        std = self._opts.joint_offset_std_rad
+        if std <= 0:
+            return {}
+        rng = np.random.default_rng([self._opts.seed, BODY_STREAM])
+        legs = self._robot.leg_joints
+        return dict(zip(legs, map(float, rng.normal(0.0, std, len(legs))), strict=True))
+
+    def _perturb_body(self) -> None:
+        """Apply the world's body options to the compiled model (nothing at their defaults).
+
+        ``servo_kp_scale`` scales every position servo's kp (gain and the
+        matching bias term); ``link_scale`` scales the offsets of the knee
+        and ankle bodies from the joint above them (the thigh and shank
+        lengths); ``com_offset_m`` moves the torso's inertial frame.  The
+        model's derived constants are recomputed (``mj_setConst``).
+        """
+        m, o, robot = self.model, self._opts, self._robot
+        changed = False
+        if o.servo_kp_scale != 1.0:
+            m.actuator_gainprm[:, 0] *= o.servo_kp_scale
+            m.actuator_biasprm[:, 1] *= o.servo_kp_scale
+            changed = True
+        if o.link_scale != 1.0:
+            for alias in ("LTibia", "LAnklePitch", "RTibia", "RAnklePitch"):
+                if alias not in robot.bodies:
+                    raise RobotError(
+                        f"{robot.source_file()}: field 'bodies': link_scale needs {alias!r}"
+                    )
+                m.body_pos[m.body(robot.bodies[alias]).id] *= o.link_scale
+            changed = True
+        if any(o.com_offset_m):
+            m.body_ipos[self._torso_body] += np.asarray(o.com_offset_m)
+            changed = True
+        if changed:
+            mujoco.mj_setConst(m, self.data)
 
     def _cell_forces(self) -> np.ndarray:
         """(8,) normal contact force of each cell sphere on the floor (N)."""
@@ -775,24 +933,29 @@ class SimDriver:
             m.geom_rgba[self._payload_geom][3] = 1.0
 
     def _place_in_stand_init(self) -> None:
-        """Pose StandInit with flat shoes on the floor, centred at the origin, and settle."""
+        """Pose the stand posture with flat shoes on the floor, centred at the origin, settle."""
         m, d = self.model, self.data
         mujoco.mj_resetData(m, d)
-        for n, q in STAND_INIT.items():
-            d.qpos[m.joint(n).qposadr[0]] = q
-        d.qpos[0:3] = (0.0, 0.0, 0.4)
-        d.qpos[3:7] = (1.0, 0.0, 0.0, 0.0)
+        index = {n: i for i, n in enumerate(self._joint_names)}
+        for n, q in self._stand.items():
+            i = index[n]
+            if not self._identity_map:
+                q = self._j_sign[i] * (q - self._j_offset[i])
+            d.qpos[self._qadr[i]] = q
+        f = self._free_qadr
+        d.qpos[f : f + 3] = (0.0, 0.0, 0.4)
+        d.qpos[f + 3 : f + 7] = (1.0, 0.0, 0.0, 0.0)
         mujoco.mj_kinematics(m, d)
         # rotate the torso so the shoes are level (StandInit's pitches sum to -0.1 rad)
         R_shoe = d.site_xmat[self._shoe_sites["left"]].reshape(3, 3)
         quat = np.zeros(4)
         mujoco.mju_mat2Quat(quat, R_shoe.T.flatten())
-        d.qpos[3:7] = quat
+        d.qpos[f + 3 : f + 7] = quat
         mujoco.mj_kinematics(m, d)
         mid = 0.5 * (d.site_xpos[self._shoe_sites["left"]] + d.site_xpos[self._shoe_sites["right"]])
-        d.qpos[0:3] -= mid
-        d.qpos[2] -= INITIAL_PENETRATION_M
-        d.ctrl[:] = self._command
+        d.qpos[f : f + 3] -= mid
+        d.qpos[f + 2] -= INITIAL_PENETRATION_M
+        d.ctrl[:] = self._ctrl_cmd
         mujoco.mj_forward(m, d)
         self._z0 = float(d.xpos[self._torso_body][2])
         self._advance_steps(self._steps_for(INITIAL_SETTLE_S))
@@ -825,7 +988,8 @@ class SimDriver:
         cam = mujoco.MjvCamera()
         cam.type = mujoco.mjtCamera.mjCAMERA_FREE
         torso = self.data.xpos[self._torso_body]
-        cam.lookat[:] = (torso[0] + 0.37, 0.07, 0.26)
+        ahead = self._layout.camera_target[0] - 0.26  # the robot's toe reach (0 on the NAO)
+        cam.lookat[:] = (torso[0] + 0.37 + ahead, 0.07, 0.26)
         cam.distance = 1.2
         cam.azimuth = 240.0
         cam.elevation = -32.0
@@ -881,3 +1045,89 @@ def _check_intrinsics_supported(rig: RigLayout) -> None:
         )
     if c.width_px > 4096 or c.height_px > 4096:
         raise DriverOptionError(f"camera resolution {c.width_px}x{c.height_px} is too large")
+
+
+def _robot_rig(robot: RobotDescription) -> RigLayout:
+    """The description's rig file, from the installed ``proprio.sensing`` package."""
+    resource = importlib.resources.files("proprio.sensing") / "rigs" / f"{robot.rig}.yaml"
+    if not resource.is_file():
+        raise RobotError(
+            f"{robot.source_file()}: field 'rig': no rig file sensing/rigs/{robot.rig}.yaml "
+            f"(value: {robot.rig!r})"
+        )
+    with importlib.resources.as_file(resource) as path:
+        return load_rig(path)
+
+
+def _free_joint_qposadr(m: mujoco.MjModel) -> int:
+    """qpos address of the robot's floating base (its free joint)."""
+    free = [i for i in range(m.njnt) if m.jnt_type[i] == mujoco.mjtJoint.mjJNT_FREE]
+    if len(free) != 1:
+        raise RobotError(f"the robot model needs exactly one free joint, found {len(free)}")
+    return int(m.jnt_qposadr[free[0]])
+
+
+def _actuator_names(robot: RobotDescription, m: mujoco.MjModel) -> tuple[str, ...]:
+    """The controller joint each actuator drives, in actuator order.
+
+    Every actuator must drive one joint of the description, and every joint
+    without ``driven_by`` must have exactly one actuator.
+    """
+    by_model = {j.joint: n for n, j in robot.joints.items()}
+    names = []
+    for i in range(m.nu):
+        jid = int(m.actuator_trnid[i, 0])
+        joint = m.joint(jid).name if m.actuator_trntype[i] == mujoco.mjtTrn.mjTRN_JOINT else ""
+        if joint not in by_model:
+            raise RobotError(
+                f"{robot.source_file()}: field 'joints': actuator {m.actuator(i).name!r} drives "
+                f"{joint or 'no joint'!r}, which no joint of the description maps"
+            )
+        names.append(by_model[joint])
+    for n, j in robot.joints.items():
+        count = names.count(n)
+        if j.driven_by is None and count != 1:
+            raise RobotError(
+                f"{robot.source_file()}: field 'joints.{n}': the model has {count} actuators "
+                f"for joint {j.joint!r} (give it driven_by if another joint's motor drives it)"
+            )
+    return tuple(names)
+
+
+#: Two joint axes closer than this agree (unit vectors).
+_AXIS_TOLERANCE = 1e-6
+
+
+def _check_mirror_rule(robot: RobotDescription, m: mujoco.MjModel) -> None:
+    """The description's signs agree with the model's axes under its mirror rule.
+
+    At the model's zero pose (upright, as built), a left joint's axis in the
+    task's convention (``sign`` times the model's world axis), mirrored in
+    the sagittal plane (an axis is a pseudo-vector: (x, y, z) -> (-x, y, -z)),
+    is the right partner's axis, negated where the rule negates that joint.
+    A sign the other way round would make every mirrored step move the wrong
+    way, so it is refused here with the field that is wrong.
+    """
+    d = mujoco.MjData(m)
+    mujoco.mj_kinematics(m, d)
+    rule = robot.mirror
+
+    def axis(name: str) -> np.ndarray:
+        j = robot.joints[name]
+        return j.sign * d.xaxis[m.joint(j.joint).id]
+
+    for name in robot.joints:
+        if not name.startswith(rule.left_prefix):
+            continue
+        partner = rule.right_prefix + name[len(rule.left_prefix) :]
+        if partner not in robot.joints:
+            continue
+        a = axis(name)
+        mirrored = np.array([-a[0], a[1], -a[2]])
+        expect = -mirrored if name.endswith(rule.negate) else mirrored
+        if np.linalg.norm(axis(partner) - expect) > _AXIS_TOLERANCE:
+            raise RobotError(
+                f"{robot.source_file()}: field 'joints.{partner}.sign': {partner}'s axis does not "
+                f"mirror {name}'s under the mirror rule (negate: {', '.join(rule.negate)}) "
+                f"(value: {robot.joints[partner].sign})"
+            )

@@ -15,6 +15,17 @@ benchmarks can reason about it: with ``u, v ~ U(-1, 1)`` (8 each, from
 ``DRIFT_REFERENCE_LOAD_N`` is about one eighth of the robot's weight, the load
 a cell typically carries in double support, so ``d`` reads as "relative error
 of a typical reading" for both gain and offset.
+
+Body perturbations make the robot one the controller has never seen (it
+never reads them; only the simulated world changes): ``joint_offset_std_rad``
+draws one encoder bias per leg joint, ``b ~ N(0, std)`` (from
+``numpy.random.default_rng([seed, BODY_STREAM])``, in the order of the
+robot's ``leg_joints``), so ``read_joints`` reports ``q_true + b`` and a
+command ``q`` drives the joint to ``q - b``; ``servo_kp_scale`` scales every
+servo's stiffness; ``backlash_rad`` is the play of each leg servo (it pushes
+only once its joint is more than half the play off the command);
+``link_scale`` scales the thigh and shank lengths; ``com_offset_m`` moves the
+torso's centre of mass.
 """
 
 from __future__ import annotations
@@ -25,9 +36,11 @@ from dataclasses import dataclass
 from typing import Any, Literal
 
 from proprio.drivers.base import DriverOptionError
-from proprio.drivers.sim.model import BODY_NAMES, DEFAULT_TIMESTEP_S
+from proprio.drivers.sim.model import DEFAULT_TIMESTEP_S
+from proprio.drivers.sim.robot import DEFAULT_ROBOT, known_robots, load_robot
 
 __all__ = [
+    "BODY_STREAM",
     "CAMERA_NOISE_STREAM",
     "DRIFT_REFERENCE_LOAD_N",
     "DRIFT_STREAM",
@@ -48,6 +61,13 @@ DRIFT_REFERENCE_LOAD_N = 6.5
 DRIFT_STREAM = 1
 LOADCELL_NOISE_STREAM = 2
 CAMERA_NOISE_STREAM = 3
+BODY_STREAM = 4
+#: Largest accepted backlash (rad): beyond ~6 deg of play a servo is broken.
+MAX_BACKLASH_RAD = 0.1
+#: Accepted segment-length scales: a robot of the same build, not another one.
+LINK_SCALE_RANGE = (0.8, 1.2)
+#: Largest accepted torso centre-of-mass offset (m).
+MAX_COM_OFFSET_M = 0.05
 #: Largest accepted physics step (s): beyond it the stiff servos go unstable.
 MAX_TIMESTEP_S = 0.004
 #: Smallest accepted physics step (s): below it a search gets too slow to be useful.
@@ -82,6 +102,12 @@ class SimOptions:
     hardware_change: HardwareChangeMode = "start"
     timestep: float = DEFAULT_TIMESTEP_S
     payload_at: PayloadAt = "hardware_change"
+    robot: str = DEFAULT_ROBOT
+    joint_offset_std_rad: float = 0.0
+    servo_kp_scale: float = 1.0
+    backlash_rad: float = 0.0
+    link_scale: float = 1.0
+    com_offset_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
 
 @dataclass(frozen=True)
@@ -143,10 +169,47 @@ def _drift(key: str, value: Any) -> float:
 
 
 def _body(key: str, value: Any) -> str:
+    """A body name; checked against the robot's bodies in :func:`parse_options`."""
     name = str(value).strip()
-    if name not in BODY_NAMES:
-        raise _fail(key, value, f"unknown body; known bodies: {', '.join(BODY_NAMES)}")
+    if not name:
+        raise _fail(key, value, "expected a body name")
     return name
+
+
+def _robot(key: str, value: Any) -> str:
+    name = str(value).strip()
+    known = known_robots()
+    if name not in known:
+        raise DriverOptionError(f"unknown robot {name!r}; known robots: {', '.join(known)}")
+    return name
+
+
+def _backlash(key: str, value: Any) -> float:
+    x = _nonneg(key, value)
+    if x > MAX_BACKLASH_RAD:
+        raise _fail(key, value, f"must be in [0, {MAX_BACKLASH_RAD}] rad")
+    return x
+
+
+def _link_scale(key: str, value: Any) -> float:
+    x = _positive(key, value)
+    lo, hi = LINK_SCALE_RANGE
+    if not lo <= x <= hi:
+        raise _fail(key, value, f"must be in [{lo}, {hi}]")
+    return x
+
+
+def _com_offset(key: str, value: Any) -> tuple[float, float, float]:
+    """``D`` (forward, m) or ``x,y,z`` (m, the torso frame)."""
+    parts = list(value) if isinstance(value, tuple | list) else str(value).split(",")
+    if len(parts) == 1:
+        parts = [parts[0], 0.0, 0.0]
+    if len(parts) != 3:
+        raise _fail(key, value, "expected D (forward, m) or x,y,z (m)")
+    vec = tuple(_as_float(key, p) for p in parts)
+    if math.hypot(*vec) > MAX_COM_OFFSET_M:
+        raise _fail(key, value, f"the offset must be at most {MAX_COM_OFFSET_M} m long")
+    return vec  # type: ignore[return-value]
 
 
 def _mode(key: str, value: Any) -> str:
@@ -171,11 +234,18 @@ def _timestep(key: str, value: Any) -> float:
 
 
 _OPTIONS: dict[str, _OptionDoc] = {
-    "seed": _OptionDoc(_int, "int >= 0, default 0: seeds noise, drift and nothing else"),
+    "robot": _OptionDoc(
+        _robot, f"robot name, default {DEFAULT_ROBOT}: which robot stands on the rig (see below)"
+    ),
+    "seed": _OptionDoc(
+        _int, "int >= 0, default 0: seeds noise, drift and encoder biases, nothing else"
+    ),
     "payload_kg": _OptionDoc(
         _nonneg, "kg >= 0, default 0: extra mass rigidly mounted at payload_body's CoM"
     ),
-    "payload_body": _OptionDoc(_body, "body name, default Head: where the payload is mounted"),
+    "payload_body": _OptionDoc(
+        _body, "body name, default Head: where the payload is mounted (the robot's bodies below)"
+    ),
     "mass_scale": _OptionDoc(
         _positive, "> 0, default 1: scales every link mass and inertia (not the shoes)"
     ),
@@ -209,6 +279,29 @@ _OPTIONS: dict[str, _OptionDoc] = {
         "hardware_change | start, default hardware_change: when payload_kg is mounted "
         "(start: before anything is measured, so only the drift waits for hardware_change)",
     ),
+    "joint_offset_std_rad": _OptionDoc(
+        _nonneg,
+        "rad >= 0, default 0: std of a fixed encoder bias b per leg joint, drawn from seed: "
+        "read_joints reports q_true + b, and a command q drives the joint to q - b",
+    ),
+    "servo_kp_scale": _OptionDoc(
+        _positive, "> 0, default 1: scales the stiffness kp of every position servo"
+    ),
+    "backlash_rad": _OptionDoc(
+        _backlash,
+        f"rad in [0, {MAX_BACKLASH_RAD}], default 0: play of each leg servo: it pushes with "
+        "kp*(|e| - backlash/2) only once its joint is more than backlash/2 off the command",
+    ),
+    "link_scale": _OptionDoc(
+        _link_scale,
+        f"in [{LINK_SCALE_RANGE[0]}, {LINK_SCALE_RANGE[1]}], default 1: scales the thigh and "
+        "shank lengths (knee and ankle offsets; masses stay)",
+    ),
+    "com_offset_m": _OptionDoc(
+        _com_offset,
+        f"D or x,y,z in m (length <= {MAX_COM_OFFSET_M}), default 0: moves the torso's centre "
+        "of mass, D forward or x,y,z in the torso frame",
+    ),
 }
 
 
@@ -220,9 +313,22 @@ def parse_options(raw: Mapping[str, Any]) -> SimOptions:
             known = ", ".join(_OPTIONS)
             raise DriverOptionError(f"unknown sim option {key}={value!r}; known options: {known}")
         values[key] = _OPTIONS[key].parse(key, value)
-    return SimOptions(**values)
+    opts = SimOptions(**values)
+    bodies = load_robot(opts.robot).bodies
+    if opts.payload_body not in bodies:
+        raise _fail(
+            "payload_body",
+            opts.payload_body,
+            f"unknown body of robot {opts.robot}; known bodies: {', '.join(bodies)}",
+        )
+    return opts
 
 
 def options_help() -> str:
-    """One line per option: ``key: units, default: meaning``."""
-    return "\n".join(f"{k}: {d.help}" for k, d in _OPTIONS.items())
+    """One line per option (``key: units, default: meaning``), then the robots."""
+    lines = [f"{k}: {d.help}" for k, d in _OPTIONS.items()]
+    lines.append("robots (robot=NAME):")
+    for name in known_robots():
+        robot = load_robot(name)
+        lines.append(f"  {name}: {robot.summary}; bodies: {', '.join(robot.bodies)}")
+    return "\n".join(lines)
