@@ -51,6 +51,7 @@ from proprio.behaviours.calibration import (
     load_data_file,
     usable_samples,
 )
+from proprio.drivers.base import driver_postures
 from proprio.drivers.sim.options import DRIFT_REFERENCE_LOAD_N, DRIFT_STREAM
 from proprio.sensing.calibration import (
     DEFAULT_TEST_FRACTION,
@@ -106,6 +107,7 @@ def record(keep: Path | None) -> tuple[CalibrationRecord, dict[str, Any]]:
                 joint_names=driver.joint_names(),
                 joint_limits=driver.joint_limits(),
                 rig=driver.rig(),
+                postures=driver_postures(driver),
             )
             steps = tuple(
                 s for s in full.steps if not (s.calibration and s.calibration.kind == "fit")

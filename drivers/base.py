@@ -33,6 +33,7 @@ __all__ = [
     "Move",
     "RobotConnectionError",
     "SettleReport",
+    "driver_postures",
     "wait_until_settled",
 ]
 
@@ -137,6 +138,16 @@ def wait_until_settled(move: Move) -> SettleReport:
     return report
 
 
+def driver_postures(driver: object) -> Mapping[str, Mapping[str, float]]:
+    """The robot's named postures (name -> joint -> rad), or none.
+
+    ``postures()`` is optional in the protocol: a driver that offers it
+    (the simulator, a NAO) lets task files say ``start_posture: stand``.
+    """
+    postures = getattr(driver, "postures", None)
+    return {} if postures is None else postures()
+
+
 @runtime_checkable
 class Driver(Protocol):
     """What every driver implements (the simulator, a real NAO over libqi)."""
@@ -151,6 +162,9 @@ class Driver(Protocol):
 
     def rig(self) -> RigLayout:
         """The sensor layout (load-cell positions, tags, camera intrinsics)."""
+
+    # Optional: ``postures() -> Mapping[str, Mapping[str, float]]``, the robot's
+    # named postures (``stand``); see :func:`driver_postures`.
 
     def read_joints(self) -> dict[str, float]:
         """Measured joint angles (rad)."""

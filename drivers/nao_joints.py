@@ -1,14 +1,21 @@
 """NAO V6 joint names and limits, as NAOqi's ``ALMotion.getLimits`` reports them.
 
 This is what any NAO tells a client, so it is allowed on the controller's
-side of the model-free boundary (no lengths, no masses).  ``proprio validate``
+side of the model-free boundary (no lengths, no masses); so are its named
+postures (ALRobotPosture's: joint angles only).  ``proprio validate``
 uses it to check task files offline; drivers report the robot's own values.
 Velocities are NAOqi's maximum joint speeds (rad/s).
 """
 
 from __future__ import annotations
 
-__all__ = ["LEG_JOINTS", "NAO_JOINT_LIMITS", "NAO_JOINT_NAMES", "NAO_MAX_VELOCITY_RAD_S"]
+__all__ = [
+    "LEG_JOINTS",
+    "NAO_JOINT_LIMITS",
+    "NAO_JOINT_NAMES",
+    "NAO_MAX_VELOCITY_RAD_S",
+    "NAO_POSTURES",
+]
 
 #: (lower, upper) in rad.
 NAO_JOINT_LIMITS: dict[str, tuple[float, float]] = {
@@ -57,3 +64,34 @@ NAO_MAX_VELOCITY_RAD_S: dict[str, float] = {
 LEG_JOINTS: tuple[str, ...] = tuple(
     n for n in NAO_JOINT_NAMES if n[1:].startswith(("Hip", "Knee", "Ankle"))
 )
+
+#: Named postures (rad, every joint): ``stand`` is NAOqi's StandInit, what a
+#: task's ``start_posture: stand`` moves a NAO to.
+NAO_POSTURES: dict[str, dict[str, float]] = {
+    "stand": {
+        "HeadYaw": 0.0,
+        "HeadPitch": 0.0,
+        "LShoulderPitch": 1.4,
+        "LShoulderRoll": 0.3,
+        "LElbowYaw": -1.39,
+        "LElbowRoll": -1.01,
+        "LWristYaw": 0.0,
+        "LHipYawPitch": 0.0,
+        "LHipRoll": 0.0,
+        "LHipPitch": -0.45,
+        "LKneePitch": 0.7,
+        "LAnklePitch": -0.35,
+        "LAnkleRoll": 0.0,
+        "RHipYawPitch": 0.0,
+        "RHipRoll": 0.0,
+        "RHipPitch": -0.45,
+        "RKneePitch": 0.7,
+        "RAnklePitch": -0.35,
+        "RAnkleRoll": 0.0,
+        "RShoulderPitch": 1.4,
+        "RShoulderRoll": -0.3,
+        "RElbowYaw": 1.39,
+        "RElbowRoll": 1.01,
+        "RWristYaw": 0.0,
+    }
+}

@@ -95,7 +95,7 @@ def cmd_probe(args: argparse.Namespace) -> int:
 
 def cmd_validate(args: argparse.Namespace) -> int:
     """Validate task files against the joint names and the rig, without a robot."""
-    from proprio.drivers.nao_joints import NAO_JOINT_LIMITS
+    from proprio.drivers.nao_joints import NAO_JOINT_LIMITS, NAO_POSTURES
     from proprio.sensing.rig import default_rig, load_rig
     from proprio.tasks.loader import TaskError, validate_file
 
@@ -108,6 +108,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
                 joint_names=tuple(NAO_JOINT_LIMITS),
                 joint_limits=NAO_JOINT_LIMITS,
                 rig=rig,
+                postures=NAO_POSTURES,
             )
         except TaskError as exc:
             failed += 1

@@ -47,6 +47,7 @@ from proprio.behaviours import (
 from proprio.behaviours.blackboard import KEY_SEARCH, absolute_key
 from proprio.behaviours.parameters import measure_quantities
 from proprio.behaviours.store import SearchLog, TrajectoryStore, write_json_atomic
+from proprio.drivers.base import driver_postures
 from proprio.sensing.clearance import plates_touch
 from proprio.tasks.loader import load_task, required_measurements, resolve
 from proprio.tasks.plan import Plan
@@ -85,7 +86,7 @@ class RunError(RuntimeError):
 
 def plan_for_display(task: str) -> Plan:
     """The plan of a task with nominal measured values (for ``proprio show``)."""
-    from proprio.drivers.nao_joints import NAO_JOINT_LIMITS
+    from proprio.drivers.nao_joints import NAO_JOINT_LIMITS, NAO_POSTURES
     from proprio.sensing.rig import default_rig
 
     return resolve(
@@ -94,6 +95,7 @@ def plan_for_display(task: str) -> Plan:
         joint_names=tuple(NAO_JOINT_LIMITS),
         joint_limits=NAO_JOINT_LIMITS,
         rig=default_rig(),
+        postures=NAO_POSTURES,
     )
 
 
@@ -236,7 +238,7 @@ def run_task(
     loaded = load_task(path)
     # A first resolve with nominal values: catches value errors before the
     # driver opens, and yields the task's driver defaults (includes merged).
-    from proprio.drivers.nao_joints import NAO_JOINT_LIMITS
+    from proprio.drivers.nao_joints import NAO_JOINT_LIMITS, NAO_POSTURES
     from proprio.sensing.rig import default_rig
 
     nominal = resolve(
@@ -245,6 +247,7 @@ def run_task(
         joint_names=tuple(NAO_JOINT_LIMITS),
         joint_limits=None,
         rig=default_rig(),
+        postures=NAO_POSTURES,
     )
     task_options = {k: str(v) for k, v in nominal.driver_options.get(driver_name, {}).items()}
     options = {**task_options, **dict(driver_options or {})}
@@ -268,12 +271,14 @@ def run_task(
         )
         measured = _start_parameters(sensor, required_measurements(loaded), driver, resume_dir)
         limits = driver.joint_limits()
+        postures = driver_postures(driver)
         plan = resolve(
             loaded,
             measured=measured,
             joint_names=driver.joint_names(),
             joint_limits=limits,
             rig=rig,
+            postures=postures,
         )
         write_json_atomic(Path(out_dir) / PLAN_FILE, _plan_dict(plan, measured))
         start_mid = _feet_midpoint(sensor)
@@ -301,6 +306,7 @@ def run_task(
                 joint_names=driver.joint_names(),
                 joint_limits=limits,
                 rig=rig,
+                postures=postures,
             )
             measured.update(new)
             latest.append(replanned)

@@ -85,19 +85,9 @@ joint_groups:
   roll: [LHipRoll, LAnkleRoll, RHipRoll, RAnkleRoll]
   ankle_pitch: [LAnklePitch, RAnklePitch]
 
-# NAO's StandInit leg posture (rad), feet parallel.
-start_posture:
-  LHipYawPitch: 0.0
-  LHipRoll: 0.0
-  LHipPitch: -0.45
-  LKneePitch: 0.70
-  LAnklePitch: -0.35
-  LAnkleRoll: 0.0
-  RHipRoll: 0.0
-  RHipPitch: -0.45
-  RKneePitch: 0.70
-  RAnklePitch: -0.35
-  RAnkleRoll: 0.0
+# The robot's stand posture (the driver's named posture: StandInit on a NAO),
+# feet parallel.
+start_posture: stand
 
 driver_options:
   sim:

@@ -290,6 +290,8 @@ class _Scope:
     groups: dict[str, tuple[list[str], _At]] = field(default_factory=dict)
     defaults: dict[str, Any] = field(default_factory=dict)
     start_posture: dict[str, tuple[float, _At]] = field(default_factory=dict)
+    #: a robot posture named as the start posture (``start_posture: stand``)
+    start_posture_name: tuple[str, _At] | None = None
     mirror: dict[str, Any] = field(default_factory=dict)
     mirror_at: _At | None = None
     driver_options: dict[str, dict[str, str]] = field(default_factory=dict)
@@ -300,6 +302,10 @@ class _Scope:
         self.params.update(other.params)
         self.groups.update(other.groups)
         self.defaults = _deep_merge(self.defaults, other.defaults)
+        if other.start_posture_name is not None:
+            # a named posture replaces the included file's whole start posture
+            self.start_posture = {}
+            self.start_posture_name = other.start_posture_name
         self.start_posture.update(other.start_posture)
         self.mirror.update(other.mirror)
         self.mirror_at = other.mirror_at or self.mirror_at
@@ -359,10 +365,13 @@ def _collect(task: LoadedTask) -> _Scope:
     }
     if model.defaults is not None:
         own.defaults = _overrides(model.defaults)
-    own.start_posture = {
-        joint: (angle, _At(src, ("start_posture", joint)))
-        for joint, angle in model.start_posture.items()
-    }
+    if isinstance(model.start_posture, str):
+        own.start_posture_name = (model.start_posture, _At(src, ("start_posture",)))
+    else:
+        own.start_posture = {
+            joint: (angle, _At(src, ("start_posture", joint)))
+            for joint, angle in model.start_posture.items()
+        }
     if model.mirror is not None:
         own.mirror = model.mirror.model_dump(exclude_none=True)
         own.mirror_at = _At(src, ("mirror",))
@@ -582,6 +591,8 @@ class _Resolver:
         self.rule = rule
         self.base_settings = _deep_merge(BUILTIN_SETTINGS, scope.defaults)
         self.steps: list[PlanStep] = []
+        #: the resolved start posture (``posture: [JOINT, ...]`` targets its angles)
+        self.start_posture: dict[str, float] = {}
         self.by_name: dict[str, _Resolved] = {}
         self.counter = _StepCounter()
         #: (motion, instance name) of every transition so far, in order (see
@@ -834,6 +845,17 @@ class _Resolver:
     def _posture(self, settings: dict[str, Any], at: _At) -> dict[str, float]:
         raw = settings.get("posture") or {}
         out: dict[str, float] = {}
+        if isinstance(raw, list):
+            # joints kept near their start posture angles
+            for i, joint in enumerate(raw):
+                self._joint(joint, at.child("posture", i))
+                if joint not in self.start_posture:
+                    raise at.child("posture", i).error(
+                        f"{joint} is not in the start posture, so it has no angle to stay near",
+                        joint,
+                    )
+                out[joint] = self.start_posture[joint]
+            return out
         for joint, value in raw.items():
             self._joint(joint, at.child("posture", joint))
             out[joint] = self._eval(value, at.child("posture", joint))
@@ -1037,11 +1059,29 @@ def _check_joint_groups(scope: _Scope, resolver: _Resolver) -> None:
             seen.add(joint)
 
 
+def _named_start_posture(
+    scope: _Scope, postures: Mapping[str, Mapping[str, float]] | None
+) -> dict[str, tuple[float, _At]]:
+    """The robot posture ``start_posture: NAME`` names, joint -> (angle, where it was named)."""
+    if scope.start_posture_name is None:
+        return {}
+    name, at = scope.start_posture_name
+    known = dict(postures or {})
+    if name not in known:
+        offered = ", ".join(sorted(known)) or "none"
+        raise at.error(f"the robot has no posture {name!r} (its postures: {offered})", name)
+    return {joint: (float(angle), at) for joint, angle in known[name].items()}
+
+
 def _check_start_posture(
-    scope: _Scope, resolver: _Resolver, joint_limits: Mapping[str, object] | None
+    scope: _Scope,
+    resolver: _Resolver,
+    joint_limits: Mapping[str, object] | None,
+    postures: Mapping[str, Mapping[str, float]] | None,
 ) -> dict[str, float]:
     posture: dict[str, float] = {}
-    for joint, (angle, at) in scope.start_posture.items():
+    named = _named_start_posture(scope, postures)
+    for joint, (angle, at) in {**named, **scope.start_posture}.items():
         resolver._joint(joint, at)
         if joint_limits is not None and joint in joint_limits:
             lo, hi = _joint_limits(joint_limits[joint])
@@ -1062,6 +1102,7 @@ def resolve(
     joint_names: Collection[str],
     joint_limits: Mapping[str, object] | None = None,
     rig: RigLayout,
+    postures: Mapping[str, Mapping[str, float]] | None = None,
 ) -> Plan:
     """Turn a loaded task into a numeric :class:`Plan`, checking every value.
 
@@ -1072,15 +1113,17 @@ def resolve(
     None uses each parameter's ``nominal``.  ``joint_names``/``joint_limits`` are what the
     robot reports (limits as ``(lower, upper)`` or JointLimit-like objects;
     None skips the limit checks).  ``rig`` gives the shoe outlines for the
-    support-polygon check.  Raises TaskError.
+    support-polygon check.  ``postures`` are the robot's named postures (posture
+    name -> joint -> rad, what ``start_posture: stand`` names; the driver's
+    ``postures()``).  Raises TaskError.
     """
     if not isinstance(task, LoadedTask):
         task = load_task(task)
     scope = _collect(task)
     plan = _build_plan(
-        task, scope, _evaluate_parameters(scope, measured), joint_names, joint_limits, rig
+        task, scope, _evaluate_parameters(scope, measured), joint_names, joint_limits, rig, postures
     )
-    _check_deferred(task, scope, plan, measured, joint_names, joint_limits, rig)
+    _check_deferred(task, scope, plan, measured, joint_names, joint_limits, rig, postures)
     return plan
 
 
@@ -1091,11 +1134,13 @@ def _build_plan(
     joint_names: Collection[str],
     joint_limits: Mapping[str, object] | None,
     rig: RigLayout,
+    postures: Mapping[str, Mapping[str, float]] | None = None,
 ) -> Plan:
     rule = _mirror_rule(scope)
     resolver = _Resolver(scope, values, joint_names, rig, rule)
     _check_joint_groups(scope, resolver)
-    posture = _check_start_posture(scope, resolver, joint_limits)
+    posture = _check_start_posture(scope, resolver, joint_limits, postures)
+    resolver.start_posture = posture
     resolver.run(task, task.model.sequence, ("sequence",), ())
     if not resolver.steps:
         raise task.source.error("the task has no steps (its sequence is empty)", ("sequence",))
@@ -1123,6 +1168,7 @@ def _check_deferred(
     joint_names: Collection[str],
     joint_limits: Mapping[str, object] | None,
     rig: RigLayout,
+    postures: Mapping[str, Mapping[str, float]] | None = None,
 ) -> None:
     """Every ``at`` names a transition of the plan, and no transition before
     it uses the parameter (it would run with the nominal value).
@@ -1150,6 +1196,7 @@ def _check_deferred(
             joint_names,
             joint_limits,
             rig,
+            postures,
         )
         for before, after in zip(plan.transitions, moved.transitions, strict=True):
             if before.name == d.at:
@@ -1169,8 +1216,14 @@ def validate_file(
     joint_names: Collection[str],
     rig: RigLayout,
     joint_limits: Mapping[str, object] | None = None,
+    postures: Mapping[str, Mapping[str, float]] | None = None,
 ) -> Plan:
     """Load and resolve with nominal measured values: what ``proprio validate`` runs."""
     return resolve(
-        load_task(path), measured=None, joint_names=joint_names, joint_limits=joint_limits, rig=rig
+        load_task(path),
+        measured=None,
+        joint_names=joint_names,
+        joint_limits=joint_limits,
+        rig=rig,
+        postures=postures,
     )

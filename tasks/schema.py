@@ -205,6 +205,16 @@ Fraction = Annotated[float, Strict(), Field(ge=0.0, lt=1.0)]
 Count = Annotated[int, Strict(), Field(ge=1)]
 
 
+def _posture_name(name: str) -> str:
+    if not _PARAM_NAME.match(name):
+        raise ValueError(f"a posture name is an identifier (e.g. stand), got {name!r}")
+    return name
+
+
+#: The name of one of the robot's postures (``stand``), as its driver offers them.
+PostureName = Annotated[str, Strict(), AfterValidator(_posture_name)]
+
+
 def _param_name(name: str) -> str:
     if not _PARAM_NAME.match(name) or keyword.iskeyword(name):
         raise ValueError(
@@ -546,11 +556,12 @@ class Settings(_Strict):
         "(e.g. the standing tilt, {measure: torso_pitch}): keeps redundant joints from "
         "leaning the robot over; weighted by weights.torso; a mirror negates the roll",
     )
-    posture: dict[str, ExprValue] | None = Field(
+    posture: dict[str, ExprValue] | list[Annotated[str, Field(min_length=1)]] | None = Field(
         default=None,
         description="joint -> angle (rad) its measured reading should stay near, weighted by "
         "weights.posture: e.g. {LKneePitch: 0.7, RKneePitch: 0.7} keeps redundant leg joints "
-        "from straightening the legs step by step; a mirror mirrors it",
+        "from straightening the legs step by step; a list of joints, e.g. [RKneePitch], keeps "
+        "each near its start posture angle; a mirror mirrors it",
     )
     min_shoe_gap: ExprValue | None = Field(
         default=None,
@@ -825,8 +836,10 @@ class TaskFile(_Strict):
     joint_groups: dict[StepName, Annotated[list[str], Field(min_length=1)]] = Field(
         default_factory=dict, description="name -> list of joint names"
     )
-    start_posture: dict[str, Finite] = Field(
-        default_factory=dict, description="joint -> angle (rad) to move to before the task"
+    start_posture: dict[str, Finite] | PostureName = Field(
+        default_factory=dict,
+        description="joint -> angle (rad) to move to before the task, or the name of one "
+        "of the robot's postures (e.g. stand: the driver's named posture, whatever the robot)",
     )
     mirror: MirrorRuleSettings | None = None
     defaults: Settings | None = Field(
@@ -842,3 +855,9 @@ class TaskFile(_Strict):
         "are noisier than the task was tuned at (off when left out)",
     )
     sequence: list[SequenceItem] = Field(default_factory=list, description="the steps, in order")
+
+    @field_validator("start_posture", mode="before")
+    @classmethod
+    def _named_posture(cls, value: object) -> object:
+        """A string names a robot posture: say what is wrong with it, not "not a mapping"."""
+        return _posture_name(value) if isinstance(value, str) else value

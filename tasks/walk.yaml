@@ -64,19 +64,9 @@ joint_groups:
   legs: [LHipRoll, LAnkleRoll, RHipRoll, RAnkleRoll,
          LHipPitch, LKneePitch, LAnklePitch, RHipPitch, RKneePitch, RAnklePitch]
 
-# NAO's StandInit leg posture (rad), feet parallel.
-start_posture:
-  LHipYawPitch: 0.0
-  LHipRoll: 0.0
-  LHipPitch: -0.45
-  LKneePitch: 0.70
-  LAnklePitch: -0.35
-  LAnkleRoll: 0.0
-  RHipRoll: 0.0
-  RHipPitch: -0.45
-  RKneePitch: 0.70
-  RAnklePitch: -0.35
-  RAnkleRoll: 0.0
+# The robot's stand posture (the driver's named posture: StandInit on a NAO),
+# feet parallel.
+start_posture: stand
 
 # Mirroring swaps L* and R* joints and negates roll/yaw angles (the default
 # rule, written out here for clarity).
@@ -226,7 +216,8 @@ sequence:
       feet: {left: [s, W, 0], right: [0, 0, 0]}
       load: {left: 0.0}       # the unloaded shoe slides freely
       advance_m: s/2
-      # Keep the support knee near its StandInit bend (0.70 rad): ten joints
+      # Keep the support knee near its start bend (`posture: [RKneePitch]`: its
+      # start posture angle, 0.70 rad on a NAO): ten joints
       # for a few goals leave the leg height free, and without this term the
       # slides straightened both legs a little at every step (seed 1: knees
       # at ~0 after six steps), until a straight leg could no longer lengthen
@@ -244,7 +235,7 @@ sequence:
         foot: [1.0e4, 1.0e4, 1.0e4, 1.0e4, 1.0e4, 1.0e3]
         clearance: 1.0e6      # 1 mm inside the gap costs 0.5
       min_shoe_gap: gap
-      posture: {RKneePitch: 0.7}
+      posture: [RKneePitch]
   - transition:               # d -> e: CoP to the middle of the feet
       name: d_e
       base: right
@@ -323,7 +314,7 @@ sequence:
             advance_m: s
             weights: *slide_weights
             min_shoe_gap: gap
-            posture: {LKneePitch: 0.7}   # the support knee, as in b_d
+            posture: [LKneePitch]   # the support knee, as in b_d
         - transition:
             name: centre_after_right # CoP to the middle of the feet
             base: left
@@ -384,7 +375,7 @@ sequence:
       # off in y as well).
       weights: {<<: *slide_weights, cop: [3.0e4, 3.0e4]}
       min_shoe_gap: gap
-      posture: {LKneePitch: 0.7}
+      posture: [LKneePitch]
   - transition:
       name: close_centre         # CoP back between the feet: standing again
       base: left

@@ -65,19 +65,9 @@ joint_groups:
   legs: [LHipRoll, LAnkleRoll, RHipRoll, RAnkleRoll,
          LHipPitch, LKneePitch, LAnklePitch, RHipPitch, RKneePitch, RAnklePitch]
 
-# NAO's StandInit leg posture (rad), feet parallel.
-start_posture:
-  LHipYawPitch: 0.0
-  LHipRoll: 0.0
-  LHipPitch: -0.45
-  LKneePitch: 0.70
-  LAnklePitch: -0.35
-  LAnkleRoll: 0.0
-  RHipRoll: 0.0
-  RHipPitch: -0.45
-  RKneePitch: 0.70
-  RAnklePitch: -0.35
-  RAnkleRoll: 0.0
+# The robot's stand posture (the driver's named posture: StandInit on a NAO),
+# feet parallel.
+start_posture: stand
 
 mirror:
   left_prefix: L
@@ -136,14 +126,14 @@ sequence:
       load: {left: 0.0}       # in the air
       # As walk.yaml's slides: the free shoe's roll and pitch weigh as much
       # as its position, the plates keep `gap` (the one-sided clearance
-      # term), and the support knee stays near its StandInit bend.
+      # term), and the support knee stays near its start posture bend.
       weights: &free_foot_weights
         torso: [1.0e3, 100.0]
         posture: 10.0
         foot: [1.0e4, 1.0e4, 1.0e4, 1.0e4, 1.0e4, 1.0e3]
         clearance: 1.0e6      # 1 mm inside the gap costs 0.5
       min_shoe_gap: gap
-      posture: {RKneePitch: 0.7}
+      posture: [RKneePitch]
   - transition:               # c -> d: put it down s/2 ahead
       name: c_d
       base: right
@@ -154,7 +144,7 @@ sequence:
       advance_m: s/2
       weights: *free_foot_weights
       min_shoe_gap: gap
-      posture: {RKneePitch: 0.7}
+      posture: [RKneePitch]
   - transition:               # d -> e: CoP to the middle of the feet
       name: d_e
       base: right
@@ -208,7 +198,7 @@ sequence:
             load: {right: 0.0}
             weights: *free_foot_weights
             min_shoe_gap: gap
-            posture: {LKneePitch: 0.7}
+            posture: [LKneePitch]
         - transition:
             name: right_forward      # put it down s ahead of the left foot
             base: left
@@ -219,7 +209,7 @@ sequence:
             advance_m: s
             weights: *free_foot_weights
             min_shoe_gap: gap
-            posture: {LKneePitch: 0.7}
+            posture: [LKneePitch]
         - transition:
             name: centre_after_right # CoP to the middle of the feet
             base: left
@@ -267,7 +257,7 @@ sequence:
       load: {right: 0.0}
       weights: *free_foot_weights
       min_shoe_gap: gap
-      posture: {LKneePitch: 0.7}
+      posture: [LKneePitch]
       start_from: lift_right
   - transition:
       name: close_right          # put the right foot down beside the left
@@ -279,7 +269,7 @@ sequence:
       advance_m: s/2
       weights: *free_foot_weights
       min_shoe_gap: gap
-      posture: {LKneePitch: 0.7}
+      posture: [LKneePitch]
   - transition:
       name: close_centre         # CoP back between the feet: standing again
       base: left

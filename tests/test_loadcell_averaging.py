@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from proprio.drivers.nao_joints import NAO_JOINT_LIMITS
+from proprio.drivers.nao_joints import NAO_JOINT_LIMITS, NAO_POSTURES
 from proprio.drivers.sim.driver import SimDriver
 from proprio.sensing.noise import LoadCellAveraging, NoiseTracker, cell_noise_n, readings_for
 from proprio.sensing.rig import default_rig
@@ -83,6 +83,7 @@ def test_the_walk_asks_for_averaging_and_a_file_without_it_does_not() -> None:
             joint_names=tuple(NAO_JOINT_LIMITS),
             joint_limits=None,
             rig=default_rig(),
+            postures=NAO_POSTURES,
         )
 
     walk = plan("walk")

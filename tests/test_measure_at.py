@@ -26,7 +26,7 @@ from proprio.behaviours.objective import SetObjective
 from proprio.behaviours.parameters import MeasureParameters
 from proprio.behaviours.run import InitRun
 from proprio.behaviours.store import StoredSolution, TrajectoryStore
-from proprio.drivers.nao_joints import NAO_JOINT_LIMITS
+from proprio.drivers.nao_joints import NAO_JOINT_LIMITS, NAO_POSTURES
 from proprio.sensing.measurement import TagNotSeenError
 from proprio.sensing.rig import default_rig
 from proprio.tasks.errors import TaskError
@@ -71,7 +71,11 @@ sequence:
 
 def _resolve(path: Path, measured: dict[str, float] | None = None) -> Plan:
     return resolve(
-        load_task(path), measured=measured, joint_names=tuple(NAO_JOINT_LIMITS), rig=default_rig()
+        load_task(path),
+        measured=measured,
+        joint_names=tuple(NAO_JOINT_LIMITS),
+        rig=default_rig(),
+        postures=NAO_POSTURES,
     )
 
 

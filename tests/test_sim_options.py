@@ -20,6 +20,7 @@ from proprio.drivers.sim.options import (
 )
 
 KNOWN = (
+    "robot",
     "seed",
     "payload_kg",
     "payload_body",
@@ -31,6 +32,11 @@ KNOWN = (
     "hardware_change",
     "timestep",
     "payload_at",
+    "joint_offset_std_rad",
+    "servo_kp_scale",
+    "backlash_rad",
+    "link_scale",
+    "com_offset_m",
 )
 
 
@@ -110,6 +116,16 @@ def test_unknown_option_names_it_and_lists_the_known_ones() -> None:
         ("timestep", "0"),
         ("timestep", "0.1"),
         ("timestep", "fast"),
+        ("robot", "asimo"),
+        ("joint_offset_std_rad", "-0.01"),
+        ("servo_kp_scale", "0"),
+        ("backlash_rad", "-0.01"),
+        ("backlash_rad", "0.5"),
+        ("link_scale", "1.5"),
+        ("link_scale", "0"),
+        ("com_offset_m", "0.1"),
+        ("com_offset_m", "0.01,0"),
+        ("com_offset_m", "a,b,c"),
     ],
 )
 def test_bad_values_name_option_and_value(key: str, value: object) -> None:
@@ -134,9 +150,31 @@ def test_hardware_change_modes_listed_in_error() -> None:
         assert mode in str(err.value)
 
 
+def test_body_options_parse() -> None:
+    opts = parse_options(
+        {
+            "joint_offset_std_rad": "0.01",
+            "servo_kp_scale": "0.7",
+            "backlash_rad": "0.02",
+            "link_scale": "1.05",
+            "com_offset_m": "0.01",
+        }
+    )
+    assert (opts.joint_offset_std_rad, opts.servo_kp_scale, opts.backlash_rad) == (0.01, 0.7, 0.02)
+    assert opts.link_scale == 1.05 and opts.com_offset_m == (0.01, 0.0, 0.0)
+    assert parse_options({"com_offset_m": "0,-0.01,0.005"}).com_offset_m == (0.0, -0.01, 0.005)
+    defaults = parse_options({})
+    assert (defaults.joint_offset_std_rad, defaults.backlash_rad) == (0.0, 0.0)
+    assert (defaults.servo_kp_scale, defaults.link_scale) == (1.0, 1.0)
+    assert defaults.com_offset_m == (0.0, 0.0, 0.0) and defaults.robot == "nao_v6"
+
+
 def test_help_documents_every_option_with_default() -> None:
     text = options_help()
     lines = text.splitlines()
+    robots = lines.index("robots (robot=NAME):")
+    assert [line.split(":")[0].strip() for line in lines[robots + 1 :]] == ["nao_v6", "op3"]
+    lines = lines[:robots]
     assert [line.split(":")[0] for line in lines] == list(KNOWN)
     assert all("default" in line for line in lines)
     assert str(DRIFT_REFERENCE_LOAD_N) in text  # the drift formula is documented

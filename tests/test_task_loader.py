@@ -14,6 +14,7 @@ from pathlib import Path
 
 import pytest
 from proprio.behaviours import ascii_tree, build_tree
+from proprio.drivers.nao_joints import NAO_POSTURES
 from proprio.sensing.rig import RigLayout, default_rig
 from proprio.tasks import (
     LoadedTask,
@@ -76,7 +77,14 @@ def marked_line(path: Path) -> int:
 
 
 def plan_of(path: Path | str, rig: RigLayout, **kwargs: object) -> Plan:
-    return resolve(load_task(path), joint_names=NAO_JOINTS, joint_limits=LIMITS, rig=rig, **kwargs)  # type: ignore[arg-type]
+    return resolve(
+        load_task(path),
+        joint_names=NAO_JOINTS,
+        joint_limits=LIMITS,
+        rig=rig,
+        postures=NAO_POSTURES,
+        **kwargs,  # type: ignore[arg-type]
+    )
 
 
 def write(tmp_path: Path, name: str, text: str) -> Path:
@@ -632,7 +640,11 @@ def test_registry_lists_and_finds_the_shipped_tasks() -> None:
 @pytest.mark.parametrize("name", ["shift_cop", "walk", "walk_single_support"])
 def test_shipped_tasks_validate_against_nao_and_the_default_rig(name: str, rig: RigLayout) -> None:
     plan = validate_file(
-        shipped_tasks()[name], joint_names=NAO_JOINTS, rig=rig, joint_limits=LIMITS
+        shipped_tasks()[name],
+        joint_names=NAO_JOINTS,
+        rig=rig,
+        joint_limits=LIMITS,
+        postures=NAO_POSTURES,
     )
     assert plan.name == name
     assert plan.transitions
@@ -644,19 +656,23 @@ def test_shipped_tasks_validate_against_nao_and_the_default_rig(name: str, rig: 
 
 
 def test_shift_cop_is_table_one_a_to_b(rig: RigLayout) -> None:
-    (t,) = validate_file("shift_cop", joint_names=NAO_JOINTS, rig=rig).transitions
+    (t,) = validate_file(
+        "shift_cop", joint_names=NAO_JOINTS, rig=rig, postures=NAO_POSTURES
+    ).transitions
     assert t.objective.base_side == "right"
     assert set(t.joints) == {"LHipRoll", "LAnkleRoll", "RHipRoll", "RAnkleRoll"}
     # Table I's C_d = [0, 0], moved d inside the right shoe's centre (towards the
     # left foot): at the centre itself the roll joints are at NAO's limits.
-    d = validate_file("shift_cop", joint_names=NAO_JOINTS, rig=rig).parameters["d"]
+    d = validate_file(
+        "shift_cop", joint_names=NAO_JOINTS, rig=rig, postures=NAO_POSTURES
+    ).parameters["d"]
     assert 0.0 < d <= 0.02
     assert t.objective.cop_target_m == pytest.approx((0.0, d))
     assert t.objective.feet_targets["left"] == pytest.approx((0, 0.112, 0, 0, 0, 0))
 
 
 def test_walk_makes_at_least_four_steps_and_ends_with_feet_together(rig: RigLayout) -> None:
-    plan = validate_file("walk", joint_names=NAO_JOINTS, rig=rig)
+    plan = validate_file("walk", joint_names=NAO_JOINTS, rig=rig, postures=NAO_POSTURES)
     t = plan.transitions
     s, w = plan.parameters["s"], plan.parameters["w"]
     assert [x.name for x in t[:4]] == ["a_b", "b_unload", "b_d", "d_e"]
@@ -705,7 +721,9 @@ def test_walk_makes_at_least_four_steps_and_ends_with_feet_together(rig: RigLayo
 
 
 def test_walk_single_support_lifts_the_foot(rig: RigLayout) -> None:
-    plan = validate_file("walk_single_support", joint_names=NAO_JOINTS, rig=rig)
+    plan = validate_file(
+        "walk_single_support", joint_names=NAO_JOINTS, rig=rig, postures=NAO_POSTURES
+    )
     t = plan.transitions
     b_c = next(x for x in t if x.name == "b_c")
     assert b_c.objective.feet_targets["left"][2] == pytest.approx(plan.parameters["h"])

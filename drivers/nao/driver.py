@@ -80,6 +80,7 @@ from proprio.drivers.base import (
     wait_until_settled,
 )
 from proprio.drivers.nao.shoes import DEFAULT_SHOE_SERVICE, SHOE_STALE_S, parse_shoe_reading
+from proprio.drivers.nao_joints import NAO_POSTURES
 from proprio.sensing.rig import N_CELLS, RigError, RigLayout, default_rig, load_rig
 
 __all__ = [
@@ -814,6 +815,10 @@ class NaoDriver:
 
     def rig(self) -> RigLayout:
         return self._rig
+
+    def postures(self) -> Mapping[str, Mapping[str, float]]:
+        """The NAO's named postures (``stand``: StandInit), for ``start_posture: stand``."""
+        return {name: dict(p) for name, p in NAO_POSTURES.items()}
 
     def now(self) -> float:
         """Driver time: the wall clock (s), standing still during thermal pauses.

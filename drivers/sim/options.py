@@ -206,7 +206,10 @@ def _com_offset(key: str, value: Any) -> tuple[float, float, float]:
         parts = [parts[0], 0.0, 0.0]
     if len(parts) != 3:
         raise _fail(key, value, "expected D (forward, m) or x,y,z (m)")
-    vec = tuple(_as_float(key, p) for p in parts)
+    try:
+        vec = tuple(_as_float(key, p) for p in parts)
+    except DriverOptionError:
+        raise _fail(key, value, "expected D (forward, m) or x,y,z (m)") from None
     if math.hypot(*vec) > MAX_COM_OFFSET_M:
         raise _fail(key, value, f"the offset must be at most {MAX_COM_OFFSET_M} m long")
     return vec  # type: ignore[return-value]
