@@ -10,7 +10,10 @@ world's default noise) is compared with the simulator's truth:
 - foot rotation error: angle of R_vision^T R_true per foot, degrees;
 - CoP error: |CoP_Eq2 - CoP_contacts|, mm, in the world-tag frame.
 
-    python benchmarks/sensing_accuracy.py --json [--n 50] [--seed 0]
+    python benchmarks/sensing_accuracy.py --json [--n 50] [--seed 0] [--driver-opt robot=op3]
+
+The postures are offsets from the robot's own stand posture (the driver's
+``postures()["stand"]``), so the same benchmark runs on every robot.
 """
 
 from __future__ import annotations
@@ -21,26 +24,26 @@ from typing import Any
 
 import numpy as np
 from _common import bench_main, stats
+from proprio.drivers.base import driver_postures
 from proprio.drivers.sim.driver import SimDriver
 from proprio.sensing.sensor import RigSensor
 
-STAND = {"HipPitch": -0.45, "KneePitch": 0.70, "AnklePitch": -0.35}
 #: Posture ranges (rad): lateral sway, forward lean, crouch.
 SWAY_RAD, LEAN_RAD, CROUCH_RAD = 0.12, 0.08, 0.12
 
 
-def random_posture(rng: np.random.Generator) -> dict[str, float]:
-    """A double-support posture: both feet stay flat (parallelogram legs)."""
+def random_posture(rng: np.random.Generator, stand: dict[str, float]) -> dict[str, float]:
+    """A double-support posture around ``stand``: both feet stay flat (parallelogram legs)."""
     sway = rng.uniform(-SWAY_RAD, SWAY_RAD)
     lean = rng.uniform(-LEAN_RAD, LEAN_RAD)
     crouch = rng.uniform(-0.5 * CROUCH_RAD, CROUCH_RAD)
     q: dict[str, float] = {}
     for s in "LR":
-        q[f"{s}HipRoll"] = sway
-        q[f"{s}AnkleRoll"] = -sway
-        q[f"{s}HipPitch"] = STAND["HipPitch"] - crouch - lean
-        q[f"{s}KneePitch"] = STAND["KneePitch"] + 2 * crouch
-        q[f"{s}AnklePitch"] = STAND["AnklePitch"] - crouch + lean
+        q[f"{s}HipRoll"] = stand[f"{s}HipRoll"] + sway
+        q[f"{s}AnkleRoll"] = stand[f"{s}AnkleRoll"] - sway
+        q[f"{s}HipPitch"] = stand[f"{s}HipPitch"] - crouch - lean
+        q[f"{s}KneePitch"] = stand[f"{s}KneePitch"] + 2 * crouch
+        q[f"{s}AnklePitch"] = stand[f"{s}AnklePitch"] - crouch + lean
     return q
 
 
@@ -51,13 +54,15 @@ def rotation_error_deg(Ra: np.ndarray, Rb: np.ndarray) -> float:
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
     rng = np.random.default_rng(args.seed)
-    driver = SimDriver(seed=str(args.seed))
+    options = {"seed": str(args.seed), **dict(o.split("=", 1) for o in args.driver_opt or ())}
+    driver = SimDriver(**options)
     sensor = RigSensor(driver, driver.rig())
+    stand = dict(driver_postures(driver)["stand"])
     pos_err, rot_err, cop_err, skipped = [], [], [], 0
     t0 = time.perf_counter()
     try:
         for _ in range(args.n):
-            report = driver.move_to(random_posture(rng))
+            report = driver.move_to(random_posture(rng, stand))
             if report.reason == "fallen":
                 raise RuntimeError("the robot fell during the benchmark")
             m = sensor.measure("right")
@@ -79,13 +84,21 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "foot_rot_err_deg": stats(rot_err),
         "cop_err_mm": stats(cop_err),
         "wall_s": time.perf_counter() - t0,
-        "options": {"seed": args.seed, "loadcell_noise_n": "default", "camera_noise": "default"},
+        "options": {
+            "seed": args.seed,
+            "loadcell_noise_n": "default",
+            "camera_noise": "default",
+            **options,
+        },
     }
 
 
 def _args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--n", type=int, default=50, help="number of random postures")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--driver-opt", action="append", metavar="KEY=VALUE", help="sim world option, repeatable"
+    )
 
 
 if __name__ == "__main__":

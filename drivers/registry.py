@@ -15,7 +15,11 @@ __all__ = ["DRIVERS", "UnknownDriverError", "make_driver", "driver_options_help"
 
 #: name -> (module, factory attribute, one-line description)
 DRIVERS: dict[str, tuple[str, str, str]] = {
-    "sim": ("proprio.drivers.sim.driver", "SimDriver", "MuJoCo simulation of a NAO V6 on the rig"),
+    "sim": (
+        "proprio.drivers.sim.driver",
+        "SimDriver",
+        "MuJoCo simulation of a robot on the rig (a NAO V6; robot=op3: a Robotis OP3)",
+    ),
     "nao": (
         "proprio.drivers.nao.driver",
         "NaoDriver",

@@ -107,3 +107,36 @@ def test_the_design_card_folders_install_under_proprio_only(name: str, tmp_path:
         [sys.executable, "-I", "-c", code], cwd=tmp_path, capture_output=True, text=True, check=True
     )
     assert out.stdout.split() == ["True", f"proprio.{name}"]
+
+
+#: Words that would mean the controller knows which robot it moves.
+ROBOT_WORDS = ("op3", "robotis", "menagerie", "envpool", "robots/")
+
+
+def _controller_texts() -> list[Path]:
+    """The controller's code and the shipped task files (the rig files are the
+    sensor layout the controller is given, so they may name their rig)."""
+    files = [p for package in (*CONTROLLER_PACKAGES, "proprio") for p in _python_files(package)]
+    return files + sorted((ROOT / "tasks").glob("*.yaml"))
+
+
+def test_the_controller_knows_no_robot_beyond_its_joint_names() -> None:
+    texts = _controller_texts()
+    assert any(p.suffix == ".yaml" for p in texts) and any(p.suffix == ".py" for p in texts)
+    offenders = [
+        f"{path.relative_to(ROOT)} mentions {word!r}"
+        for path in texts
+        for word in ROBOT_WORDS
+        if word in path.read_text().lower()
+    ]
+    assert not offenders, "\n".join(offenders)
+
+
+def test_robot_descriptions_live_in_the_driver() -> None:
+    """The description files are the sim driver's data; nothing else reads them."""
+    assert sorted(p.name for p in (ROOT / "drivers" / "sim" / "robots").glob("*.yaml")) == [
+        "nao_v6.yaml",
+        "op3.yaml",
+    ]
+    for path in _python_files("behaviours") + _python_files("sensing") + _python_files("tasks"):
+        assert "proprio.drivers.sim.robot" not in path.read_text(), path

@@ -36,6 +36,7 @@ from proprio.drivers.sim.model import (
     CELL_SOLIMP,
     CELL_SOLREF,
     CELL_SPHERE_RADIUS_M,
+    DEFAULT_TIMESTEP_S,
     RIG_CAMERA_NAME,
     SHOE_PLATE_MASS_KG,
     SHOE_PLATE_THICKNESS_M,
@@ -79,7 +80,7 @@ class RiggedModelSpec:
     """What decides a rigged model besides the description and the rig file."""
 
     mass_scale: float = 1.0
-    timestep_s: float = 0.002
+    timestep_s: float = DEFAULT_TIMESTEP_S
     payload_body: str = "Head"
     shoe_friction: float = 1.0
 
@@ -245,13 +246,9 @@ def _apply_joint_table(robot: RobotDescription, spec: mujoco.MjSpec) -> None:
             act.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
 
 
-def _foot_bodies(robot: RobotDescription, spec: mujoco.MjSpec) -> set[str]:
-    return {foot.body for foot in robot.feet.values()}
-
-
 def _set_contacts(robot: RobotDescription, spec: mujoco.MjSpec) -> None:
     """Robot geoms follow the rig's contact scheme; collision hulls are not drawn."""
-    feet = _foot_bodies(robot, spec)
+    feet = {foot.body for foot in robot.feet.values()}
     for geom in spec.geoms:
         if not (geom.contype or geom.conaffinity):
             geom.group = _GROUP_VISIBLE

@@ -3,7 +3,7 @@
 # (ALMotion.getLimits); the model's joints carry the same names, so the map
 # is the identity.  tests/test_robots.py checks this file against the builder.
 name: nao_v6
-summary: NAO V6 (built by proprio from the public model facts), 24 joints, 5.3 kg
+summary: NAO V6 (built by proprio from the public model facts), 24 joints, 5.4 kg
 model: {builtin: nao_v6}
 rig: sim_nao_v6
 joints:

@@ -1,7 +1,7 @@
 # Robotis OP3, MuJoCo Menagerie's model (robotis_op3/op3.xml, Apache-2.0),
-# installed by proprio's `robots` extra.  The model is used as it comes: its
-# 20 position servos (kp 21.1 N·m/rad, +-5 N·m), masses and meshes; the rig
-# (shoes, tags, camera) is added around it.
+# installed by proprio's `robots` extra.  The model is used as it comes (its
+# masses, meshes, joint damping and +-5 N·m servos) except for the servos'
+# stiffness (`servos` below); the rig (shoes, tags, camera) is added around it.
 #
 # Joint names are the ones task files use (the NAO's, where the OP3 has that
 # joint); signs turn each model axis into the NAO's convention (pitch about
@@ -71,7 +71,8 @@ bodies:
   RForeArm: r_el_link
 postures:
   # Knees bent (the legs can lengthen and shorten), the torso leaning
-  # forward by 0.1 rad, the arms down beside the body.
+  # forward by 0.1 rad, the arms down beside the body; hip and ankle pitch
+  # put the centre of pressure over the shoe centres (within 1 mm).
   stand:
     HeadYaw: 0.0
     HeadPitch: 0.0
@@ -83,15 +84,22 @@ postures:
     RElbowRoll: 0.0
     LHipYaw: 0.0
     LHipRoll: 0.0
-    LHipPitch: -0.5
+    LHipPitch: -0.47
     LKneePitch: 0.8
-    LAnklePitch: -0.4
+    LAnklePitch: -0.43
     LAnkleRoll: 0.0
     RHipYaw: 0.0
     RHipRoll: 0.0
-    RHipPitch: -0.5
+    RHipPitch: -0.47
     RKneePitch: 0.8
-    RAnklePitch: -0.4
+    RAnklePitch: -0.43
     RAnkleRoll: 0.0
 mirror:
   negate: [HipRoll, AnkleRoll, ShoulderRoll, ElbowRoll, HeadYaw]
+# Twice the model's kp 21.1 N·m/rad, and a kv that makes a leg joint about
+# critically damped with the model's joint damping (1.084) for its ~0.05
+# kg·m² (armature and link): 2·sqrt(42.2·0.05) - 1.084 ≈ 1.8.  At kp 21.1 the
+# stand's knees sag 0.03 rad, and shift_cop's asymmetric roll steps pushed
+# the lightly loaded shoe 10 mm inwards on one seed in two tried (seed 0);
+# at 42.2 (the knees sag 0.015 rad) seeds 0-4 meet their goals.
+servos: {kp_nm_per_rad: 42.2, kv_nm_s_per_rad: 1.8}
