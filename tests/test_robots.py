@@ -81,6 +81,7 @@ def test_the_nao_description_says_what_its_builder_builds() -> None:
         (lambda d: d["postures"]["stand"].update(LKneePitch=3.0), "postures.stand.LKneePitch", ""),
         (lambda d: d["postures"]["stand"].update(Tail=0.0), "postures.stand.Tail", ""),
         (lambda d: d.pop("torso"), "torso", ""),
+        (lambda d: d["postures"]["stand"].pop("RAnkleRoll"), "postures", "RAnkleRoll"),
         (lambda d: d.update(colour="red"), "colour", "'red'"),
     ],
 )
@@ -227,3 +228,43 @@ def test_the_op3_probe_agrees_with_the_ground_truth(op3) -> None:  # type: ignor
     assert cop_err < 1e-3
     for side in ("left", "right"):
         assert np.linalg.norm(np.subtract(snap["feet"][side][:3], gt["feet"][side][:3])) < 3e-3
+
+
+def test_proprio_drivers_sim_lists_the_robots(capsys: pytest.CaptureFixture[str]) -> None:
+    from proprio.cli import main
+
+    assert main(["drivers", "sim"]) == 0
+    out = capsys.readouterr().out
+    assert "robot: robot name, default nao_v6" in out
+    assert "  nao_v6: NAO V6" in out and "  op3: Robotis OP3" in out
+
+
+def test_an_unknown_robot_is_one_line_and_exit_2(capsys: pytest.CaptureFixture[str]) -> None:
+    from proprio.cli import main
+
+    assert main(["probe", "--driver-opt", "robot=asimo"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err
+    assert "unknown robot 'asimo'; known robots: nao_v6, op3" in err
+
+
+def test_a_missing_extra_is_one_line_naming_the_fix(
+    capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """As on a machine without the robots extra: the model package does not import."""
+    import importlib
+
+    from proprio.cli import main
+
+    real = importlib.import_module
+
+    def without_assets(name: str, *args: object) -> object:
+        if name.startswith("envpool_assets"):
+            raise ModuleNotFoundError(f"No module named {name!r}")
+        return real(name, *args)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(importlib, "import_module", without_assets)
+    assert main(["probe", "--driver-opt", "robot=op3"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err
+    assert "pip install -e '.[robots]'" in err

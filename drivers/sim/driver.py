@@ -1,4 +1,10 @@
-"""SimDriver: a MuJoCo NAO V6 standing on force-sensing shoes, seen by one camera.
+"""SimDriver: a MuJoCo robot standing on force-sensing shoes, seen by one camera.
+
+The robot is a description (``robot=NAME``, :mod:`proprio.drivers.sim.robot`):
+the NAO V6 by default, whose MJCF :mod:`.model` builds with the rig in it, or
+a model proprio did not write (the Robotis OP3), with the rig added around
+it by :mod:`.rigging`.  Joint names, signs and limits are the description's,
+so the controller sees the task's joint names on every robot.
 
 It implements :class:`proprio.drivers.base.Driver` exactly as a robot on a bench
 would: joint angles in, quasi-static posture commands out, raw load-cell
@@ -19,7 +25,7 @@ move is "settled" once, over SETTLE_WINDOW_S, every joint speed stays below
 SETTLE_VELOCITY_RAD_S and every cell force within SETTLE_FORCE_BAND_N (far
 below the default reading noise); "timeout" after ``timeout_s``; "fallen" as
 soon as the torso tilts beyond FALL_TILT_RAD or sinks below
-FALL_HEIGHT_FRACTION of its StandInit height.
+FALL_HEIGHT_FRACTION of its stand-posture height.
 
 ``SimDriver.model`` / ``.data`` are the raw MuJoCo structures, public for
 tests and tools inside ``drivers/`` only; the controller never sees a driver
@@ -103,10 +109,10 @@ SETTLE_WINDOW_S = 0.1
 SETTLE_VELOCITY_RAD_S = 0.01
 SETTLE_FORCE_BAND_N = 0.02
 #: Fallen = torso tilt above FALL_TILT_RAD, or torso below this fraction of
-#: its StandInit height.
+#: its stand-posture height.
 FALL_TILT_RAD = 0.7
 FALL_HEIGHT_FRACTION = 0.6
-#: Driver time the robot is let settle in StandInit before the clock starts (s).
+#: Driver time the robot is let settle in its stand posture before the clock starts (s).
 INITIAL_SETTLE_S = 1.5
 #: Penetration given to the cell spheres when placing the robot (m), close
 #: to the static one so the initial settle is short.
@@ -256,7 +262,10 @@ class SimMove:
 
 
 class SimDriver:
-    """The simulated NAO V6 rig (MuJoCo).  Options: see :meth:`options_help`."""
+    """A simulated robot on the rig (MuJoCo; the NAO V6 unless ``robot=``).
+
+    Options: see :meth:`options_help`.
+    """
 
     name = "sim"
 
@@ -946,7 +955,7 @@ class SimDriver:
         d.qpos[f : f + 3] = (0.0, 0.0, 0.4)
         d.qpos[f + 3 : f + 7] = (1.0, 0.0, 0.0, 0.0)
         mujoco.mj_kinematics(m, d)
-        # rotate the torso so the shoes are level (StandInit's pitches sum to -0.1 rad)
+        # rotate the torso so the shoes are level (the stand's pitches need not sum to zero)
         R_shoe = d.site_xmat[self._shoe_sites["left"]].reshape(3, 3)
         quat = np.zeros(4)
         mujoco.mju_mat2Quat(quat, R_shoe.T.flatten())

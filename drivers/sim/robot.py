@@ -61,8 +61,6 @@ __all__ = [
 DEFAULT_ROBOT = "nao_v6"
 #: The package whose ``robots/`` folder holds the shipped descriptions.
 ROBOTS_PACKAGE = "proprio.drivers.sim"
-#: Names the builder of :mod:`proprio.drivers.sim.model` can build.
-BUILTIN_MODELS: tuple[str, ...] = ("nao_v6",)
 
 
 class RobotError(DriverOptionError):
@@ -176,6 +174,9 @@ class RobotDescription(_Strict):
             raise ValueError("feet needs both left and right")
         if "stand" not in self.postures:
             raise ValueError("postures needs 'stand' (where the robot is placed)")
+        missing = [j for j in self.joints if j not in self.postures["stand"]]
+        if missing:
+            raise ValueError(f"postures.stand must give every joint; missing: {', '.join(missing)}")
         for name, posture in self.postures.items():
             for joint, q in posture.items():
                 if joint not in self.joints:
