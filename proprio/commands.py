@@ -81,7 +81,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
     A file that resolves is also linted (:mod:`proprio.tasks.lint`): its
     warnings follow its ``ok`` line and do not fail it.
     """
-    from proprio.drivers.nao_joints import NAO_JOINT_LIMITS
+    from proprio.drivers.nao_joints import NAO_JOINT_LIMITS, NAO_POSTURES
     from proprio.sensing.rig import default_rig, load_rig
     from proprio.tasks.lint import lint
     from proprio.tasks.loader import TaskError, load_task, validate_file
@@ -95,6 +95,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
                 joint_names=tuple(NAO_JOINT_LIMITS),
                 joint_limits=NAO_JOINT_LIMITS,
                 rig=rig,
+                postures=NAO_POSTURES,
             )
         except TaskError as exc:
             failed += 1

@@ -68,6 +68,7 @@ __all__ = [
     "RigLayout",
     "RobotConnectionError",
     "SettleReport",
+    "driver_postures",
     "ShoeLayout",
     "Side",
     "TagMount",
@@ -327,6 +328,16 @@ def wait_until_settled(move: Move) -> SettleReport:
     return report
 
 
+def driver_postures(driver: object) -> Mapping[str, Mapping[str, float]]:
+    """The robot's named postures (name -> joint -> rad), or none.
+
+    ``postures()`` is optional in the protocol: a driver that offers it
+    (the simulator, a NAO) lets task files say ``start_posture: stand``.
+    """
+    postures = getattr(driver, "postures", None)
+    return {} if postures is None else postures()
+
+
 @runtime_checkable
 class Driver(Protocol):
     """What every driver implements (the simulator, a real NAO over libqi)."""
@@ -341,6 +352,9 @@ class Driver(Protocol):
 
     def rig(self) -> RigLayout:
         """The sensor layout (load-cell positions, tags, camera intrinsics)."""
+
+    # Optional: ``postures() -> Mapping[str, Mapping[str, float]]``, the robot's
+    # named postures (``stand``); see :func:`driver_postures`.
 
     def read_joints(self) -> dict[str, float]:
         """Measured joint angles (rad)."""

@@ -34,6 +34,7 @@ from pydantic import (
     Tag,
     WithJsonSchema,
     create_model,
+    field_validator,
     model_validator,
 )
 
@@ -124,6 +125,16 @@ BUILTIN_SETTINGS: dict[str, Any] = {
 
 _PARAM_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 _STEP_NAME = re.compile(r"^[^@\s]+$")
+
+
+def _posture_name(name: str) -> str:
+    if not _PARAM_NAME.match(name):
+        raise ValueError(f"a posture name is an identifier (e.g. stand), got {name!r}")
+    return name
+
+
+#: The name of one of the robot's postures (``stand``), as its driver offers them.
+PostureName = Annotated[str, Strict(), AfterValidator(_posture_name)]
 
 
 def _param_name(name: str) -> str:
@@ -642,8 +653,10 @@ class TaskFile(_Strict):
     joint_groups: dict[StepName, Annotated[list[str], Field(min_length=1)]] = Field(
         default_factory=dict, description="name -> list of joint names"
     )
-    start_posture: dict[str, Finite] = Field(
-        default_factory=dict, description="joint -> angle (rad) to move to before the task"
+    start_posture: dict[str, Finite] | PostureName = Field(
+        default_factory=dict,
+        description="joint -> angle (rad) to move to before the task, or the name of one "
+        "of the robot's postures (e.g. stand: the driver's named posture, whatever the robot)",
     )
     mirror: MirrorRuleSettings | None = None
     defaults: Settings | None = Field(  # type: ignore[valid-type]
@@ -664,3 +677,9 @@ class TaskFile(_Strict):
         "are noisier than the task was tuned at (off when left out)",
     )
     sequence: list[SequenceItem] = Field(default_factory=list, description="the steps, in order")
+
+    @field_validator("start_posture", mode="before")
+    @classmethod
+    def _named_posture(cls, value: object) -> object:
+        """A string names a robot posture: say what is wrong with it, not "not a mapping"."""
+        return _posture_name(value) if isinstance(value, str) else value

@@ -45,19 +45,9 @@ joint_groups:
   legs: [LHipRoll, LAnkleRoll, RHipRoll, RAnkleRoll,
          LHipPitch, LKneePitch, LAnklePitch, RHipPitch, RKneePitch, RAnklePitch]
 
-# NAO's StandInit leg posture (rad), feet parallel.
-start_posture:
-  LHipYawPitch: 0.0
-  LHipRoll: 0.0
-  LHipPitch: -0.45
-  LKneePitch: 0.70
-  LAnklePitch: -0.35
-  LAnkleRoll: 0.0
-  RHipRoll: 0.0
-  RHipPitch: -0.45
-  RKneePitch: 0.70
-  RAnklePitch: -0.35
-  RAnkleRoll: 0.0
+# The robot's stand posture (the driver's named posture: StandInit on a NAO),
+# feet parallel.
+start_posture: stand
 
 # Mirroring swaps L* and R* joints and negates roll/yaw angles (the default rule).
 mirror:
@@ -106,8 +96,8 @@ profiles:
     weights:
       posture: 10.0
       foot: [1.0e4, 1.0e4, 1.0e4, 1.0e4, 1.0e4, 1.0e3]
-  slide_on_right: {extends: slide, posture: {RKneePitch: 0.7}}
-  slide_on_left: {extends: slide, posture: {LKneePitch: 0.7}}
+  slide_on_right: {extends: slide, posture: [RKneePitch]}
+  slide_on_left: {extends: slide, posture: [LKneePitch]}
   # The closing slide weighs the CoP as a shift does: the centre step after
   # it cannot move the CoP forward or back.
   closing_slide: {extends: slide_on_left, weights: {cop: [3.0e4, 3.0e4]}}

@@ -45,19 +45,9 @@ joint_groups:
   legs: [LHipRoll, LAnkleRoll, RHipRoll, RAnkleRoll,
          LHipPitch, LKneePitch, LAnklePitch, RHipPitch, RKneePitch, RAnklePitch]
 
-# NAO's StandInit leg posture (rad), feet parallel.
-start_posture:
-  LHipYawPitch: 0.0
-  LHipRoll: 0.0
-  LHipPitch: -0.45
-  LKneePitch: 0.70
-  LAnklePitch: -0.35
-  LAnkleRoll: 0.0
-  RHipRoll: 0.0
-  RHipPitch: -0.45
-  RKneePitch: 0.70
-  RAnklePitch: -0.35
-  RAnkleRoll: 0.0
+# The robot's stand posture (the driver's named posture: StandInit on a NAO),
+# feet parallel.
+start_posture: stand
 
 # Mirroring swaps L* and R* joints and negates roll/yaw angles (the default rule).
 mirror:
@@ -96,8 +86,8 @@ profiles:
       foot: [1.0e4, 1.0e4, 1.0e4, 1.0e4, 1.0e4, 1.0e3]
       clearance: 1.0e6        # 1 mm inside the gap costs 0.5
     min_shoe_gap: gap
-  free_foot_on_right: {extends: free_foot, posture: {RKneePitch: 0.7}}
-  free_foot_on_left: {extends: free_foot, posture: {LKneePitch: 0.7}}
+  free_foot_on_right: {extends: free_foot, posture: [RKneePitch]}
+  free_foot_on_left: {extends: free_foot, posture: [LKneePitch]}
   # A weight shift with a lean: the CoP weighed above the torso's roll.
   shift:
     weights: {torso: [100.0, 0.0], cop: [3.0e4, 3.0e4]}

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from proprio.cli import main
-from proprio.drivers.nao_joints import NAO_JOINT_LIMITS
+from proprio.drivers.nao_joints import NAO_JOINT_LIMITS, NAO_POSTURES
 from proprio.sensing.rig import default_rig
 from proprio.tasks import load_task, resolve, shipped_tasks
 from proprio.tasks.lint import LintWarning, lint
@@ -18,7 +18,9 @@ DATA = Path(__file__).resolve().parent / "data" / "tasks" / "lint"
 
 def lint_file(path: Path) -> list[LintWarning]:
     task = load_task(path)
-    plan = resolve(task, joint_names=tuple(NAO_JOINT_LIMITS), rig=default_rig())
+    plan = resolve(
+        task, joint_names=tuple(NAO_JOINT_LIMITS), rig=default_rig(), postures=NAO_POSTURES
+    )
     return lint(task, plan)
 
 

@@ -102,6 +102,10 @@ class ResolveContext(Protocol):
         """A task error at ``path`` (raise it)."""
         ...
 
+    def start_angle(self, joint: str) -> float | None:
+        """``joint``'s angle in the task's start posture (rad), or None when it has none."""
+        ...
+
 
 @dataclass(frozen=True)
 class TermPlot:

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
-from typing import TYPE_CHECKING, Any, ClassVar
+from typing import TYPE_CHECKING, Annotated, Any, ClassVar
 
 import numpy as np
 from pydantic import Field
@@ -63,13 +63,14 @@ class PostureTerm(Term):
     def setting_fields(self) -> dict[str, FieldDef]:
         return {
             "posture": (
-                dict[str, ExprValue] | None,
+                dict[str, ExprValue] | list[Annotated[str, Field(min_length=1)]] | None,
                 Field(
                     default=None,
                     description="joint -> angle (rad) its measured reading should stay near, "
                     "weighted by weights.posture: e.g. {LKneePitch: 0.7, RKneePitch: 0.7} keeps "
-                    "redundant leg joints from straightening the legs step by step; a mirror "
-                    "mirrors it",
+                    "redundant leg joints from straightening the legs step by step; a list of "
+                    "joints, e.g. [RKneePitch], keeps each near its start posture angle; a "
+                    "mirror mirrors it",
                 ),
             )
         }
@@ -81,7 +82,22 @@ class PostureTerm(Term):
         self, values: Mapping[str, Any], weights: Mapping[str, Any], ctx: ResolveContext
     ) -> PostureSpec | None:
         targets: dict[str, float] = {}
-        for joint, value in (values.get("posture") or {}).items():
+        raw = values.get("posture") or {}
+        if isinstance(raw, list):
+            # joints kept near their start posture angles
+            for i, joint in enumerate(raw):
+                ctx.joint(joint, "posture", i)
+                angle = ctx.start_angle(joint)
+                if angle is None:
+                    raise ctx.error(
+                        f"{joint} is not in the start posture, so it has no angle to stay near",
+                        joint,
+                        "posture",
+                        i,
+                    )
+                targets[joint] = angle
+            raw = {}
+        for joint, value in raw.items():
             ctx.joint(joint, "posture", joint)
             targets[joint] = ctx.number(value, "posture", joint)
         if not targets:
