@@ -91,6 +91,17 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--video", type=Path, help="record the simulated run to this MP4")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
 
+    from proprio.sweep.command import add_arguments as add_sweep_arguments
+
+    p = sub.add_parser(
+        "sweep",
+        help="run a task over a grid of simulated worlds and seeds, on Ray",
+        epilog="exit status: 0 every run met every goal; 3 every run completed, some goals "
+        "missed; 1 a run stopped, failed or timed out; 2 bad input, nothing ran; 130 Ctrl-C "
+        "(finished runs kept)",
+    )
+    add_sweep_arguments(p)
+
     p = sub.add_parser("validate", help="check task files without moving a robot")
     p.add_argument("files", nargs="+", help="task files")
     p.add_argument("--rig", type=Path, help="rig layout YAML (default: the simulated rig)")
@@ -101,7 +112,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("task")
     p.add_argument("--dot", action="store_true", help="Graphviz dot instead of ASCII")
 
-    p = sub.add_parser("plot", help="draw the figures of a run directory (PNG)")
+    p = sub.add_parser("plot", help="draw the figures of a run or sweep directory (PNG)")
     p.add_argument("run_dir", type=Path)
 
     sub.add_parser("tasks", help="list the shipped task files")

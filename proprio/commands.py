@@ -21,6 +21,7 @@ __all__ = [
     "cmd_run",
     "cmd_schema",
     "cmd_show",
+    "cmd_sweep",
     "cmd_tasks",
     "cmd_validate",
 ]
@@ -185,6 +186,12 @@ def cmd_run(args: argparse.Namespace) -> int:
     if not summary.get("completed"):
         return EXIT_STOPPED
     return 0 if summary.get("all_goals_met") else EXIT_GOALS_MISSED
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from proprio.sweep.command import cmd_sweep as sweep
+
+    return sweep(args)
 
 
 def cmd_plot(args: argparse.Namespace) -> int:

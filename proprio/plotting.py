@@ -1,4 +1,4 @@
-"""``proprio plot DIR``: draw every figure a run directory has data for.
+"""``proprio plot DIR``: draw every figure a run (or sweep) directory has data for.
 
 Each figure family lives in its own module under :mod:`proprio.plots` and
 returns the PNG paths it wrote; a family whose input file is absent is skipped.
@@ -19,6 +19,7 @@ __all__ = ["FIGURE_FAMILIES", "plot_run"]
 FIGURE_FAMILIES: tuple[tuple[str, str], ...] = (
     ("walk", "searches.jsonl"),
     ("calibration", "calibration.json"),
+    ("sweep", "sweep.json"),
 )
 
 
