@@ -432,13 +432,17 @@ def run_sweep(
     return SweepOutcome(results, engine, interrupted)
 
 
+def _forwarded_env() -> dict[str, str]:
+    return {k: os.environ[k] for k in FORWARDED_ENV if k in os.environ}
+
+
 def _payload(spec: RunSpec) -> dict[str, Any]:
     return {
         "files": dict(spec.bundle.files),
         "root": spec.bundle.root,
         "driver": spec.driver,
         "options": dict(spec.options),
-        "env": {k: os.environ[k] for k in FORWARDED_ENV if k in os.environ},
+        "env": _forwarded_env(),
     }
 
 
@@ -458,7 +462,7 @@ class _Pool:
             self.spawn()
 
     def spawn(self) -> None:
-        actor = self.actor_class.remote()
+        actor = self.actor_class.remote(_forwarded_env())
         self.warming[actor.ready.remote()] = actor
 
     def kill(self, actor: Any) -> None:

@@ -109,9 +109,17 @@ def execute_run(payload: Mapping[str, Any]) -> dict[str, Any]:
 class RunWorker:
     """A worker process of a sweep (a Ray actor): warmed up once, then one run at a time.
 
+    ``env``: environment variables to set where the worker has none (the
+    sweep forwards its ``MUJOCO_GL``).
+
     :meth:`ready` imports what every run needs, so that a run's time (and its
     ``--run-timeout``) starts when the run does, not when the process does.
     """
+
+    def __init__(self, env: Mapping[str, str] | None = None) -> None:
+        # before anything imports the simulator, which reads e.g. MUJOCO_GL once
+        for key, value in (env or {}).items():
+            os.environ.setdefault(key, value)
 
     def ready(self) -> str:
         """Import the runner and the simulator; returns the machine's name."""
