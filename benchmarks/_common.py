@@ -9,7 +9,7 @@ import json
 import os
 import sys
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -18,7 +18,15 @@ import numpy as np
 os.environ.setdefault("MUJOCO_GL", "egl")
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-__all__ = ["bench_main", "machine", "run_quietly", "stats"]
+__all__ = [
+    "add_sweep_args",
+    "bench_main",
+    "finished_run",
+    "machine",
+    "run_quietly",
+    "stats",
+    "sweep_runs",
+]
 
 
 def stats(values: list[float] | np.ndarray) -> dict[str, float]:
@@ -42,6 +50,63 @@ def run_quietly(
         summary = run_task(str(task), driver_options=dict(options), out_dir=out_dir, quiet=True)
     wall = time.perf_counter() - t0
     return summary, json.loads((out_dir / "plan.json").read_text()), wall
+
+
+def add_sweep_args(p: argparse.ArgumentParser) -> None:
+    """``--workers`` and ``--address``: where the benchmark's runs run (the sweep runner)."""
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="runs at once on the sweep runner (default: the machine's or cluster's CPUs)",
+    )
+    p.add_argument("--address", default=None, help="an existing Ray cluster (default: local)")
+
+
+def sweep_runs(
+    specs: Sequence[Any],
+    root: Path,
+    args: argparse.Namespace,
+    grid: Mapping[str, Any] | None = None,
+) -> list[Any]:
+    """Run ``specs`` (:class:`proprio.sweep.RunSpec`) through the sweep runner under
+    ``root``, one line per ended run on stderr; returns the results in order.
+
+    Finished runs already under ``root`` are reused.  Ctrl-C keeps the
+    finished ones and ends the benchmark.
+    """
+    from rich.console import Console
+
+    from proprio.sweep import run_sweep
+    from proprio.sweep.report import SweepProgress
+
+    progress = SweepProgress(Console(stderr=True))
+    with progress:
+        outcome = run_sweep(
+            specs,
+            root,
+            grid=grid,
+            workers=getattr(args, "workers", None),
+            address=getattr(args, "address", None),
+            on_start=progress.start,
+            on_result=progress.ended,
+        )
+    if outcome.interrupted:
+        raise KeyboardInterrupt
+    return outcome.results
+
+
+def finished_run(result: Any, root: Path) -> tuple[dict[str, Any], dict[str, Any], float]:
+    """``(summary, plan.json, wall seconds)`` of a run that finished, as
+    :func:`run_quietly` gives them; raises RuntimeError with the reason otherwise."""
+    if not result.finished:
+        raise RuntimeError(
+            f"run {result.spec.path} ({result.spec.condition}, seed {result.spec.seed}) "
+            f"{result.status}: {result.reason}"
+        )
+    run_dir = Path(root) / result.spec.path
+    plan = json.loads((run_dir / "plan.json").read_text())
+    return result.summary, plan, float(result.summary["wall_s"])
 
 
 def machine() -> dict[str, Any]:

@@ -28,7 +28,8 @@ The initial guess (Eq. 13) is reported beside them.
     python benchmarks/calibration.py --json [--seeds 5] [--noise 0 0.02 0.05 0.1 0.2]
         [--data DIR/calibration_data.json]   # reuse a noise-free recording
 
-``--data`` skips the simulator (about 3-4 minutes on 2 cores); the file must
+The recording is one run of the sweep runner (``--address`` runs it on a
+cluster).  ``--data`` skips the simulator (about 3-4 minutes on 2 cores); the file must
 come from a run with ``loadcell_noise_n=0 loadcell_drift=0`` (``--keep DIR``
 keeps the one this script records).
 """
@@ -44,7 +45,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from _common import bench_main, stats
+import yaml
+from _common import add_sweep_args, bench_main, stats, sweep_runs
 from proprio.behaviours.calibration import (
     DATA_FILE,
     CalibrationRecord,
@@ -60,7 +62,6 @@ from proprio.sensing.calibration import (
     split_train_test,
 )
 from proprio.sensing.rig import default_rig
-from py_trees.common import Status
 
 TASK = "calibrate_shoes"
 #: The task's defaults: the sim's drift and noise (see tasks/calibrate_shoes.yaml).
@@ -69,62 +70,38 @@ DEFAULT_NOISE_LEVELS = (0.0, 0.01, 0.02, 0.05, 0.1, 0.2)
 SIM_DEFAULT_NOISE_N = 0.05
 
 
-def record(keep: Path | None) -> tuple[CalibrationRecord, dict[str, Any]]:
-    """Run the task's CoP path, reference and replay (no fit) in the noise-free sim."""
-    from proprio.behaviours.blackboard import snapshot
-    from proprio.behaviours.builder import build_tree
-    from proprio.behaviours.calibration import calibration_factory
-    from proprio.behaviours.run import run_until_done
-    from proprio.behaviours.store import TrajectoryStore
-    from proprio.drivers.sim.driver import SimDriver
-    from proprio.sensing.sensor import RigSensor
-    from proprio.tasks.loader import load_task, required_measurements, resolve
-    from proprio.tasks.plan import Plan
+def recording_task() -> Any:
+    """The calibration task without its fit step (the fit happens here, per noise level)."""
     from proprio.tasks.registry import find_task
 
-    from proprio.runner import measure_start_parameters
+    from proprio.sweep import TaskBundle
 
-    out = Path(tempfile.mkdtemp(prefix="bench_calibration_"))
-    t0 = time.perf_counter()
-    loaded = load_task(find_task(TASK))
-    driver = SimDriver(
-        payload_kg=0.3,
-        payload_at="start",
-        hardware_change="on_request",
-        loadcell_noise_n=0.0,
-        loadcell_drift=0.0,
+    doc = yaml.safe_load(find_task(TASK).read_text())
+    doc["sequence"] = [
+        item for item in doc["sequence"] if (item.get("calibration") or {}).get("kind") != "fit"
+    ]
+    return TaskBundle.from_text(
+        f"{TASK}.yaml", yaml.safe_dump(doc, sort_keys=False), source=f"{TASK} (without its fit)"
     )
-    try:
-        sensor = RigSensor(driver, driver.rig())
-        measured = measure_start_parameters(sensor, required_measurements(loaded), driver)
 
-        def plan_with(values: dict[str, float]) -> Plan:
-            """The task without its fit step (the fit happens here, per noise level)."""
-            full = resolve(
-                loaded,
-                measured={**measured, **values},
-                joint_names=driver.joint_names(),
-                joint_limits=driver.joint_limits(),
-                rig=driver.rig(),
-            )
-            steps = tuple(
-                s for s in full.steps if not (s.calibration and s.calibration.kind == "fit")
-            )
-            return replace(full, steps=steps)
 
-        tree = build_tree(plan_with({}), calibration_factory=lambda s: calibration_factory(s, out))
-        # the task measures its stance as cal_start begins (tasks/calibrate_shoes.yaml)
-        tree.setup(driver=driver, sensor=sensor, store=TrajectoryStore(), replan=plan_with)
-        status = run_until_done(tree)
-    finally:
-        driver.close()
-    if status != Status.SUCCESS:
-        raise RuntimeError(f"the recording run did not finish: {snapshot()['abort']}")
-    rec = load_data_file(out / DATA_FILE)
-    if keep is not None:
-        keep.mkdir(parents=True, exist_ok=True)
-        shutil.copy2(out / DATA_FILE, keep / DATA_FILE)
-    shutil.rmtree(out, ignore_errors=True)
+def record(keep: Path | None, args: argparse.Namespace) -> tuple[CalibrationRecord, dict[str, Any]]:
+    """Run the task's CoP path, reference and replay (no fit) in the noise-free sim,
+    as one run of the sweep runner (the task's own world, noise and drift at 0)."""
+    from proprio.sweep import RunSpec
+
+    t0 = time.perf_counter()
+    spec = RunSpec("record", recording_task(), {"loadcell_noise_n": "0", "loadcell_drift": "0"})
+    with tempfile.TemporaryDirectory(prefix="bench_calibration_") as tmp:
+        root = Path(tmp)
+        (result,) = sweep_runs([spec], root, args)
+        if result.status != "completed":
+            raise RuntimeError(f"the recording run did not finish: {result.reason}")
+        out = root / spec.path
+        rec = load_data_file(out / DATA_FILE)
+        if keep is not None:
+            keep.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(out / DATA_FILE, keep / DATA_FILE)
     return rec, {"recorded_in_s": time.perf_counter() - t0, "task": TASK}
 
 
@@ -172,7 +149,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     if args.data:
         rec, meta = load_data_file(args.data), {"data": str(args.data)}
     else:
-        rec, meta = record(Path(args.keep) if args.keep else None)
+        rec, meta = record(Path(args.keep) if args.keep else None, args)
     # leave out what the Fit leaf leaves out: replayed postures whose shoes moved
     kept, excluded = usable_samples(rec)
     rec = replace(
@@ -240,6 +217,7 @@ def add_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--drift", type=float, default=DEFAULT_DRIFT, help="loadcell_drift d")
     p.add_argument("--data", type=Path, help="noise-free calibration_data.json to reuse")
     p.add_argument("--keep", type=Path, help="directory to keep the recording in")
+    add_sweep_args(p)
 
 
 if __name__ == "__main__":

@@ -14,7 +14,9 @@ the walk the most searches any warm-started step (a mirror or a repetition:
 ``start_from`` set) took.  The task files are read at run time and copied to
 a temporary directory with only the ``optimizer`` settings replaced (the
 task's ``defaults`` and every transition that sets its own); the shipped
-files are never edited.
+files are never edited.  The runs of each stage (the eta sweep, the
+optimizers, the noise check) go side by side on the sweep runner
+(``--workers``, ``--address``); a run asked for twice runs once.
 
 The baseline is the paper's method: fixed-step gradient descent on central
 differences (``gradient_descent``).  Its step eta is chosen fairly: every
@@ -45,7 +47,7 @@ from pathlib import Path
 from typing import Any
 
 import yaml
-from _common import bench_main, run_quietly
+from _common import add_sweep_args, bench_main, finished_run, sweep_runs
 from proprio.drivers.sim.options import SimOptions
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -140,34 +142,79 @@ def source_digest() -> str:
     return h.hexdigest()[:16]
 
 
-def run_once(
-    task: Path, optimizer: Mapping[str, Any], seed: int, noise_n: float | None = None
-) -> dict[str, Any]:
-    """One simulated run of ``task`` with ``optimizer`` (or its cached result)."""
-    key = hashlib.sha1(
+#: Runs finished in this process, by key (a run asked for twice runs once).
+MEMO: dict[str, dict[str, Any]] = {}
+#: The command line's ``--workers`` and ``--address`` (set by :func:`run`).
+SWEEP_ARGS: argparse.Namespace = argparse.Namespace(workers=None, address=None)
+
+Job = tuple[Path, Mapping[str, Any], int, "float | None"]
+
+
+def _key(task: Path, optimizer: Mapping[str, Any], seed: int, noise_n: float | None) -> str:
+    return hashlib.sha1(
         json.dumps(
             [task_text(task), dict(optimizer), seed, noise_n, source_digest()], sort_keys=True
         ).encode()
     ).hexdigest()[:16]
-    cached = None if CACHE_DIR is None else CACHE_DIR / f"{task.stem}-{seed}-{key}.json"
+
+
+def _cache_file(task: Path, seed: int, key: str) -> Path | None:
+    return None if CACHE_DIR is None else CACHE_DIR / f"{task.stem}-{seed}-{key}.json"
+
+
+def _known(task: Path, optimizer: Mapping[str, Any], seed: int, noise_n: float | None) -> bool:
+    """True when the run's result is in memory or in ``--cache`` (loaded into memory)."""
+    key = _key(task, optimizer, seed, noise_n)
+    if key in MEMO:
+        return True
+    cached = _cache_file(task, seed, key)
     if cached is not None and cached.is_file():
-        return json.loads(cached.read_text())
-    result = _simulate(task, optimizer, seed, noise_n)
-    if cached is not None:
-        cached.parent.mkdir(parents=True, exist_ok=True)
-        cached.write_text(json.dumps({**result, "optimizer": dict(optimizer)}, indent=1))
-    return result
+        MEMO[key] = json.loads(cached.read_text())
+        return True
+    return False
 
 
-def _simulate(
-    task: Path, optimizer: Mapping[str, Any], seed: int, noise_n: float | None
-) -> dict[str, Any]:
-    options = {"seed": str(seed)}
-    if noise_n is not None:
-        options["loadcell_noise_n"] = str(noise_n)
+def prefetch(jobs: list[Job]) -> None:
+    """Run every job not yet known, side by side on the sweep runner, and keep the results."""
+    todo: dict[str, Job] = {}
+    for job in jobs:
+        if not _known(*job):
+            todo.setdefault(_key(*job), job)
+    if not todo:
+        return
+    from proprio.sweep import RunSpec, TaskBundle
+
     with tempfile.TemporaryDirectory(prefix="proprio-bench-") as tmp:
-        path = override_optimizer(task, optimizer, Path(tmp))
-        summary, plan, wall = run_quietly(path, options, Path(tmp) / "run")
+        specs = []
+        for key, (task, optimizer, seed, noise_n) in todo.items():
+            folder = Path(tmp) / "tasks" / key
+            folder.mkdir(parents=True)
+            bundle = TaskBundle.from_task(override_optimizer(task, optimizer, folder))
+            options = {"seed": str(seed)}
+            if noise_n is not None:
+                options["loadcell_noise_n"] = str(noise_n)
+            specs.append(RunSpec(f"runs/{key}", bundle, options, condition=key, seed=seed))
+        root = Path(tmp) / "sweep"
+        results = sweep_runs(specs, root, SWEEP_ARGS)
+        for (key, (task, optimizer, seed, _)), result in zip(todo.items(), results, strict=True):
+            summary, plan, wall = finished_run(result, root)
+            MEMO[key] = entry = _row(seed, summary, plan, wall)
+            cached = _cache_file(task, seed, key)
+            if cached is not None:
+                cached.parent.mkdir(parents=True, exist_ok=True)
+                cached.write_text(json.dumps({**entry, "optimizer": dict(optimizer)}, indent=1))
+
+
+def run_once(
+    task: Path, optimizer: Mapping[str, Any], seed: int, noise_n: float | None = None
+) -> dict[str, Any]:
+    """One simulated run of ``task`` with ``optimizer`` (or its known result)."""
+    prefetch([(task, optimizer, seed, noise_n)])
+    return MEMO[_key(task, optimizer, seed, noise_n)]
+
+
+def _row(seed: int, summary: dict[str, Any], plan: dict[str, Any], wall: float) -> dict[str, Any]:
+    """The benchmark's entry of one run."""
     warm = {t["name"] for t in plan["transitions"] if t.get("start_from")}
     transitions = [
         {
@@ -270,6 +317,7 @@ def choose_eta(etas: list[float], seeds: list[int]) -> tuple[float, dict[str, An
     """The baseline's eta: lowest median a -> b final cost, never fallen, then fewer searches."""
     sweep: dict[str, Any] = {}
     best: tuple[float, float, float] | None = None
+    prefetch([(A_B_TASK, {"kind": BASELINE, "step": eta}, s, None) for eta in etas for s in seeds])
     for eta in etas:
         runs = [run_once(A_B_TASK, {"kind": BASELINE, "step": eta}, s) for s in seeds]
         agg = aggregate(runs, walk=False)
@@ -327,8 +375,9 @@ def pick_best(results: Mapping[str, Any], *, walk: bool) -> str | None:
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
-    global CACHE_DIR
+    global CACHE_DIR, SWEEP_ARGS
     CACHE_DIR = args.cache
+    SWEEP_ARGS = args
     t0 = time.perf_counter()
     digests = {
         name: hashlib.sha1(task_text(path).encode()).hexdigest()[:12]
@@ -348,6 +397,15 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         [n.strip() for n in args.walk_optimizers.split(",")] if args.walk_optimizers else names
     )
     results: dict[str, Any] = {}
+    prefetch(
+        [
+            (task, settings_for(name, eta), s, None)
+            for name in names
+            for scope, task in (("a_b", A_B_TASK), ("walk", WALK_TASK))
+            if scope == "a_b" or (walk and name in on_walk)
+            for s in seeds
+        ]
+    )
     for name in names:
         opt = settings_for(name, eta)
         entry: dict[str, Any] = {"settings": opt}
@@ -373,6 +431,14 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         noise_n = NOISE_FACTOR * SimOptions().loadcell_noise_n
         opt = settings_for(best, eta)
         noise = {"optimizer": best, "loadcell_noise_n": noise_n}
+        prefetch(
+            [
+                (task, opt, s, noise_n)
+                for scope, task in (("a_b", A_B_TASK), ("walk", WALK_TASK))
+                if scope == "a_b" or walk
+                for s in seeds
+            ]
+        )
         for scope, task in (("a_b", A_B_TASK), ("walk", WALK_TASK)):
             if scope == "walk" and not walk:
                 continue
@@ -479,6 +545,7 @@ def _args(p: argparse.ArgumentParser) -> None:
         "optimizer, seed and noise are unchanged (resumes an interrupted benchmark)",
     )
     p.add_argument("--table", action="store_true", help="also print the README table")
+    add_sweep_args(p)
 
 
 def _main() -> None:

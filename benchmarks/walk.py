@@ -1,7 +1,8 @@
 """The walk on the simulator: searches per transition and per step, and wall time (issue 3).
 
 Runs a walking task (default ``tasks/walk.yaml``) with ``proprio run``'s
-runner on the embedded simulator, once per seed, and reports per run:
+runner on the embedded simulator, once per seed, the seeds side by side on
+the sweep runner (``--workers``, ``--address``), and reports per run:
 
 - ``transitions``: name, searches, updates, reason, CoP and foot errors (mm);
 - ``searches_per_step``: the searches of each walking step (transitions that
@@ -25,7 +26,7 @@ from collections import defaultdict
 from pathlib import Path
 from typing import Any
 
-from _common import bench_main, run_quietly, stats
+from _common import add_sweep_args, bench_main, finished_run, stats, sweep_runs
 from proprio.sensing.clearance import plates_touch
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -35,11 +36,25 @@ GOAL_COP_MM = 5.0
 GOAL_FOOT_MM = 5.0
 
 
-def run_once(task: Path, seed: int, options: dict[str, str], keep: Path | None) -> dict[str, Any]:
-    """One run of ``task``; the run directory is kept under ``keep`` when given."""
+def run_rows(
+    task: Path, seeds: list[int], options: dict[str, str], keep: Path | None, args: Any
+) -> list[dict[str, Any]]:
+    """One run of ``task`` per seed on the sweep runner; run directories kept under
+    ``keep`` (``keep/seed<N>``) when given."""
+    from proprio.sweep import RunSpec, TaskBundle
+
+    bundle = TaskBundle.from_task(task)
+    specs = [
+        RunSpec(f"seed{seed}", bundle, {"seed": str(seed), **options}, seed=seed) for seed in seeds
+    ]
     with tempfile.TemporaryDirectory(prefix="proprio-walk-") as tmp:
-        out = (keep / f"seed{seed}") if keep is not None else Path(tmp) / "run"
-        summary, plan, wall = run_quietly(task, {"seed": str(seed), **options}, out)
+        root = keep if keep is not None else Path(tmp)
+        results = sweep_runs(specs, root, args)
+        return [row(seed, *finished_run(r, root)) for seed, r in zip(seeds, results, strict=True)]
+
+
+def row(seed: int, summary: dict[str, Any], plan: dict[str, Any], wall: float) -> dict[str, Any]:
+    """The benchmark's entry of one run."""
     step_of = {t["name"]: t["step_index"] for t in plan["transitions"]}
     per_step: dict[int, int] = defaultdict(int)
     rows = []
@@ -89,7 +104,7 @@ def run_once(task: Path, seed: int, options: dict[str, str], keep: Path | None) 
 def run(args: argparse.Namespace) -> dict[str, Any]:
     options = dict(kv.split("=", 1) for kv in args.driver_opt)
     keep = Path(args.keep) if args.keep else None
-    runs = [run_once(Path(args.task), seed, options, keep) for seed in args.seeds]
+    runs = run_rows(Path(args.task), list(args.seeds), options, keep, args)
     searches = [t["searches"] for r in runs for t in r["transitions"]]
     per_step = [s for r in runs for s in r["searches_per_step"]]
     per_search = [r["wall_s_per_search"] for r in runs if r["wall_s_per_search"]]
@@ -116,7 +131,8 @@ def _args(p: argparse.ArgumentParser) -> None:
         metavar="KEY=VALUE",
         help="world option for every run, repeatable",
     )
-    p.add_argument("--keep", help="keep each run's directory under this one")
+    p.add_argument("--keep", help="keep each run's directory under this one (and reuse them)")
+    add_sweep_args(p)
 
 
 if __name__ == "__main__":
