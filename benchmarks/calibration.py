@@ -1,11 +1,13 @@
 """Shoe self-calibration (MFSC) against load-cell noise: how close to the floor?
 
-One simulator run records the calibration task's reference and replay with
-noise-free load cells and undrifted shoes (``loadcell_noise_n=0``,
-``loadcell_drift=0``), so the recorded forces are the true mean cell loads of
-every posture in both phases (the replay's physics included: whatever the
-feet did differently the second time is in the data).  Then, for each noise
-level and seed, the two phases are read the way the simulator reads them:
+One simulator run (``proprio run``'s code on the task without its fit step,
+so it records what ``proprio run calibrate_shoes`` records) takes the
+calibration task's reference and replay with noise-free load cells and
+undrifted shoes (``loadcell_noise_n=0``, ``loadcell_drift=0``), so the
+recorded forces are the true mean cell loads of every posture in both
+phases (the replay's physics included: whatever the feet did differently
+the second time is in the data).  Then, for each noise level and seed, the
+two phases are read the way the simulator reads them:
 
 - drift: ``a = a_nom (1 + d u)``, ``b = b_nom + d v DRIFT_REFERENCE_LOAD_N``
   with ``u, v ~ U(-1, 1)`` from ``default_rng([seed, DRIFT_STREAM])`` (the sim's

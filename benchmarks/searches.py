@@ -193,7 +193,10 @@ def prefetch(jobs: list[Job]) -> None:
             options = {"seed": str(seed)}
             if noise_n is not None:
                 options["loadcell_noise_n"] = str(noise_n)
-            specs.append(RunSpec(f"runs/{key}", bundle, options, condition=key, seed=seed))
+            label = f"{task.stem} {optimizer.get('kind')} step {optimizer.get('step', '-')}"
+            if noise_n is not None:
+                label += f" noise {noise_n:g} N"
+            specs.append(RunSpec(f"runs/{key}", bundle, options, condition=label, seed=seed))
         root = Path(tmp) / "sweep"
         results = sweep_runs(specs, root, SWEEP_ARGS)
         for (key, (task, optimizer, seed, _)), result in zip(todo.items(), results, strict=True):
