@@ -240,6 +240,14 @@ def test_a_directory_holding_other_runs_is_refused_untouched(
     no_ray: None, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     out = tmp_path / "sweep"
+    out.mkdir()
+    (out / "notes.txt").write_text("mine")
+    assert main(["sweep", str(SHIFT_COP), "--out", str(out)]) == EXIT_USAGE
+    err = capsys.readouterr().err
+    assert "not a sweep directory" in err and len(err.strip().splitlines()) == 1
+    assert [p.name for p in out.iterdir()] == ["notes.txt"]
+
+    (out / "sweep.json").write_text("{}")
     foreign = out / "runs" / "default" / "seed0"
     foreign.mkdir(parents=True)
     (foreign / "notes.txt").write_text("mine")
@@ -258,6 +266,7 @@ def test_a_directory_holding_other_runs_is_refused_untouched(
 def test_a_sweep_of_finished_runs_starts_no_ray(no_ray: None, tmp_path: Path) -> None:
     bundle = TaskBundle.from_task(SHIFT_COP)
     specs = [_spec(bundle, s) for s in (0, 1)]
+    (tmp_path / runner.SWEEP_FILE).write_text("{}")  # an earlier call's
     for s in specs:
         runner._store(
             tmp_path,

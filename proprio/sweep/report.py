@@ -117,7 +117,7 @@ class SweepProgress:
     def ended(self, results: Sequence[RunResult], result: RunResult) -> None:
         """After each run."""
         if not self.quiet:
-            self.console.print(run_line(result), highlight=False, markup=False)
+            self.console.print(run_line(result), highlight=False, markup=False, soft_wrap=True)
         self._update(results)
 
 
@@ -205,7 +205,7 @@ def print_report(console: Console, results: Sequence[RunResult]) -> None:
     console.print(sweep_table(results))
     for r in results:
         if not r.finished and r.status != "pending":
-            console.print(run_line(r), highlight=False, markup=False)
+            console.print(run_line(r), highlight=False, markup=False, soft_wrap=True)
     waiting = sum(1 for r in results if r.status == "pending")
     if waiting:
         console.print(f"{waiting} runs not started", highlight=False)

@@ -3,7 +3,8 @@
 :func:`run_sweep` takes a list of :class:`RunSpec` (a task, driver options,
 the run's directory under the sweep's) and:
 
-1. looks at what ``DIR`` already holds: a run directory whose
+1. looks at what ``DIR`` already holds (a directory with files must be a
+   sweep's, with its ``sweep.json``): a run directory whose
    ``sweep_run.json`` names the same task and options and says it finished
    (completed, or stopped by the robot's own safety, e.g. a fall) is reused;
    one that failed, timed out or was interrupted is run again; anything
@@ -395,6 +396,11 @@ def run_sweep(
     """
     root = Path(root)
     _check_specs(specs)
+    if root.is_dir() and any(root.iterdir()) and not (root / SWEEP_FILE).is_file():
+        raise SweepError(
+            f"{root} holds files but no {SWEEP_FILE}: not a sweep directory; "
+            "choose another --out (nothing was written)"
+        )
     root.mkdir(parents=True, exist_ok=True)
     # what an earlier call left half-assembled (Ctrl-C while storing) is no run
     shutil.rmtree(root / STAGING, ignore_errors=True)
