@@ -7,7 +7,9 @@ own warm workers in it.  The checks read what a user reads: the exit status,
 
 from __future__ import annotations
 
+import contextlib
 import json
+import os
 from pathlib import Path
 
 import pytest
@@ -26,14 +28,26 @@ RAY_CPUS = 2
 RAY_OBJECT_STORE_BYTES = 100 * 1024 * 1024
 
 
+#: Ray and its workers run this much nicer than the tests beside them: with
+#: ``-n 2`` on two cores the sweep's two simulations share the machine with
+#: another test, and the NAO emulator tests wait on 2 s call timeouts.
+RAY_NICENESS = 10
+
+
 @pytest.fixture(scope="module")
 def local_ray():
-    ray.init(
-        num_cpus=RAY_CPUS,
-        include_dashboard=False,
-        log_to_driver=False,
-        object_store_memory=RAY_OBJECT_STORE_BYTES,
-    )
+    mine = os.getpriority(os.PRIO_PROCESS, 0)
+    os.setpriority(os.PRIO_PROCESS, 0, mine + RAY_NICENESS)  # Ray's processes inherit it
+    try:
+        ray.init(
+            num_cpus=RAY_CPUS,
+            include_dashboard=False,
+            log_to_driver=False,
+            object_store_memory=RAY_OBJECT_STORE_BYTES,
+        )
+    finally:
+        with contextlib.suppress(PermissionError):  # lowering it back needs the right
+            os.setpriority(os.PRIO_PROCESS, 0, mine)
     yield
     ray.shutdown()
 
