@@ -21,6 +21,7 @@ __all__ = [
     "cmd_run",
     "cmd_schema",
     "cmd_show",
+    "cmd_sweep",
     "cmd_tasks",
     "cmd_validate",
     "cmd_view",
@@ -203,6 +204,12 @@ def cmd_view(args: argparse.Namespace) -> int:
     from proprio.live.session import serve_view
 
     return serve_view(args.run_dir, args.port, args.host)
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from proprio.sweep.command import cmd_sweep as sweep
+
+    return sweep(args)
 
 
 def cmd_plot(args: argparse.Namespace) -> int:

@@ -22,6 +22,7 @@ __all__ = [
     "EXIT_STOPPED",
     "EXIT_USAGE",
     "ProprioError",
+    "UsageError",
     "UserError",
 ]
 
@@ -49,3 +50,7 @@ class ProprioError(Exception):
 
 class UserError(ProprioError):
     """A problem the user can fix; the message says what and where (one line, exit 2)."""
+
+
+class UsageError(UserError, ValueError):
+    """A command line that asks for something that cannot be (a bad value of an option)."""
