@@ -259,7 +259,8 @@ def _goals(spec: TransitionSpec, rule: MirrorRule, plane: _Plane, *, floor_holds
     torso = _torso_weights(o)
     goals += int(torso is not None and torso[plane.torso] > 0)
     load = _load_goal(o)
-    goals += int(plane.load and load is not None and load[1] > 0)
+    # a ceiling on a share (``at_most``) bounds the split without pinning it
+    goals += int(plane.load and load is not None and load[1] > 0 and not o.term("load").at_most)
     posture = _posture_goal(o)
     if posture is not None and posture[1] > 0:
         goals += sum(1 for j in posture[0] if _is(j, rule, plane.joints))

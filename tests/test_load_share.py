@@ -33,6 +33,15 @@ def test_load_share_error_enters_the_cost_weighted() -> None:
     assert b.cost == pytest.approx(0.5 * 100.0 * 0.2**2)
 
 
+@pytest.mark.parametrize(("left_n", "error"), [(15.0, 0.0), (20.0, 0.0), (25.0, 0.1)])
+def test_a_ceiling_costs_only_a_share_above_it(left_n: float, error: float) -> None:
+    """``at_most``: a shoe lighter than its target meets it; a heavier one is off by the excess."""
+    m = make_measurement(grf_side_n={"left": left_n, "right": 50.0 - left_n})
+    b = evaluate(m, _objective(LoadSpec(targets={"left": 0.4}, weight=100.0, at_most=True)))
+    assert b.load_errors == {"left": pytest.approx(error)}
+    assert b.residual[0] == pytest.approx(10.0 * error)
+
+
 def test_no_load_target_means_no_term() -> None:
     m = make_measurement(grf_side_n={"left": 15.0, "right": 35.0})
     assert evaluate(m, Objective("right")).residual.shape == (0,)
@@ -58,14 +67,14 @@ sequence:
       joints: roll
       cop: null
       feet: {{left: [0, W, 0], right: [0, 0, 0]}}
-      load: {{left: {share}}}
+      load: {{left: {share}{extra}}}
   - mirror: {{of: unload_left, name: unload_right}}
 """
 
 
-def _plan(tmp_path: Path, share: str) -> object:
+def _plan(tmp_path: Path, share: str, extra: str = "") -> object:
     path = tmp_path / "unload.yaml"
-    path.write_text(TASK.format(share=share))
+    path.write_text(TASK.format(share=share, extra=extra))
     return resolve(load_task(path), joint_names=tuple(NAO_JOINT_LIMITS), rig=default_rig())
 
 
@@ -74,6 +83,26 @@ def test_task_file_load_targets_resolve_and_mirror(tmp_path: Path) -> None:
     assert first.objective.term("load") == LoadSpec(targets={"left": 0.05}, weight=250.0)
     assert mirrored.objective.base_side == "left"
     assert mirrored.objective.term("load") == LoadSpec(targets={"right": 0.05}, weight=250.0)
+
+
+def test_a_ceiling_resolves_and_mirrors(tmp_path: Path) -> None:
+    first, mirrored = _plan(tmp_path, "0.3", ", at_most: true").transitions  # type: ignore[attr-defined]
+    assert first.objective.term("load") == LoadSpec({"left": 0.3}, 250.0, at_most=True)
+    assert mirrored.objective.term("load") == LoadSpec({"right": 0.3}, 250.0, at_most=True)
+
+
+@pytest.mark.parametrize(
+    ("share", "extra", "value"),
+    [("0.3", ", at_most: maybe", "maybe"), ("null", ", at_most: true", "True")],
+)
+def test_a_bad_ceiling_is_refused_with_its_path(
+    tmp_path: Path, share: str, extra: str, value: str
+) -> None:
+    """Not a boolean, or a ceiling with no share under it."""
+    with pytest.raises(TaskError) as err:
+        _plan(tmp_path, share, extra)
+    msg = str(err.value)
+    assert "unload.yaml" in msg and "at_most" in msg and value in msg
 
 
 @pytest.mark.parametrize("share", ["1.5", "-0.1"])

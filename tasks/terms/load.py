@@ -1,10 +1,15 @@
-"""The load-share term (a plug-in): w_load * (F_j / F - l_j)^2 per targeted shoe j.
+"""The load-share term (a plug-in): w_load * e_j^2 per targeted shoe j,
+
+e_j = F_j / F - l_j, or e_j = max(0, F_j / F - l_j) where the targets are
+ceilings (``at_most: true``).
 
 F_j is the vertical force shoe j carries, F the total (the shoes measure
 both, no model); l_j the transition's ``load`` target.  In double support
 many force splits give the same CoP, so "shift the weight onto the right
-foot" is only said by the split itself.  A reflection swaps the shoes; a
-share is a share on either side.
+foot" is only said by the split itself.  ``at_most: true`` makes each target
+a ceiling: a shoe that carries less costs nothing (a weight shift's free
+foot may end lighter than planned; the CoP says where the weight is).  A
+reflection swaps the shoes; a share is a share on either side.
 """
 
 from __future__ import annotations
@@ -43,15 +48,24 @@ class LoadTargets(StrictModel):
 
     left: ExprValue | None = Field(default=None, description="the left shoe's share, 0..1")
     right: ExprValue | None = Field(default=None, description="the right shoe's share, 0..1")
+    at_most: bool = Field(
+        default=False,
+        description="each share is a ceiling: a shoe that carries less costs nothing and "
+        "meets the goal",
+    )
 
 
 @dataclass(frozen=True)
 class LoadSpec:
-    """Side -> the share of the GRF its shoe should carry (0..1), and the weight of each."""
+    """Side -> the share of the GRF its shoe should carry (0..1), and the weight of each.
+
+    ``at_most``: each share is a ceiling (a shoe below it has error 0).
+    """
 
     term: ClassVar[str] = "load"
     targets: dict[Side, float]
     weight: float
+    at_most: bool = False
 
 
 class LoadTerm(Term):
@@ -102,8 +116,10 @@ class LoadTerm(Term):
                     )
                 targets[side] = share
         if not targets:
+            if load.at_most:
+                raise ctx.error("a ceiling needs a shoe's share to bound", True, "load", "at_most")
             return None
-        return LoadSpec(targets=targets, weight=self.weight(weights))
+        return LoadSpec(targets=targets, weight=self.weight(weights), at_most=bool(load.at_most))
 
     def mirror(self, spec: LoadSpec, rule: MirrorRule) -> LoadSpec:
         return replace(spec, targets={other_side(s): v for s, v in spec.targets.items()})
@@ -126,7 +142,8 @@ class LoadTerm(Term):
         for side in SIDES:
             if side in spec.targets:
                 share = float(measurement.grf_side_n[side]) / total
-                errors[side] = share - spec.targets[side]
+                error = share - spec.targets[side]
+                errors[side] = max(0.0, error) if spec.at_most else error
                 rows.append(sqrt_wl * errors[side])
         return np.array(rows), errors
 
