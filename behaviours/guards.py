@@ -20,7 +20,7 @@ transition (``guards:`` in the task file,
 - ``Reject if the contact changed`` (a trial) and ``Leave out probes that
   changed the contact`` (an update's probes): a measured point at which
   :func:`contact_change` finds the free foot loaded again, the plates
-  closer than allowed, or the support foot slipped, is not judged and not
+  closer than allowed, or either foot slipped, is not judged and not
   fitted: the optimizer rejects the trial (``reject``: the trust region
   shrinks and tries a shorter step, or gives up and probes afresh), the
   model is fitted without the probe.  When every probe of an update is left
@@ -28,9 +28,9 @@ transition (``guards:`` in the task file,
   with smaller probes to try.
 
 Load shares and the plate gap are read from the measurement as the sensor
-reports them (no extra search); the slip is the support shoe's position on
-the floor in the world frame (the camera's), from the attempt's first base
-point.
+reports them (no extra search); a slip is a shoe's position on the floor in
+the world frame (the camera's): the support shoe's from the attempt's first
+base point, the free shoe's from the base point.
 """
 
 from __future__ import annotations
@@ -57,7 +57,7 @@ __all__ = [
     "LeaveOutProbes",
     "contact_change",
     "load_share",
-    "support_slip_mm",
+    "shoe_moved_mm",
 ]
 
 #: Reasons an attempt ends early (``AttemptRecord.reason``).
@@ -81,9 +81,7 @@ def _gap_mm(measurement: Measurement | None) -> float | None:
     return None if gap is None or not math.isfinite(gap) else 1000.0 * float(gap)
 
 
-def support_slip_mm(
-    start: Measurement | None, measurement: Measurement, side: Side
-) -> float | None:
+def shoe_moved_mm(start: Measurement | None, measurement: Measurement, side: Side) -> float | None:
     """How far shoe ``side`` moved on the floor (x, y in the world frame, mm)
     from ``start`` to ``measurement``; None where either lacks the shoe."""
     if start is None or side not in start.feet_world or side not in measurement.feet_world:
@@ -105,7 +103,8 @@ def contact_change(
     ``free_load_max`` from at most it; the plates closer than
     ``min_plate_gap_mm`` from at least it (where both report the gap).
     Against the attempt's first base point ``start``: the support foot moved
-    more than ``support_slip_max_mm``.  A guard left out is not checked.
+    more than ``support_slip_max_mm``.  Against ``base`` again: the free foot
+    moved more than ``free_slip_max_mm``.  A guard left out is not checked.
     """
     g = spec.guards
     support = spec.objective.base_side
@@ -124,9 +123,13 @@ def contact_change(
         if close and (before_gap is None or before_gap >= g.min_plate_gap_mm):
             return f"the shoe plates {gap:.1f} mm apart < {g.min_plate_gap_mm:g}"
     if g.support_slip_max_mm is not None:
-        slip = support_slip_mm(start, measurement, support)
+        slip = shoe_moved_mm(start, measurement, support)
         if slip is not None and slip > g.support_slip_max_mm:
             return f"the support ({support}) foot slipped {slip:.1f} mm > {g.support_slip_max_mm:g}"
+    if g.free_slip_max_mm is not None:
+        slip = shoe_moved_mm(base, measurement, free)
+        if slip is not None and slip > g.free_slip_max_mm:
+            return f"the free ({free}) foot slipped {slip:.1f} mm > {g.free_slip_max_mm:g}"
     return None
 
 

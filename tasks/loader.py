@@ -1247,7 +1247,8 @@ class _Resolver:
         if guards.rejects_trials and optimizer.kind != "trust_region":
             raise at.child("guards").error(
                 "guards that reject probes and trials (free_load_max, min_plate_gap_mm, "
-                "support_slip_max_mm) need optimizer kind trust_region, whose model can "
+                "support_slip_max_mm, free_slip_max_mm) need optimizer kind trust_region, "
+                "whose model can "
                 f"leave a point out; this transition's optimizer is {optimizer.kind!r}",
                 settings["guards"],
             )

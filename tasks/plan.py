@@ -142,20 +142,29 @@ class GuardSpec:
     ``min_plate_gap_mm``, the shoe plates closer than this (from at least it
     at the base point; where the measurement reports the gap);
     ``support_slip_max_mm``, the support foot moved farther than this (on
-    the floor, in the world frame) from where the attempt started.
+    the floor, in the world frame) from where the attempt started;
+    ``free_slip_max_mm``, the free foot moved farther than this on the floor
+    from where it stood at the base point (a shift or an unload, whose free
+    foot stays where it stands).
     """
 
     start_free_load_max: float | None = None
     free_load_max: float | None = None
     min_plate_gap_mm: float | None = None
     support_slip_max_mm: float | None = None
+    free_slip_max_mm: float | None = None
 
     @property
     def rejects_trials(self) -> bool:
         """True when some guard rejects probes and trials (the start guard does not)."""
         return any(
             g is not None
-            for g in (self.free_load_max, self.min_plate_gap_mm, self.support_slip_max_mm)
+            for g in (
+                self.free_load_max,
+                self.min_plate_gap_mm,
+                self.support_slip_max_mm,
+                self.free_slip_max_mm,
+            )
         )
 
 

@@ -430,6 +430,12 @@ class GuardSettings(_NoNull):
         "(mm, on the floor) from where the attempt started is rejected (optimizer kind "
         "trust_region)",
     )
+    free_slip_max_mm: Positive | None = Field(
+        default=None,
+        description="a probe or a trial at which the free foot has moved farther than this "
+        "(mm, on the floor) from where it stood at the base point is rejected: for a shift "
+        "or an unload, whose free foot stays where it stands (optimizer kind trust_region)",
+    )
 
 
 #: Keys a retry may not have: it searches for the same goals and targets.
@@ -544,7 +550,7 @@ class _SettingsFields(_Strict):
     guards: GuardSettings | None = Field(
         default=None,
         description="contact guards: {start_free_load_max, free_load_max, min_plate_gap_mm, "
-        "support_slip_max_mm}",
+        "support_slip_max_mm, free_slip_max_mm}",
     )
     max_entry_error_mm: Positive | None = Field(
         default=None,

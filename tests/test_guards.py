@@ -31,7 +31,7 @@ from proprio.behaviours.guards import (
     FreeFootUnloaded,
     LeaveOutProbes,
     contact_change,
-    support_slip_mm,
+    shoe_moved_mm,
 )
 from proprio.tasks.optimizers import optimizer_settings
 from proprio.tasks.plan import ConvergenceSpec, GuardSpec, RetrySpec
@@ -284,8 +284,11 @@ def test_the_tree_draws_the_guards():
     assert "Reject if the contact changed" not in ascii_tree(build_tree(roll_plan(guarded())))
 
 
-def test_guards_that_reject_trials_need_the_trust_region():
-    spec = replace(roll_spec("a->b"), guards=GuardSpec(free_load_max=0.2))
+@pytest.mark.parametrize(
+    "guard", ["free_load_max", "min_plate_gap_mm", "support_slip_max_mm", "free_slip_max_mm"]
+)
+def test_guards_that_reject_trials_need_the_trust_region(guard):
+    spec = replace(roll_spec("a->b"), guards=GuardSpec(**{guard: 0.2}))
     with pytest.raises(PlanBuildError, match="trust_region"):
         build_tree(roll_plan(spec))
 
@@ -306,12 +309,25 @@ def feet_at(left_xy=(0.0, 0.1), right_xy=(0.0, 0.0), gap_m=None):
 def test_the_support_foot_slipping_beyond_its_bound_changes_the_contact():
     spec = replace(roll_spec("a->b"), guards=GuardSpec(support_slip_max_mm=2.0))
     start = feet_at()
-    assert support_slip_mm(start, feet_at(right_xy=(0.003, 0.004)), "right") == pytest.approx(5.0)
+    assert shoe_moved_mm(start, feet_at(right_xy=(0.003, 0.004)), "right") == pytest.approx(5.0)
     assert contact_change(spec, start, feet_at(right_xy=(0.001, 0.0)), start) is None
     why = contact_change(spec, start, feet_at(right_xy=(0.003, 0.0)), start)
     assert why == "the support (right) foot slipped 3.0 mm > 2"
     # the free foot may move as it likes
     assert contact_change(spec, start, feet_at(left_xy=(0.03, 0.1)), start) is None
+
+
+def test_the_free_foot_slipping_from_the_base_point_changes_the_contact():
+    """``free_slip_max_mm`` is judged against the base point, not the attempt's start."""
+    spec = replace(roll_spec("a->b"), guards=GuardSpec(free_slip_max_mm=2.0))
+    start, base = feet_at(), feet_at(left_xy=(0.0, 0.095))  # it has crept 5 mm since the start
+    assert contact_change(spec, base, feet_at(left_xy=(0.0, 0.094)), start) is None
+    why = contact_change(spec, base, feet_at(left_xy=(0.0, 0.092)), start)
+    assert why == "the free (left) foot slipped 3.0 mm > 2"
+    # the support foot is not this guard's
+    assert (
+        contact_change(spec, base, feet_at(left_xy=(0.0, 0.095), right_xy=(0.01, 0)), start) is None
+    )
 
 
 def test_plates_closing_in_changes_the_contact_only_where_the_gap_is_measured():
