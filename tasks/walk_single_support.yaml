@@ -66,7 +66,9 @@ defaults:
     foot: [1.0e4, 1.0e4, 1.0e4, 1.0e3, 1.0e3, 1.0e3]
     load: 300.0               # a shoe's share of the GRF 0.1 off costs 1.5
     torso: [1.0e3, 0.0]       # [roll, pitch], 1/rad^2
-  optimizer: {kind: trust_region, norm: box}
+  # Trust region on the measured residuals, probed by central differences
+  # (+ and - each joint: a shoe that slips alike both ways cancels out).
+  optimizer: {kind: trust_region, norm: box, probes: central}
   convergence: {cost_threshold: 0.05, min_improvement: 0.005, max_updates: 35}
   # A warm step (a mirror, a repetition, `warm:`) replays the stored solution
   # and is done once within 3 mm of its goals.
@@ -80,23 +82,24 @@ defaults:
     - {label: the CoP first, restart: here, weights: {cop: [1.0e5, 1.0e5]}}
 
 profiles:
-  # Unload a foot where it stands (ten leg joints): the torso's pitch kept too.
+  # Unload a foot where it stands (ten leg joints): the torso's pitch kept
+  # too, and the shoe plates at least `gap` apart (a partly loaded foot the
+  # probes drag inwards stops there instead of pressing on the other shoe).
   unload:
-    weights: {torso: [1.0e3, 100.0]}
+    weights: {torso: [1.0e3, 100.0], clearance: 1.0e6}   # 1 mm inside the gap costs 0.5
+    min_shoe_gap: gap
     retries:
       - {label: search on from here, restart: here}
       # the probes of ten joints drag a partly loaded foot a little each time
       - {label: in smaller probes, restart: here, perturbation_rad: 0.005, max_step_rad: 0.015}
-  # Lift or place the free foot: its roll and pitch weighed as its position
-  # (it stays flat), the shoe plates at least `gap` apart, the support knee
-  # near its standing bend.
+  # Lift or place the free foot: as an unload, with its roll and pitch
+  # weighed as its position (it stays flat) and the support knee near its
+  # standing bend.
   free_foot:
     extends: unload
     weights:
       posture: 10.0
       foot: [1.0e4, 1.0e4, 1.0e4, 1.0e4, 1.0e4, 1.0e3]
-      clearance: 1.0e6        # 1 mm inside the gap costs 0.5
-    min_shoe_gap: gap
     # a lift or a placement that went astray starts over from where it began
     retries:
       - {label: search on from here, restart: here}
@@ -121,7 +124,9 @@ sequence:
         RAnkleRoll: {joint: LHipRoll, ratio: -1}
       cop: [0, d]
       feet: {left: [0, W, 0], right: [0, 0, 0]}
-      load: {left: 0.3}       # as low as the sway goes with the shoes flat
+      # at most 30 % on the free shoe, as low as the sway goes with the shoes
+      # flat: a robot that sways further at the CoP target leaves it lighter
+      load: {left: 0.3, at_most: true}
   - transition:               # b: unload the left foot where it stands
       name: b_unload
       base: right
@@ -179,7 +184,7 @@ sequence:
               RHipPitch: {joint: LAnklePitch, ratio: -1}
             cop: [-s/2, -d]   # s/2 behind the left shoe's centre
             feet: {right: [-s, -W, 0], left: [0, 0, 0]}
-            load: {right: 0.3}
+            load: {right: 0.3, at_most: true}
             profile: shift
         - transition:         # unload the right foot where it stands
             name: unload_right
@@ -233,7 +238,7 @@ sequence:
       coupled: *sway_lean
       cop: [-s/2, -d]
       feet: {right: [-s, -W, 0], left: [0, 0, 0]}
-      load: {right: 0.3}
+      load: {right: 0.3, at_most: true}
       profile: shift
       warm: {from: onto_left}
   - transition:
