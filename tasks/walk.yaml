@@ -73,10 +73,13 @@ defaults:
   # with that model before it is driven.
   optimizer: {kind: trust_region, norm: box, warm_refine_mm: 12.0, probes: central,
               replay_correct_mm: 12.0}
-  # cost 0.05: a combined CoP and foot error of about 3 mm; a search also
-  # stops once an update gains less than 0.005 or 0.07 % of the cost.
-  convergence: {cost_threshold: 0.05, min_improvement: 0.005, min_relative_improvement: 0.0007,
-                max_updates: 50}
+  # A search stops as soon as it is within 3 mm of its CoP and foot goals
+  # and 0.02 of its load share (going on only trades one term against
+  # another, and can slip a lightly loaded foot), at cost 0.05 (a combined
+  # CoP and foot error of about 3 mm), or once an update gains less than
+  # 0.005 or 0.07 % of the cost.
+  convergence: {tolerance: {cop_mm: 3.0, foot_mm: 3.0, load: 0.02}, cost_threshold: 0.05,
+                min_improvement: 0.005, min_relative_improvement: 0.0007, max_updates: 50}
   # A warm step is done as soon as it is within 3 mm of its CoP and foot
   # goals and 0.02 of its load share, or once an update gains less than 0.02.
   warm_convergence: {tolerance: {cop_mm: 3.0, foot_mm: 3.0, load: 0.02}, min_improvement: 0.02}
@@ -104,6 +107,9 @@ profiles:
   # near its standing bend (0.1 rad off costs 0.05).
   slide:
     extends: unload
+    # the steps after a slide cannot move the foot it placed: it must end
+    # within 3 mm, so what loading it again adds stays within the 5 mm goal
+    goals: {foot_mm: 3.0}
     weights:
       posture: 10.0
       foot: [1.0e4, 1.0e4, 1.0e4, 1.0e4, 1.0e4, 1.0e3]
@@ -117,9 +123,11 @@ profiles:
   # it cannot move the CoP forward or back.
   closing_slide: {extends: slide_on_left, weights: {cop: [3.0e4, 3.0e4]}}
   # A weight shift with a lean: the CoP weighed above the torso's roll, which
-  # the sway and the lean cannot undo.
+  # the sway and the lean cannot undo; a trial that slips the free foot (the
+  # sway may leave it lighter than planned) is rejected, not taken.
   shift:
     weights: {torso: [100.0, 0.0], cop: [3.0e4, 3.0e4]}
+    guards: {free_slip_max_mm: 2.0}
 
 # Where the cells read noisier than 0.075 N per reading, a measurement
 # averages more readings (up to 90), as precise as 10 readings at 0.075 N.
@@ -140,7 +148,11 @@ sequence:
         RAnkleRoll: {joint: LHipRoll, ratio: -1}
       cop: [0, d]
       feet: {left: [0, W, 0], right: [0, 0, 0]}
-      load: {left: 0.3}       # as low as the sway goes with the shoes flat
+      # at most 30 % on the free shoe, as low as the sway goes with the shoes
+      # flat: a robot that sways further at the CoP target leaves it lighter
+      load: {left: 0.3, at_most: true}
+      # a trial that slips the lighter free foot is rejected, not taken
+      guards: {free_slip_max_mm: 2.0}
   - transition:               # b: unload the left foot where it stands
       name: b_unload
       base: right
@@ -193,7 +205,7 @@ sequence:
               RHipPitch: {joint: LAnklePitch, ratio: -1}
             cop: [-s/2, -d]   # s/2 behind the left shoe's centre
             feet: {right: [-s, -W, 0], left: [0, 0, 0]}
-            load: {right: 0.3}
+            load: {right: 0.3, at_most: true}
             profile: shift
         - transition:         # unload the right foot where it stands
             name: unload_right
@@ -238,7 +250,7 @@ sequence:
       coupled: *sway_lean
       cop: [-s/2, -d]
       feet: {right: [-s, -W, 0], left: [0, 0, 0]}
-      load: {right: 0.3}
+      load: {right: 0.3, at_most: true}
       profile: shift
       warm: {from: onto_left, pick: latest}
   - transition:

@@ -69,8 +69,13 @@ def test_the_walk_declares_its_retries_per_profile_and_stops_on_a_miss():
     smaller = t["unload_left"].retries[1]  # the mirror takes them over
     assert (smaller.perturbation_rad, smaller.max_step_rad) == (0.005, 0.015)
     assert t["left_forward"].retries[1].restart == "entry"
-    # no guard is on: the walk searches as it did
-    assert all(x.guards == GuardSpec() and x.max_entry_error_mm is None for x in t.values())
+    # the weight shifts (and the closing centre step, a shift profile) reject a trial
+    # that slips the free foot; nothing else is guarded
+    shifts = {"a_b", "onto_left", "onto_right", "close_onto_left", "close_centre"}
+    shifts |= {f"{n}@2" for n in shifts}
+    for name, x in t.items():
+        want = GuardSpec(free_slip_max_mm=2.0) if name in shifts else GuardSpec()
+        assert x.guards == want and x.max_entry_error_mm is None, name
 
 
 def test_a_retry_keeps_the_targets_and_searches_cold(tmp_path):
