@@ -1248,8 +1248,8 @@ class _Resolver:
             raise at.child("guards").error(
                 "guards that reject probes and trials (free_load_max, min_plate_gap_mm, "
                 "support_slip_max_mm, free_slip_max_mm) need optimizer kind trust_region, "
-                "whose model can "
-                f"leave a point out; this transition's optimizer is {optimizer.kind!r}",
+                "whose model can leave a point out; this transition's optimizer is "
+                f"{optimizer.kind!r}",
                 settings["guards"],
             )
         retries = self._retries(settings, joints, coupled, objective, optimizer, at, retry_joints)
