@@ -99,6 +99,7 @@ from proprio.tasks.registry import TASK_DIR, find_task
 from proprio.tasks.schema import (
     BUILTIN_SETTINGS,
     RETRY_REFUSED_KEYS,
+    Coupling,
     IncludeItem,
     MeasuredParameter,
     MirrorItem,
@@ -1165,6 +1166,27 @@ class _Resolver:
             out.append((follower, c.joint, float(c.ratio)))
         return tuple(out)
 
+    def _mirrored_couplings(
+        self, couplings: Mapping[str, Coupling], at: _At, value: object = MISSING
+    ) -> dict[str, Coupling]:
+        """``couplings`` (follower -> leader and ratio) for the other leg: both names
+        mirrored, and the ratio negated where one of the two joints is negated."""
+        out: dict[str, Coupling] = {}
+        for follower, c in couplings.items():
+            mirrored = mirror_joint_name(follower, self.rule)
+            if mirrored not in self.joints:
+                raise at.error(
+                    f"the mirror of coupled joint {follower!r} is {mirrored!r}, which the robot "
+                    f"does not have{_hint(mirrored, self.joint_list, 'joints')}",
+                    dict(couplings) if value is MISSING else value,
+                )
+            # a reflection negates roll/yaw joints: the ratio keeps its sign when both
+            # joints (or neither) are negated
+            flip = mirror_posture({follower: 1.0, c.joint: 1.0}, self.rule)
+            leader = mirror_joint_name(c.joint, self.rule)
+            out[mirrored] = Coupling(joint=leader, ratio=c.ratio * flip[mirrored] * flip[leader])
+        return out
+
     @staticmethod
     def _check_coupled_steps(
         coupled: tuple[tuple[str, str, float], ...],
@@ -1319,6 +1341,24 @@ class _Resolver:
                                 f"the robot does not have",
                                 list(names),
                             )
+            retry_coupled: tuple[tuple[str, str, float], ...] | None = None
+            if r.get("coupled") is not None:
+                raw_coupled = {f: Coupling.model_validate(c) for f, c in r["coupled"].items()}
+                if retry_joints == "mirrored":
+                    raw_coupled = self._mirrored_couplings(raw_coupled, here.child("coupled"))
+                retry_coupled = self._coupled(
+                    raw_coupled, names if names is not None else joints, here.child("coupled")
+                )
+                step_settings = {
+                    "perturbation_rad": r.get("perturbation_rad") or settings["perturbation_rad"],
+                    "max_step_rad": r.get("max_step_rad") or settings["max_step_rad"],
+                }
+                self._check_coupled_steps(
+                    retry_coupled,
+                    step_settings,
+                    lambda f, here=here: here.child("coupled", f, "ratio"),
+                )
+            if names is not None and retry_coupled is None:
                 for follower, leader, _ in coupled:
                     if leader not in names or follower in names:
                         raise here.child("joints").error(
@@ -1355,6 +1395,7 @@ class _Resolver:
                     max_step_rad=r.get("max_step_rad"),
                     probes=r.get("probes"),
                     joints=names,
+                    coupled=retry_coupled,
                     weights=weights,
                 )
             )
@@ -1445,20 +1486,17 @@ class _Resolver:
                 terms[term.name] = spec
         objective = Objective(base_side=other_side(original.spec.objective.base_side), terms=terms)
         self._check_objective(objective, at, at.child("of"), m.of)
-        coupled = []
-        for follower, leader, ratio in original.spec.coupled:
-            mirrored = mirror_joint_name(follower, self.rule)
-            if mirrored not in self.joints:
-                raise at.child("of").error(
-                    f"the mirror of coupled joint {follower!r} is {mirrored!r}, which the robot "
-                    f"does not have{_hint(mirrored, self.joint_list, 'joints')}",
-                    m.of,
-                )
-            # a reflection negates roll/yaw joints: the ratio keeps its sign when both
-            # joints (or neither) are negated
-            flip = mirror_posture({follower: 1.0, leader: 1.0}, self.rule)
-            sign = flip[mirrored] * flip[mirror_joint_name(leader, self.rule)]
-            coupled.append((mirrored, mirror_joint_name(leader, self.rule), ratio * sign))
+        coupled = [
+            (c_follower, c.joint, float(c.ratio))
+            for c_follower, c in self._mirrored_couplings(
+                {
+                    f: Coupling(joint=leader, ratio=ratio)
+                    for f, leader, ratio in original.spec.coupled
+                },
+                at.child("of"),
+                value=m.of,
+            ).items()
+        ]
         spec = self._spec(
             name=name,
             joints=tuple(joints),

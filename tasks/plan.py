@@ -176,7 +176,8 @@ class RetrySpec:
     ``convergence``) from where the missed attempt ended (``restart``
     "here"), or from the posture the transition started from ("entry"),
     with the transition's settings but for those given here: None keeps
-    the transition's.  ``weights``: term name -> that term's weight (the
+    the transition's (``coupled``: the followers of this attempt's searched
+    joints, in place of the transition's).  ``weights``: term name -> that term's weight (the
     same targets, weighed differently).  The goals, the targets, the warm
     settings and ``on_miss`` are the transition's: a retry cannot change
     them.
@@ -189,6 +190,7 @@ class RetrySpec:
     max_step_rad: float | None = None
     probes: Literal["forward", "central"] | None = None
     joints: tuple[str, ...] | None = None
+    coupled: tuple[tuple[str, str, float], ...] | None = None
     weights: Mapping[str, Any] = field(default_factory=dict)
 
     def apply(self, spec: TransitionSpec) -> TransitionSpec:
@@ -204,6 +206,7 @@ class RetrySpec:
         return replace(
             spec,
             joints=spec.joints if self.joints is None else self.joints,
+            coupled=spec.coupled if self.coupled is None else self.coupled,
             objective=Objective(base_side=spec.objective.base_side, terms=terms),
             perturbation_rad=(
                 spec.perturbation_rad if self.perturbation_rad is None else self.perturbation_rad

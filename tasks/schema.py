@@ -454,6 +454,14 @@ RETRY_REFUSED_KEYS: tuple[str, ...] = (
 )
 
 
+class Coupling(_Strict):
+    """A joint that follows a searched joint: it moves by ``ratio`` times the
+    searched joint's change (see :mod:`proprio.behaviours.coupling`)."""
+
+    joint: str = Field(description="the searched joint it follows (one of the transition's joints)")
+    ratio: Finite = Field(description="its change per radian of that joint's change, e.g. -1")
+
+
 class RetrySettings(_NoNull):
     """One more attempt, made when the one before missed its goals.
 
@@ -484,6 +492,13 @@ class RetrySettings(_NoNull):
         default=None, description="the trust region's probes in this attempt"
     )
     joints: JointsDef | None = None  # type: ignore[valid-type]
+    coupled: dict[str, Coupling] | None = Field(
+        default=None,
+        description="the joints that follow this attempt's searched joints, in place of the "
+        "transition's coupled (written for the transition's leg; a mirror mirrors them), e.g. "
+        "the ankle rolls apart from the hip rolls: {RHipRoll: {joint: LHipRoll, ratio: 1}, "
+        "RAnkleRoll: {joint: LAnkleRoll, ratio: 1}}",
+    )
     weights: Weights | None = Field(  # type: ignore[valid-type]
         default=None,
         description="term weights of this attempt (over the transition's, field by field): "
@@ -601,14 +616,6 @@ class MirrorRuleSettings(_Strict):
 
 
 # ---------------------------------------------------------------------------- items
-
-
-class Coupling(_Strict):
-    """A joint that follows a searched joint: it moves by ``ratio`` times the
-    searched joint's change (see :mod:`proprio.behaviours.coupling`)."""
-
-    joint: str = Field(description="the searched joint it follows (one of the transition's joints)")
-    ratio: Finite = Field(description="its change per radian of that joint's change, e.g. -1")
 
 
 class _TransitionFields(Settings):  # type: ignore[valid-type, misc]

@@ -100,6 +100,30 @@ def test_a_miss_is_retried_and_the_retry_that_meets_is_the_result():
     assert len(solution.trajectory) == first.updates + 1 + len(bb("search").base_points)
 
 
+def test_a_retry_with_its_own_couplings_moves_each_follower_with_its_leader():
+    # the first attempt searches the four rolls; the retry two, the others following
+    coupled = (("RHipRoll", "LHipRoll", 1.0), ("RAnkleRoll", "LAnkleRoll", 1.0))
+    retry = again("the ankles apart", joints=("LHipRoll", "LAnkleRoll"), coupled=coupled)
+    spec = replace(tr(roll_spec("a->b", cop_target=(0.0, -0.02), **SHORT)), retries=(retry,))
+    log = RowLog()
+    status, d, store, _ = run(roll_plan(spec), log=log)
+    (result,) = store.results()
+    assert status == Status.SUCCESS and [a.met for a in result.attempts] == [False, True]
+    first = result.attempts[0].searches
+    probes = [r for r in log.rows[first:] if r["kind"] == "probe"]
+    # the retry probes its two joints only ...
+    assert {r["joint"] for r in probes} == {"LHipRoll", "LAnkleRoll"}
+    # ... and every posture it commands keeps each follower's offset from its
+    # leader (ratio 1), where the first attempt moved the four rolls apart
+    retry_moves = len(probes) + sum(r["kind"] == "trial" for r in log.rows[first:])
+    offsets = {
+        (round(q["RHipRoll"] - q["LHipRoll"], 9), round(q["RAnkleRoll"] - q["LAnkleRoll"], 9))
+        for q in d.commands[-retry_moves:]
+    }
+    assert len(offsets) == 1
+    assert len({(q["RHipRoll"] - q["LHipRoll"]) for q in d.commands[:-retry_moves]}) > 1
+
+
 def test_every_attempt_missed_stops_the_run_naming_the_transition_and_the_goal():
     first = replace(roll_spec("a->b", **SHORT), retries=(again(max_updates=1),))
     never = roll_spec("b->c")
@@ -145,7 +169,7 @@ def test_a_run_that_meets_at_once_searches_exactly_as_without_retries():
 
 def test_a_retry_from_the_entry_moves_back_step_bounded_then_searches():
     # a: moves the rolls far (a large step); b: a big first step, then a retry from b's entry
-    a = roll_spec("a->b", cop_target=(0.0, -0.04))
+    a = roll_spec("a->b", cop_target=(0.0, -0.02))
     b = replace(
         roll_spec("b->c", cop_target=(0.0, 0.0), step=0.05, **SHORT),
         retries=(again("again from the entry", "entry", max_step_rad=0.02, max_updates=60),),

@@ -224,6 +224,80 @@ def test_a_retry_keeps_every_coupled_leader_searched(tmp_path):
     assert "'RHipRoll' follows 'LHipRoll'" in error.problem
 
 
+ANKLES_APART = """\
+sequence:
+  - transition:
+      name: a_b
+      base: right
+      joints: [LHipRoll]
+      coupled:
+        LAnkleRoll: {joint: LHipRoll, ratio: -1}
+        RHipRoll: {joint: LHipRoll, ratio: 1}
+        RAnkleRoll: {joint: LHipRoll, ratio: -1}
+      cop: [0, 0.015]
+      optimizer: {kind: trust_region}
+      retries:
+        - label: the ankles apart
+          joints: [LHipRoll, LAnkleRoll]
+          coupled:
+            RHipRoll: {joint: LHipRoll, ratio: 1}
+            RAnkleRoll: {joint: LAnkleRoll, ratio: RATIO}   # here
+  - mirror: {of: a_b, name: a_b_left}
+"""
+
+
+def test_a_retry_may_search_with_its_own_couplings_and_a_mirror_mirrors_them(tmp_path):
+    t = {x.name: x for x in plan(tmp_path, HEAD + ANKLES_APART.replace("RATIO", "1")).transitions}
+    (retry,) = t["a_b"].retries
+    assert retry.coupled == (("RHipRoll", "LHipRoll", 1.0), ("RAnkleRoll", "LAnkleRoll", 1.0))
+    searched = retry.apply(t["a_b"])
+    assert searched.joints == ("LHipRoll", "LAnkleRoll") and searched.coupled == retry.coupled
+    # the first attempt keeps the transition's couplings
+    assert ("LAnkleRoll", "LHipRoll", -1.0) in t["a_b"].coupled
+    (mirrored,) = t["a_b_left"].retries
+    assert mirrored.joints == ("RHipRoll", "RAnkleRoll")
+    # both joints of each pair are roll joints, negated alike: the ratios keep their signs
+    assert mirrored.coupled == (("LHipRoll", "RHipRoll", 1.0), ("LAnkleRoll", "RAnkleRoll", 1.0))
+
+
+def test_a_retry_without_couplings_keeps_the_transitions(tmp_path):
+    text = HEAD + ANKLES_APART.replace("RATIO", "1")
+    text = text.replace(
+        """          joints: [LHipRoll, LAnkleRoll]
+          coupled:
+            RHipRoll: {joint: LHipRoll, ratio: 1}
+            RAnkleRoll: {joint: LAnkleRoll, ratio: 1}   # here
+""",
+        "",
+    )
+    (retry,) = {x.name: x for x in plan(tmp_path, text).transitions}["a_b"].retries
+    assert retry.coupled is None
+    t = {x.name: x for x in plan(tmp_path, text).transitions}["a_b"]
+    assert retry.apply(t).coupled == t.coupled
+
+
+def test_a_retrys_couplings_are_refused_where_they_are_written(tmp_path):
+    # a ratio whose probe would move the follower more than the step bound
+    error = refused(tmp_path, HEAD + ANKLES_APART.replace("RATIO", "50"))
+    assert error.path == "sequence[0].transition.retries[0].coupled.RAnkleRoll.ratio"
+    assert error.value == 50 and "max_step_rad" in error.problem
+    assert error.line == line_of(tmp_path, "# here")
+    # a follower the retry searches
+    text = HEAD + ANKLES_APART.replace("RATIO", "1").replace(
+        "joints: [LHipRoll, LAnkleRoll]", "joints: [LHipRoll, LAnkleRoll, RAnkleRoll]"
+    )
+    error = refused(tmp_path, text)
+    assert error.path == "sequence[0].transition.retries[0].coupled.RAnkleRoll"
+    assert "searched in this transition" in error.problem
+    # a leader the retry does not search
+    text = HEAD + ANKLES_APART.replace("RATIO", "1").replace(
+        "joints: [LHipRoll, LAnkleRoll]", "joints: [LHipRoll]"
+    )
+    error = refused(tmp_path, text)
+    assert error.path == "sequence[0].transition.retries[0].coupled.RAnkleRoll.joint"
+    assert error.value == "LAnkleRoll" and "must follow one of the searched joints" in error.problem
+
+
 def test_settings_a_kind_lacks_are_refused(tmp_path):
     error = refused(
         tmp_path, HEAD + "sequence:\n" + A_B + "      retries: [{label: x, probes: central}]\n"
