@@ -77,7 +77,7 @@ from proprio.behaviours.cost import CostBreakdown, CostUndefinedError, evaluate
 from proprio.behaviours.goals import goal_misses
 from proprio.behaviours.motion import WaypointMove
 from proprio.behaviours.safety import clamp_to_limits
-from proprio.contracts import Driver
+from proprio.contracts import Driver, Side
 from proprio.tasks.plan import OnMiss, RetrySpec, TransitionSpec
 from proprio.wording import counted
 
@@ -225,7 +225,9 @@ class MoveToEntry(WaypointMove):
     waypoints no joint changes by more than ``max_step_rad`` between
     (:func:`entry_waypoints`).  Lifecycle as
     :class:`~proprio.behaviours.motion.WaypointMove` (FAILURE, abort kind
-    "missing_posture", without an entry posture).
+    "missing_posture", without an entry posture), each command checked as
+    the search checks its moves: the support foot must carry the robot, the
+    free foot may be unloaded.
     """
 
     def __init__(self, transition: str, max_step_rad: float, **kwargs: Any):
@@ -244,6 +246,12 @@ class MoveToEntry(WaypointMove):
             measured = self._driver().read_joints()
             commanded.update({j: measured[j] for j in missing if j in measured})
         return entry_waypoints(commanded, dict(state.entry_posture), self.max_step_rad)
+
+    def support(self) -> tuple[Side, ...]:
+        """The transition's support foot only: the entry of a slide or a lift has the
+        free foot unloaded, as the search that left it had."""
+        state: SearchState = self.blackboard.get(KEY_SEARCH)
+        return (state.spec.objective.base_side,)
 
 
 class RestartSearch(py_trees.behaviour.Behaviour):

@@ -190,6 +190,31 @@ def test_a_retry_from_the_entry_moves_back_step_bounded_then_searches():
     assert store.get("b->c").trajectory[0] == pytest.approx({j: entry[j] for j in ROLL_JOINTS})
 
 
+@pytest.mark.parametrize(("unloaded", "met"), [("left", True), ("right", False)])
+def test_going_back_to_the_entry_needs_only_the_support_foot_loaded(unloaded, met):
+    # the entry of a slide: the free (left) foot unloaded; the base is the right foot
+    a = roll_spec("a->b", cop_target=(0.0, -0.02))
+    b = replace(
+        roll_spec("b->c", cop_target=(0.0, 0.0), step=0.05, **SHORT),
+        retries=(again("again from the entry", "entry", max_step_rad=0.02, max_updates=60),),
+    )
+    d = FakeDriver(polls_per_move=1)
+    s = FakeSensor(d, roll_model())
+    tree = build_tree(roll_plan(a, b))
+    tree.setup(driver=d, sensor=s, store=TrajectoryStore(), logger=None)
+    (move,) = [n for n in tree.root.iterate() if isinstance(n, MoveToEntry)]
+
+    def unload_when_going_back(_tree):
+        if move.status == Status.RUNNING:
+            s.grf_side_n = {"left": 26.5, "right": 26.5} | {unloaded: 0.5}
+
+    status = run_until_done(tree, max_ticks=50_000, post_tick=unload_when_going_back)
+    assert (status == Status.SUCCESS) is met
+    if not met:
+        abort = bb("abort")
+        assert abort.kind == "support_unloaded" and "support (right) foot" in abort.reason
+
+
 def test_entry_waypoints_bound_every_joint_and_end_at_the_target():
     points = entry_waypoints({"a": 0.0, "b": 1.0}, {"a": 0.25, "b": 0.9, "c": 2.0}, 0.1)
     assert len(points) == 3
