@@ -34,6 +34,10 @@ parameters:
   # towards the other foot (m): at the centre the roll joints are at the
   # edge of their range.
   d: 0.015
+  # A weight shift aims twice as far inside (m): the free foot keeps about a
+  # third of the weight, so friction holds it while the lean takes the CoP
+  # back (lighter, a slippery shoe slides), and the unload takes the rest.
+  d_shift: 2*d
   gap: 0.006      # the lift and the placement keep the shoe plates this far apart (m)
   # The torso's standing tilt from the inertial unit: the searches keep it.
   tilt_roll: {measure: torso_roll, nominal: 0.0}
@@ -127,6 +131,17 @@ sequence:
       # at most 30 % on the free shoe, as low as the sway goes with the shoes
       # flat: a robot that sways further at the CoP target leaves it lighter
       load: {left: 0.3, at_most: true}
+      # Encoder offsets leave the legs of the coupled sway a little apart, so
+      # the free shoe stays heavier: a miss is searched again with the ankle
+      # rolls apart from the hip rolls (each pair still moves together).
+      retries:
+        - label: the ankle rolls apart
+          restart: here
+          joints: [LHipRoll, LAnkleRoll]
+          coupled:
+            RHipRoll: {joint: LHipRoll, ratio: 1}
+            RAnkleRoll: {joint: LAnkleRoll, ratio: 1}
+        - {label: the CoP first, restart: here, weights: {cop: [1.0e5, 1.0e5]}}
   - transition:               # b: unload the left foot where it stands
       name: b_unload
       base: right
@@ -156,12 +171,17 @@ sequence:
       name: d_e
       base: right
       # The sway, and the left knee with its hip and ankle pitch following at
-      # -1/2 each: the leg, shortened by the lift, lengthens again.
+      # -1/2 each: the leg, shortened by the lift, lengthens again.  The right
+      # knee bends as much as the left one straightens, so the body keeps its
+      # height (the knees would otherwise straighten step by step).
       joints: [LHipRoll, LKneePitch]
       coupled:
         <<: *sway
         LHipPitch: {joint: LKneePitch, ratio: -0.5}
         LAnklePitch: {joint: LKneePitch, ratio: -0.5}
+        RKneePitch: {joint: LKneePitch, ratio: -1}
+        RHipPitch: {joint: LKneePitch, ratio: 0.5}
+        RAnklePitch: {joint: LKneePitch, ratio: 0.5}
       cop: [s/2, w]
       feet: {left: [s, W, 0], right: [0, 0, 0]}
       load: {left: 0.5}
@@ -182,9 +202,9 @@ sequence:
               RAnklePitch: {joint: LAnklePitch, ratio: 1}
               LHipPitch: {joint: LAnklePitch, ratio: -1}
               RHipPitch: {joint: LAnklePitch, ratio: -1}
-            cop: [-s/2, -d]   # s/2 behind the left shoe's centre
+            cop: [-s/2, -d_shift]   # s/2 behind the left shoe's centre
             feet: {right: [-s, -W, 0], left: [0, 0, 0]}
-            load: {right: 0.3, at_most: true}
+            load: {right: 0.35, at_most: true}
             profile: shift
         - transition:         # unload the right foot where it stands
             name: unload_right
@@ -219,6 +239,9 @@ sequence:
               <<: *sway
               RHipPitch: {joint: RKneePitch, ratio: -0.5}
               RAnklePitch: {joint: RKneePitch, ratio: -0.5}
+              LKneePitch: {joint: RKneePitch, ratio: -1}
+              LHipPitch: {joint: RKneePitch, ratio: 0.5}
+              LAnklePitch: {joint: RKneePitch, ratio: 0.5}
             cop: [s/2, -w]
             feet: {right: [s, -W, 0], left: [0, 0, 0]}
             load: {right: 0.5}
@@ -236,9 +259,9 @@ sequence:
       base: left
       joints: [LHipRoll, LAnklePitch]
       coupled: *sway_lean
-      cop: [-s/2, -d]
+      cop: [-s/2, -d_shift]
       feet: {right: [-s, -W, 0], left: [0, 0, 0]}
-      load: {right: 0.3, at_most: true}
+      load: {right: 0.35, at_most: true}
       profile: shift
       warm: {from: onto_left}
   - transition:

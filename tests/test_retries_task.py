@@ -59,13 +59,16 @@ def test_the_walk_declares_its_retries_per_profile_and_stops_on_a_miss():
     t = {x.name: x for x in plan_for_display("walk").transitions}
     labels = {name: [r.label for r in t[name].retries] for name in ("a_b", "b_unload", "b_d")}
     assert labels == {
-        "a_b": ["search on from here", "the CoP first"],
+        "a_b": ["the ankle rolls apart", "the CoP first"],
         "b_unload": ["search on from here", "in smaller probes"],
         "b_d": ["search on from here", "again from the entry"],
     }
     assert all(x.on_miss == "stop" and x.attempts == 3 for x in t.values())
-    cop_first = t["a_b"].retries[1]
+    apart, cop_first = t["a_b"].retries
+    assert apart.joints == ("LHipRoll", "LAnkleRoll")
+    assert apart.coupled == (("RHipRoll", "LHipRoll", 1.0), ("RAnkleRoll", "LAnkleRoll", 1.0))
     assert dict(cop_first.weights) == {"cop": (1.0e5, 1.0e5)} and cop_first.restart == "here"
+    assert cop_first.joints is None and cop_first.coupled is None
     smaller = t["unload_left"].retries[1]  # the mirror takes them over
     assert (smaller.perturbation_rad, smaller.max_step_rad) == (0.005, 0.015)
     assert t["left_forward"].retries[1].restart == "entry"
