@@ -616,6 +616,7 @@ SECTIONS: tuple[Section, ...] = (
         "> benchmarks/results/robustness_walk_unseen.json",
         "The same matrix on seeds 100-104.",
         robustness_table,
+        ("the walk, unseen seeds", robustness_headline),
     ),
     Section(
         "robustness_walk_single_support",
@@ -624,6 +625,7 @@ SECTIONS: tuple[Section, ...] = (
         "> benchmarks/results/robustness_walk_single_support.json",
         "`tasks/walk_single_support.yaml` over the same matrix.",
         robustness_table,
+        ("single support over the matrix", robustness_headline),
     ),
     Section(
         "robustness_walk_single_support_unseen",
