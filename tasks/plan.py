@@ -177,8 +177,8 @@ class RetrySpec:
     "here"), or from the posture the transition started from ("entry"),
     with the transition's settings but for those given here: None keeps
     the transition's (``coupled``: the followers of this attempt's searched
-    joints, in place of the transition's).  ``weights``: term name -> that term's weight (the
-    same targets, weighed differently).  The goals, the targets, the warm
+    joints, in place of the transition's).  ``weights``: term name -> that
+    term's weight (the same targets, weighed differently).  The goals, the targets, the warm
     settings and ``on_miss`` are the transition's: a retry cannot change
     them.
     """
